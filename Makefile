@@ -1,0 +1,37 @@
+# Two commands set everything up on a fresh machine: `make run` and `make test`.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run headless test lint bench clean
+
+setup: $(STAMP)
+
+# Reinstall only when the project's dependency list changes.
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
+	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+run: setup
+	$(PY) -m console
+
+headless: setup
+	$(PY) -m console --headless --input demo --auto-start --duration 20
+
+test: setup
+	$(PY) -m ruff check console tests robot_description
+	$(PY) -m pytest -q
+
+lint: setup
+	$(PY) -m ruff check console tests robot_description
+
+bench: setup
+	$(PY) -m console bench ik --robot hdt_adroit --n 2000 --json
+	$(PY) -m console bench pipeline --json
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

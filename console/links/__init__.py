@@ -1,0 +1,1 @@
+"""Hardware links: where joint commands go and measured joint states come from."""

@@ -1,0 +1,141 @@
+"""Every tunable of the control path, with the study's values as defaults.
+
+All of these can change while the loop runs (the study used dynamic_reconfigure); the
+control thread reads one consistent ``Params`` per tick, so a change is never half-applied.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, fields
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+
+class SolveMode(str, Enum):
+    """TRAC-IK's solve types."""
+
+    SPEED = "speed"  # first solution found
+    DISTANCE = "distance"  # closest to the current joints
+    MANIP1 = "manipulability1"  # maximise sqrt(det(J J^T))
+    MANIP2 = "manipulability2"  # maximise sigma_min / sigma_max
+
+
+@dataclass(frozen=True)
+class Params:
+    # Mapping (SPEC stage 2)
+    scale_m_per_mm: float = 0.005
+    # Input stabilisation (stage 3)
+    deadband_position_m: float = 0.009
+    deadband_orientation_rad: float = 0.05
+    mean_window: int = 4
+    # Inverse kinematics (stage 4)
+    solve_mode: SolveMode = SolveMode.SPEED
+    position_only: bool = False
+    ik_budget_s: float = 0.005
+    ik_tolerance: float = 1e-5
+    # Output stabilisation (stage 5)
+    alpha: float = 0.4
+    beta: float = 0.005
+    sample_time_s: float = 0.5
+    median_window: int = 5
+    velocity_limit_rad_s: float = 0.5
+    # A solution that moves any joint further than this is a "large jump": the arm goes
+    # there along a straight line in joint space at the reduced speed below.
+    jump_threshold_rad: float = 0.6
+    jump_speed_fraction: float = 0.5
+    # Singularity handling: slow down past the first condition number, refuse past the second.
+    singularity_slow_cond: float = 60.0
+    singularity_stop_cond: float = 250.0
+    # Operator states
+    lock_radius_m: float = 0.07
+    hand_lost_timeout_s: float = 0.25
+    min_confidence: float = 0.1
+    # Input validation: a palm faster than this between two frames is not a hand.
+    max_palm_speed_m_s: float = 5.0
+
+    def validated(self) -> Params:
+        """Return self, or raise ValueError naming the first bad field."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"{f.name} must be finite, got {v!r}")
+        positive = [
+            "scale_m_per_mm", "ik_budget_s", "ik_tolerance", "sample_time_s",
+            "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
+            "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
+        ]
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("deadband_position_m", "deadband_orientation_rad", "beta"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0 < self.alpha <= 1:
+            raise ValueError(f"alpha must be in (0, 1], got {self.alpha!r}")
+        if not 0 < self.jump_speed_fraction <= 1:
+            raise ValueError("jump_speed_fraction must be in (0, 1]")
+        if not 0 <= self.min_confidence <= 1:
+            raise ValueError("min_confidence must be in [0, 1]")
+        for name in ("mean_window", "median_window"):
+            if not 1 <= getattr(self, name) <= 100:
+                raise ValueError(f"{name} must be an integer in [1, 100]")
+        if self.singularity_stop_cond <= self.singularity_slow_cond:
+            raise ValueError("singularity_stop_cond must exceed singularity_slow_cond")
+        return self
+
+    def replace(self, **changes: Any) -> Params:
+        """A copy with some fields changed, coerced to their types and validated."""
+        return params_from_dict({**self.to_dict(), **changes})
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["solve_mode"] = self.solve_mode.value
+        return d
+
+
+def params_from_dict(data: dict[str, Any]) -> Params:
+    """Build Params from a plain dict; unknown keys and wrong types raise ValueError."""
+    known = {f.name: f for f in fields(Params)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
+    defaults = Params()
+    values: dict[str, Any] = {}
+    for name, value in data.items():
+        default = getattr(defaults, name)
+        try:
+            if isinstance(default, SolveMode):
+                values[name] = SolveMode(value)
+            elif isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise TypeError
+                values[name] = value
+            elif isinstance(default, int):
+                if isinstance(value, bool) or float(value) != int(value):
+                    raise TypeError
+                values[name] = int(value)
+            else:
+                if isinstance(value, bool):
+                    raise TypeError
+                values[name] = float(value)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: cannot use {value!r}") from exc
+    return Params(**values).validated()
+
+
+def save_params(params: Params, path: Path) -> None:
+    path.write_text(json.dumps(params.to_dict(), indent=2) + "\n")
+
+
+def load_params(path: Path) -> Params:
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object of parameters")
+    return params_from_dict(data)

@@ -1,0 +1,326 @@
+"""One control step: raw input frames in, one joint command out (SPEC stages 1-6).
+
+    frames -> parse -> gate -> map -> dead band -> mean   (per input frame)
+           -> IK -> clamp -> alpha-beta -> median -> clamp -> singularity scale
+           -> velocity limit -> command                  (per control tick)
+
+The controller is pure computation: the control thread calls ``tick`` at a fixed rate
+with the frames that arrived since the last tick and what the link measured. Every stage
+reads the ``Params`` in force for this tick. Frames that cannot be used are counted by
+reason; nothing raised by bad input leaves ``tick``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from console.params import Params
+from console.pipeline.alpha_beta import AlphaBetaFilter
+from console.pipeline.deadband import DeadBand
+from console.pipeline.fingers import finger_angles, gripper_opening
+from console.pipeline.gate import FrameGate
+from console.pipeline.hand import HandFrame
+from console.pipeline.ik import IKSolver
+from console.pipeline.joint_limits import clamp_to_limits
+from console.pipeline.leap import Rejection, parse_frame
+from console.pipeline.mapping import Baseline, hand_offset, target_pose
+from console.pipeline.mean_filter import MeanFilter
+from console.pipeline.median_filter import MedianFilter
+from console.pipeline.singularity import assess
+from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Transition
+from console.pipeline.velocity_limit import limit_step
+from console.robots.config import Robot
+
+HOME_TOLERANCE_RAD = 1e-3
+
+
+class Command(str, Enum):
+    START = "start"
+    TOGGLE_PAUSE = "toggle_pause"
+    ESTOP = "estop"
+    RESET = "reset"
+    HOME = "home"
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """Everything one tick decided, for the link, the recorder and the UI."""
+
+    time_s: float
+    state: State
+    message: str
+    notice: str  # transient advice (near a singularity, large move), "" when none
+    q: np.ndarray  # commanded positions, ``Robot.joint_names`` order
+    velocity: np.ndarray
+    target_pose: pin.SE3 | None  # where the hand asks the tip to go (base frame)
+    ee_pose: pin.SE3  # tip pose of the command
+    last_valid_ee_m: np.ndarray  # the lock sphere's centre
+    hand: HandFrame | None  # the latest accepted frame, if any this tick
+    hand_confidence: float
+    ik_time_s: float | None  # None when no IK ran this tick
+    ik_ok: bool | None
+    condition_number: float
+    transitions: tuple[Transition, ...]
+    accepted_frames: int
+    raw_accepted: tuple[Any, ...]  # accepted frames as received, for recording
+
+
+@dataclass
+class _InputStage:
+    gate: FrameGate = field(default_factory=FrameGate)
+    deadband: DeadBand = field(default_factory=DeadBand)
+    mean: MeanFilter = field(default_factory=lambda: MeanFilter(angular=(3, 4, 5)))
+
+    def reset(self) -> None:
+        self.deadband.reset()
+        self.mean.reset()
+
+
+class Controller:
+    def __init__(self, robot: Robot, params: Params | None = None, now_s: float = 0.0) -> None:
+        self.robot = robot
+        self.params = (params or Params()).validated()
+        kin = robot.kinematics
+        self.kin = kin
+        self.ik = IKSolver(kin)
+        self.states = OperatorStateMachine(now_s)
+        self.rejections: Counter[str] = Counter()
+        self._input = _InputStage()
+        self._alpha_beta = AlphaBetaFilter()
+        self._median = MedianFilter()
+        self._n_arm = kin.n
+        self.q_arm = robot.initial_joints.copy()
+        self.q_hand = robot.hand_initial.copy()
+        self._hand_goal = self.q_hand.copy()
+        self._q_ik = self.q_arm.copy()
+        self._baseline: Baseline | None = None
+        self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
+        self._new_offset = False
+        self.latest_hand: HandFrame | None = None
+        self._last_hand_time_s: float | None = None
+        self.last_valid_ee_m = robot.initial_pose.translation.copy()
+        self._pending: list[Command] = []
+        self._reset_output_filters()
+
+    # Commands from the operator (buttons, keys) are queued and applied at the next tick,
+    # so they take effect between pipeline stages, never inside one.
+    def command(self, cmd: Command) -> None:
+        self._pending.append(cmd)
+
+    def set_params(self, params: Params) -> None:
+        self.params = params.validated()
+
+    def _reset_output_filters(self) -> None:
+        self._alpha_beta.reset(self.q_arm)
+        self._median.reset(self.q_arm)
+        self._q_ik = self.q_arm.copy()
+
+    def _apply_command(self, cmd: Command, now_s: float) -> Transition | None:
+        sm = self.states
+        if cmd is Command.START:
+            hand_present = self.latest_hand is not None and self._hand_fresh(now_s)
+            t = sm.start(now_s, hand_present)
+            if t is not None and t.after is State.RUNNING:
+                assert self.latest_hand is not None
+                self._baseline = Baseline.of(self.latest_hand)
+                self._input.reset()
+                self._offset = None
+                self._reset_output_filters()
+            return t
+        if cmd is Command.TOGGLE_PAUSE:
+            return sm.toggle_pause(now_s)
+        if cmd is Command.ESTOP:
+            return sm.emergency_stop(now_s)
+        if cmd is Command.RESET:
+            return sm.reset(now_s)
+        if cmd is Command.HOME:
+            return sm.home(now_s)
+        return None
+
+    def _hand_fresh(self, now_s: float) -> bool:
+        return (self._last_hand_time_s is not None
+                and now_s - self._last_hand_time_s <= self.params.hand_lost_timeout_s)
+
+    def _accept(self, frame: Any) -> HandFrame | None:
+        """Parse and gate one raw frame; count the reason when it is refused."""
+        try:
+            hand = frame if isinstance(frame, HandFrame) else parse_frame(frame)
+            if isinstance(hand, Rejection):
+                self.rejections[hand.reason] += 1
+                return None
+            if hand.confidence < self.params.min_confidence:
+                self.rejections["low_confidence"] += 1
+                return None
+            self._input.gate.max_palm_speed_m_s = self.params.max_palm_speed_m_s
+            refused = self._input.gate.check(hand)
+            if refused is not None:
+                self.rejections[refused.reason] += 1
+                return None
+            return hand
+        except Exception:  # a parser bug must not stop the arm's loop
+            self.rejections["internal_error"] += 1
+            return None
+
+    def _stabilise(self, hand: HandFrame) -> None:
+        """Map one accepted frame to a target offset and run the input filters."""
+        if self._baseline is None:
+            return
+        p = self.params
+        raw = hand_offset(hand, self._baseline, self.robot.settings.axis_map, p.scale_m_per_mm)
+        thresholds = np.array([p.deadband_position_m] * 3 + [p.deadband_orientation_rad] * 3)
+        held = self._input.deadband.step(raw, thresholds)
+        self._offset = self._input.mean.step(held, p.mean_window)
+        self._new_offset = True
+
+    def _hand_goal_from(self, hand: HandFrame) -> np.ndarray:
+        hs = self.robot.settings.hand
+        if hs.kind == "hdt":
+            angles = finger_angles(hand)
+            goal = self._hand_goal.copy()
+            for i, name in enumerate(self.robot.hand_names):
+                role = next(r for r, j in hs.roles.items() if j == name)
+                if role in angles and math.isfinite(angles[role]):
+                    goal[i] = angles[role]
+        elif hs.kind == "gripper":
+            goal = np.full(len(self.robot.hand_names),
+                           gripper_opening(hand, hs.open_value, hs.closed_value))
+        else:
+            return self._hand_goal
+        return clamp_to_limits(goal, self.robot.hand_lower, self.robot.hand_upper)
+
+    def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
+             link_connected: bool = True) -> TickResult:
+        p = self.params
+        sm = self.states
+        transitions: list[Transition] = []
+
+        def note(t: Transition | None) -> None:
+            if t is not None:
+                transitions.append(t)
+
+        # 1. Input frames, in arrival order.
+        accepted: list[Any] = []
+        newest: HandFrame | None = None
+        for frame in frames:
+            hand = self._accept(frame)
+            if hand is None:
+                continue
+            accepted.append(frame)
+            newest = hand
+            self.latest_hand = hand
+            self._last_hand_time_s = now_s
+            self._stabilise(hand)
+        if newest is not None:
+            note(sm.hand_back(now_s))
+
+        # 2. Operator commands and the link.
+        note(sm.link_status(now_s, link_connected))
+        while self._pending:
+            note(self._apply_command(self._pending.pop(0), now_s))
+        if self._last_hand_time_s is not None:
+            note(sm.hand_missing_for(now_s, now_s - self._last_hand_time_s,
+                                     p.hand_lost_timeout_s))
+        elif sm.state in FOLLOWING:
+            note(sm.hand_missing_for(now_s, math.inf, p.hand_lost_timeout_s))
+
+        # 3. Target, lock and IK.
+        target: pin.SE3 | None = None
+        if self._offset is not None and self._baseline is not None:
+            target = target_pose(self.robot.initial_pose, self._offset)
+        ik_time: float | None = None
+        ik_ok: bool | None = None
+        notice = ""
+        if sm.state is State.LOCKED and target is not None:
+            distance = float(np.linalg.norm(target.translation - self.last_valid_ee_m))
+            t = sm.lock_check(now_s, distance, p.lock_radius_m)
+            if t is not None:
+                self._reset_output_filters()
+                self._new_offset = True  # solve for the hand's target right away
+            note(t)
+        if sm.state in FOLLOWING and target is not None and self._new_offset:
+            self._new_offset = False
+            result = self.ik.solve(
+                target, self._q_ik, mode=p.solve_mode, budget_s=p.ik_budget_s,
+                tolerance=p.ik_tolerance, position_only=p.position_only, current=self.q_arm,
+            )
+            ik_time = result.time_s
+            ok = result.q is not None
+            detail = ""
+            if result.q is not None:
+                check = assess(self.kin.condition_number(result.q, p.position_only),
+                               p.singularity_slow_cond, p.singularity_stop_cond)
+                if check.refuse:
+                    ok, detail = False, "too close to a singularity"
+            ik_ok = ok
+            if ok and result.q is not None:
+                self._q_ik = clamp_to_limits(result.q, self.kin.lower, self.kin.upper)
+                self.last_valid_ee_m = self.kin.fk(self._q_ik).translation.copy()
+            note(sm.ik_outcome(now_s, ok, detail))
+
+        # 4. Output stabilisation and the velocity limit.
+        condition = self.kin.condition_number(self.q_arm, p.position_only)
+        velocity_arm = np.zeros(self._n_arm)
+        velocity_hand = np.zeros(len(self.q_hand))
+        speeds = np.minimum(p.velocity_limit_rad_s, self.kin.max_velocity)
+        if sm.state in FOLLOWING:
+            goal = clamp_to_limits(self._q_ik, self.kin.lower, self.kin.upper)
+            smoothed = self._alpha_beta.step(goal, p.alpha, p.beta, p.sample_time_s)
+            smoothed = self._median.step(smoothed, p.median_window)
+            smoothed = clamp_to_limits(smoothed, self.kin.lower, self.kin.upper)
+            sing = assess(condition, p.singularity_slow_cond, p.singularity_stop_cond)
+            step = limit_step(self.q_arm, smoothed, speeds, dt_s, p.jump_threshold_rad,
+                              p.jump_speed_fraction, sing.speed_scale)
+            if sing.near:
+                notice = "Near a singularity: slowing down"
+            elif step.large_jump:
+                notice = "Large move: the arm is moving there slowly"
+            velocity_arm = step.velocity
+            self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
+            if newest is not None:
+                self._hand_goal = self._hand_goal_from(newest)
+            hand_step = limit_step(self.q_hand, self._hand_goal, self.robot.hand_max_velocity,
+                                   dt_s, math.inf, 1.0)
+            self.q_hand = clamp_to_limits(hand_step.q, self.robot.hand_lower,
+                                          self.robot.hand_upper)
+            velocity_hand = hand_step.velocity
+        elif sm.state is State.HOMING:
+            step = limit_step(self.q_arm, self.robot.initial_joints, speeds, dt_s,
+                              p.jump_threshold_rad, p.jump_speed_fraction)
+            hand_step = limit_step(self.q_hand, self.robot.hand_initial,
+                                   self.robot.hand_max_velocity, dt_s, math.inf, 1.0)
+            self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
+            self.q_hand = clamp_to_limits(hand_step.q, self.robot.hand_lower,
+                                          self.robot.hand_upper)
+            velocity_arm, velocity_hand = step.velocity, hand_step.velocity
+            self._hand_goal = self.q_hand.copy()
+            if (np.max(np.abs(self.q_arm - self.robot.initial_joints), initial=0.0)
+                    < HOME_TOLERANCE_RAD
+                    and np.max(np.abs(self.q_hand - self.robot.hand_initial), initial=0.0)
+                    < HOME_TOLERANCE_RAD):
+                self.q_arm = self.robot.initial_joints.copy()
+                self.q_hand = self.robot.hand_initial.copy()
+                self._reset_output_filters()
+                self.last_valid_ee_m = self.robot.initial_pose.translation.copy()
+                self._offset = None
+                note(sm.home_reached(now_s))
+
+        ee = self.kin.fk(self.q_arm)
+        return TickResult(
+            time_s=now_s, state=sm.state, message=sm.message, notice=notice,
+            q=np.concatenate([self.q_arm, self.q_hand]),
+            velocity=np.concatenate([velocity_arm, velocity_hand]),
+            target_pose=target, ee_pose=ee, last_valid_ee_m=self.last_valid_ee_m.copy(),
+            hand=newest,
+            hand_confidence=self.latest_hand.confidence if self.latest_hand is not None else 0.0,
+            ik_time_s=ik_time, ik_ok=ik_ok, condition_number=condition,
+            transitions=tuple(transitions), accepted_frames=len(accepted),
+            raw_accepted=tuple(accepted),
+        )

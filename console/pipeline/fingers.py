@@ -1,0 +1,83 @@
+"""Operator fingers -> hand joints (SPEC stage 6, study section 4.3).
+
+Bone frames are built from the tracked joint positions (Leap's convention: z points back
+along the bone, y away from the palm, x to the side), so relative rotations can be taken
+whether or not the tracker sends bone bases. With R = R_a^T R_b the rotation of bone b
+relative to bone a, and (roll, pitch, yaw) its x-y-z angles:
+
+    thumb_base  = roll(thumb distal vs index metacarpal)  * 2   + 0.5
+    thumb_prox  = pitch(thumb distal vs index metacarpal) * 1.5 + 1.2
+    finger_prox = |degrees(roll(finger distal vs its metacarpal))| * 0.01
+
+Each value is then clamped to its joint's limits. Arms with a parallel gripper instead map
+the grab strength (0 open .. 1 closed) linearly onto the gripper's travel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from console.pipeline.hand import HandFrame
+
+METACARPAL, DISTAL = 0, 3
+
+
+@dataclass(frozen=True)
+class FingerGains:
+    thumb_base_scale: float = 2.0
+    thumb_base_offset: float = 0.5
+    thumb_prox_scale: float = 1.5
+    thumb_prox_offset: float = 1.2
+    finger_scale_per_deg: float = 0.01
+
+
+def bone_frame(direction: np.ndarray, palm_normal: np.ndarray) -> np.ndarray:
+    """Rotation of a bone: z = -direction, y = -palm normal made orthogonal, x = y x z."""
+    z = -direction / max(float(np.linalg.norm(direction)), 1e-9)
+    y = -palm_normal - float(np.dot(-palm_normal, z)) * z
+    ny = float(np.linalg.norm(y))
+    if ny < 1e-6:  # bone along the normal: any perpendicular will do
+        y = np.cross(z, [1.0, 0.0, 0.0])
+        ny = float(np.linalg.norm(y))
+    y = y / ny
+    x = np.cross(y, z)
+    return np.column_stack([x, y, z])
+
+
+def relative_rpy(frame_a: np.ndarray, frame_b: np.ndarray) -> np.ndarray:
+    return pin.rpy.matrixToRpy(frame_a.T @ frame_b)
+
+
+def finger_angles(hand: HandFrame, gains: FingerGains = FingerGains()) -> dict[str, float]:
+    """Unclamped hand-joint values by role: thumb_base, thumb_prox, index_prox, middle_prox.
+
+    Roles whose fingers are not tracked in this frame are left out.
+    """
+    out: dict[str, float] = {}
+    index = hand.finger("index")
+    thumb = hand.finger("thumb")
+    n = hand.palm_normal
+    if index is not None and thumb is not None:
+        index_meta = bone_frame(index.bone_direction(METACARPAL), n)
+        thumb_tip = bone_frame(thumb.bone_direction(DISTAL), n)
+        rpy = relative_rpy(index_meta, thumb_tip)
+        out["thumb_base"] = rpy[0] * gains.thumb_base_scale + gains.thumb_base_offset
+        out["thumb_prox"] = rpy[1] * gains.thumb_prox_scale + gains.thumb_prox_offset
+    for name in ("index", "middle", "ring", "pinky"):
+        f = hand.finger(name)
+        if f is None:
+            continue
+        rpy = relative_rpy(
+            bone_frame(f.bone_direction(METACARPAL), n), bone_frame(f.bone_direction(DISTAL), n)
+        )
+        out[f"{name}_prox"] = abs(math.degrees(rpy[0])) * gains.finger_scale_per_deg
+    return out
+
+
+def gripper_opening(hand: HandFrame, open_value: float, closed_value: float) -> float:
+    g = min(1.0, max(0.0, hand.grab_strength))
+    return open_value + (closed_value - open_value) * g

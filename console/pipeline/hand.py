@@ -1,0 +1,67 @@
+"""The hand-frame type every input adapter produces (SI units, radians)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+FINGER_NAMES = ("thumb", "index", "middle", "ring", "pinky")
+
+
+@dataclass(frozen=True)
+class Finger:
+    """One finger's joint positions in metres (tracker frame), base to tip.
+
+    ``joints_m`` rows: carpometacarpal (metacarpal base), MCP, PIP, DIP, tip. The
+    metacarpal base is estimated when the tracker does not send it.
+    """
+
+    name: str
+    joints_m: np.ndarray  # (5, 3)
+    extended: bool = True
+
+    def bone_direction(self, bone: int) -> np.ndarray:
+        """Unit vector of bone 0..3 (metacarpal, proximal, intermediate, distal)."""
+        d = self.joints_m[bone + 1] - self.joints_m[bone]
+        n = float(np.linalg.norm(d))
+        return d / n if n > 1e-9 else d
+
+
+@dataclass(frozen=True)
+class HandFrame:
+    """One tracked right hand.
+
+    Positions in metres, in the tracker's frame (Leap: x right, y up, z towards the
+    operator). Angles follow the Leap SDK: pitch = atan2(dir.y, -dir.z),
+    yaw = atan2(dir.x, -dir.z), roll = atan2(n.x, -n.y).
+    """
+
+    timestamp_s: float
+    palm_position_m: np.ndarray  # (3,)
+    palm_normal: np.ndarray  # (3,) unit
+    direction: np.ndarray  # (3,) unit, palm towards fingers
+    confidence: float
+    fingers: tuple[Finger, ...] = ()
+    grab_strength: float = 0.0
+    pinch_strength: float = 0.0
+    frame_id: int = 0
+
+    @property
+    def pitch_rad(self) -> float:
+        return math.atan2(float(self.direction[1]), float(-self.direction[2]))
+
+    @property
+    def yaw_rad(self) -> float:
+        return math.atan2(float(self.direction[0]), float(-self.direction[2]))
+
+    @property
+    def roll_rad(self) -> float:
+        return math.atan2(float(self.palm_normal[0]), float(-self.palm_normal[1]))
+
+    def finger(self, name: str) -> Finger | None:
+        for f in self.fingers:
+            if f.name == name:
+                return f
+        return None

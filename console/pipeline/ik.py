@@ -1,0 +1,209 @@
+"""Inverse kinematics on Pinocchio: damped least squares with random restarts.
+
+Each attempt iterates a Levenberg-Marquardt step on the pose error in the tip frame,
+
+    e  = log6(M(q)^-1 M*)                  (6-vector, or the 3-vector R^T (p* - p))
+    A  = Jlog6(M(q)^-1 M*) J(q)            (the error's exact Jacobian)
+    dq = A^T (A A^T + lambda I)^-1 e,      lambda = lambda_0 + e^T e / 2   (Sugihara 2011)
+    q <- clamp(q + dq, lower, upper)
+
+and stops when max |e_i| <= tolerance. An attempt that stalls (a local minimum, usually
+against a joint limit) restarts from a random configuration within the limits, as
+TRAC-IK's KDL thread does, until a time budget runs out.
+
+Solve modes keep TRAC-IK's meanings: ``speed`` returns the first solution; ``distance``,
+``manipulability1`` and ``manipulability2`` keep solving from fresh restarts for the whole
+budget and return the solution closest to the current joints, or with the largest
+sqrt(det(J J^T)), or with the largest sigma_min / sigma_max.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dposv
+
+from console.params import SolveMode
+from console.pipeline.kinematics import ArmKinematics
+
+TWO_PI = 2 * math.pi
+LAMBDA_0 = 1e-9
+MAX_ITERS_PER_ATTEMPT = 60
+# An attempt whose error shrinks by less than this factor over STALL_WINDOW iterations
+# has stalled.
+STALL_RATIO = 0.9
+STALL_WINDOW = 6
+# Close to a solution, progress is slow near singular configurations but still progress:
+# allow an attempt this close more iterations before calling it stalled.
+NEAR_ERROR = 1e-2
+MAX_ITERS_NEAR = 40
+
+
+def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve a x = b for symmetric positive-definite a (LAPACK dposv: a fraction of the
+    overhead of numpy.linalg.solve at this size, which matters at ~50 solves per IK)."""
+    _, x, info = dposv(a, b)
+    if info != 0:
+        return np.linalg.lstsq(a, b, rcond=None)[0]
+    return x
+
+
+@dataclass(frozen=True)
+class IKResult:
+    q: np.ndarray | None  # joint angles, None when no solution was found
+    error: float  # max |e_i| of the best configuration reached
+    iterations: int
+    attempts: int
+    time_s: float
+
+    @property
+    def success(self) -> bool:
+        return self.q is not None
+
+
+def pose_error(current: pin.SE3, target: pin.SE3, position_only: bool = False) -> np.ndarray:
+    """Error twist from current to target, in the current (tip) frame."""
+    if position_only:
+        return current.rotation.T @ (target.translation - current.translation)
+    return pin.log6(current.actInv(target)).vector
+
+
+class IKSolver:
+    """Pose -> joint angles for one arm chain. Not thread-safe: one per control thread."""
+
+    def __init__(self, kinematics: ArmKinematics, rng_seed: int = 0) -> None:
+        self.kin = kinematics
+        self._rng = np.random.default_rng(rng_seed)
+        self._model = kinematics.model
+        self._data = kinematics.data
+        self._fid = kinematics.tip_frame_id
+        self._eye6 = np.eye(6)
+        self._eye3 = np.eye(3)
+        self._span = kinematics.upper - kinematics.lower
+        wraps = self._span >= TWO_PI - 1e-6
+        self._wraps: np.ndarray | None = wraps if wraps.any() else None
+
+    def _root_target(self, target_base: pin.SE3) -> pin.SE3:
+        return self.kin._root_M_base * target_base
+
+    def _attempt(
+        self, target: pin.SE3, q0: np.ndarray, tol: float, position_only: bool, deadline: float
+    ) -> tuple[np.ndarray, float, int]:
+        """One LM descent from q0. Returns (q, max|e|, iterations)."""
+        kin = self.kin
+        model, data, fid = self._model, self._data, self._fid
+        lower, upper, span = kin.lower, kin.upper, self._span
+        wraps = self._wraps
+        eye = self._eye3 if position_only else self._eye6
+        q = q0.copy()
+        history: list[float] = []
+        err_inf = math.inf
+        it = 0
+        for it in range(1, MAX_ITERS_PER_ATTEMPT + 1):  # noqa: B007 - it is returned
+            # computeJointJacobians also runs the forward kinematics (computeFrameJacobian
+            # does not leave the placements in data).
+            pin.computeJointJacobians(model, data, kin.to_config(q))
+            pin.updateFramePlacement(model, data, fid)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            M = data.oMf[fid]
+            if position_only:
+                e = M.rotation.T @ (target.translation - M.translation)
+                A = J[:3]
+            else:
+                M_err = M.actInv(target)
+                e = pin.log6(M_err).vector
+                A = pin.Jlog6(M_err) @ J
+            err_inf = float(abs(e).max())
+            if err_inf <= tol:
+                return q, err_inf, it - 1
+            if not math.isfinite(err_inf):
+                break
+            history.append(err_inf)
+            if (
+                len(history) > STALL_WINDOW
+                and err_inf > STALL_RATIO * history[-STALL_WINDOW - 1]
+                and (err_inf > NEAR_ERROR or it > MAX_ITERS_NEAR)
+            ):
+                break
+            if time.perf_counter() > deadline:
+                break
+            lam = LAMBDA_0 + 0.5 * float(e @ e)
+            dq = A.T @ _spd_solve(A @ A.T + lam * eye, e)
+            q_new = q + dq
+            if wraps is not None:
+                # A revolute joint with 2 pi of range or more reaches the same place one
+                # turn round: wrap before clamping rather than stall at the limit.
+                over = wraps & ((q_new > upper) | (q_new < lower))
+                if over.any():
+                    q_new = np.where(over, q_new - np.sign(q_new) * TWO_PI, q_new)
+            blocked = (q_new > upper) | (q_new < lower)
+            if blocked.any():
+                # Bounded step: drop the joints that would cross a limit and let the others
+                # take up their share of the motion.
+                A_free = A * ~blocked
+                dq = A_free.T @ _spd_solve(A_free @ A_free.T + lam * eye, e)
+                q_new = q + dq
+            q = np.minimum(np.maximum(q_new, lower), upper)
+        return q, err_inf, it
+
+    def _score(self, q: np.ndarray, mode: SolveMode, current: np.ndarray) -> float:
+        """Higher is better."""
+        if mode is SolveMode.DISTANCE:
+            return -float(np.sum((q - current) ** 2))
+        J = pin.computeFrameJacobian(
+            self._model, self._data, self.kin.to_config(q), self._fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        if mode is SolveMode.MANIP1:
+            return math.sqrt(max(0.0, float(np.linalg.det(J @ J.T))))
+        s = np.linalg.svd(J, compute_uv=False)
+        return float(s[-1] / s[0]) if s[0] > 0 else 0.0
+
+    def random_configuration(self) -> np.ndarray:
+        return self._rng.uniform(self.kin.lower, self.kin.upper)
+
+    def solve(
+        self,
+        target_base: pin.SE3,
+        seed: np.ndarray,
+        *,
+        mode: SolveMode = SolveMode.SPEED,
+        budget_s: float = 0.005,
+        tolerance: float = 1e-5,
+        position_only: bool = False,
+        current: np.ndarray | None = None,
+    ) -> IKResult:
+        """Solve for the tip at ``target_base`` (a pose in the base frame).
+
+        ``seed`` starts the first attempt; ``current`` (default: the seed) is what the
+        distance mode stays close to.
+        """
+        t0 = time.perf_counter()
+        deadline = t0 + budget_s
+        target = self._root_target(target_base)
+        current = seed if current is None else current
+        q0 = np.minimum(np.maximum(np.asarray(seed, dtype=float), self.kin.lower), self.kin.upper)
+        best_q: np.ndarray | None = None
+        best_score = -math.inf
+        best_err = math.inf
+        iterations = 0
+        attempts = 0
+        while True:
+            attempts += 1
+            q, err, its = self._attempt(target, q0, tolerance, position_only, deadline)
+            iterations += its
+            best_err = min(best_err, err)
+            if err <= tolerance:
+                if mode is SolveMode.SPEED:
+                    return IKResult(q, err, iterations, attempts, time.perf_counter() - t0)
+                score = self._score(q, mode, current)
+                if score > best_score:
+                    best_q, best_score = q, score
+            if time.perf_counter() > deadline:
+                break
+            q0 = self.random_configuration()
+        return IKResult(best_q, best_err if best_q is None else 0.0, iterations, attempts,
+                        time.perf_counter() - t0)

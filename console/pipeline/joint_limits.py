@@ -1,0 +1,9 @@
+"""Joint-limit clamp (SPEC stage 5): the last word before a command leaves the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def clamp_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return np.minimum(np.maximum(q, lower), upper)

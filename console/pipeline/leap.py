@@ -1,0 +1,162 @@
+"""Leap Motion WebSocket protocol v6 frames -> ``HandFrame``.
+
+Takes both older services' frames (with ``stabilizedPalmPosition``, ``interactionBox``,
+``r``/``s``/``t``) and newer ones (with ``carpPosition``, ``btipPosition``, ``bases``,
+``wrist``, ``elbow``). A frame that cannot become one clean right hand gives a
+``Rejection`` with a short machine-readable reason and a sentence for the operator;
+nothing here raises on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from console.pipeline.hand import FINGER_NAMES, Finger, HandFrame
+
+MM_TO_M = 1e-3
+
+
+@dataclass(frozen=True)
+class Rejection:
+    reason: str  # short key, counted per reason
+    detail: str  # what the operator or developer reads
+
+
+ParseResult = HandFrame | Rejection
+
+
+class _Bad(Exception):
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(detail)
+        self.reason = reason
+        self.detail = detail
+
+
+def _vec3(obj: dict[str, Any], key: str, where: str) -> np.ndarray:
+    if key not in obj:
+        raise _Bad("missing_field", f"{where} has no {key!r}")
+    v = obj[key]
+    if not isinstance(v, list | tuple) or len(v) != 3:
+        raise _Bad("bad_field", f"{where}.{key} is not a 3-vector")
+    try:
+        out = np.array([float(x) for x in v], dtype=float)
+    except (TypeError, ValueError):
+        raise _Bad("bad_field", f"{where}.{key} has a non-number") from None
+    if not np.all(np.isfinite(out)):
+        raise _Bad("non_finite", f"{where}.{key} is not finite")
+    return out
+
+
+def _unit(v: np.ndarray, where: str) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    if n < 1e-6:
+        raise _Bad("bad_field", f"{where} is a zero vector")
+    return v / n
+
+
+def _number(obj: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
+    if key not in obj:
+        if default is None:
+            raise _Bad("missing_field", f"{where} has no {key!r}")
+        return default
+    try:
+        x = float(obj[key])
+    except (TypeError, ValueError):
+        raise _Bad("bad_field", f"{where}.{key} is not a number") from None
+    if not math.isfinite(x):
+        raise _Bad("non_finite", f"{where}.{key} is not finite")
+    return x
+
+
+def _finger(p: dict[str, Any], direction: np.ndarray) -> Finger:
+    kind = p.get("type")
+    if not isinstance(kind, int) or not 0 <= kind <= 4:
+        raise _Bad("bad_field", "pointable has no finger type 0..4")
+    where = f"finger {FINGER_NAMES[kind]}"
+    mcp = _vec3(p, "mcpPosition", where) * MM_TO_M
+    pip = _vec3(p, "pipPosition", where) * MM_TO_M
+    dip = _vec3(p, "dipPosition", where) * MM_TO_M
+    tip = _vec3(p, "tipPosition", where) * MM_TO_M
+    if "carpPosition" in p:
+        carp = _vec3(p, "carpPosition", where) * MM_TO_M
+    else:
+        # Older services do not send the metacarpal base: put it back from the knuckle
+        # along the hand direction, at a typical metacarpal length.
+        carp = mcp - direction * 0.06
+    joints = np.stack([carp, mcp, pip, dip, tip])
+    return Finger(FINGER_NAMES[kind], joints, bool(p.get("extended", True)))
+
+
+def parse_frame(frame: Any) -> ParseResult:
+    """Parse one v6 frame (JSON text, bytes or an already-decoded dict)."""
+    try:
+        if isinstance(frame, bytes | bytearray):
+            frame = frame.decode("utf-8")
+        if isinstance(frame, str):
+            try:
+                frame = json.loads(frame)
+            except (json.JSONDecodeError, RecursionError) as exc:
+                raise _Bad("malformed_json", f"not JSON: {exc}") from None
+        return _parse_dict(frame)
+    except _Bad as bad:
+        return Rejection(bad.reason, bad.detail)
+    except (UnicodeDecodeError, RecursionError) as exc:
+        return Rejection("malformed_json", f"undecodable frame: {exc}")
+
+
+def _parse_dict(frame: Any) -> HandFrame:
+    if not isinstance(frame, dict):
+        raise _Bad("malformed_frame", "frame is not a JSON object")
+    if "hands" not in frame:
+        if "serviceVersion" in frame or "event" in frame:
+            raise _Bad("service_message", "service message, not a frame")
+        raise _Bad("missing_field", "frame has no 'hands'")
+    timestamp_us = _number(frame, "timestamp", "frame")
+    hands = frame["hands"]
+    if not isinstance(hands, list):
+        raise _Bad("bad_field", "frame.hands is not a list")
+    rights = [h for h in hands if isinstance(h, dict) and h.get("type") == "right"]
+    if not hands:
+        raise _Bad("no_hand", "no hand in view")
+    if not rights:
+        raise _Bad("left_hand_only", "only a left hand in view: use your right hand")
+    if len(rights) > 1:
+        raise _Bad("two_right_hands", "two right hands in view")
+    if len(hands) > 1:
+        # The study's tracker confused overlapping hands; never guess which one leads.
+        raise _Bad("two_hands", "two hands in view: keep only your right hand over the sensor")
+    h = rights[0]
+    palm = _vec3(h, "palmPosition", "hand") * MM_TO_M
+    normal = _unit(_vec3(h, "palmNormal", "hand"), "hand.palmNormal")
+    direction = _unit(_vec3(h, "direction", "hand"), "hand.direction")
+    confidence = _number(h, "confidence", "hand", default=1.0)
+    if not 0.0 <= confidence <= 1.0:
+        raise _Bad("bad_field", "hand.confidence outside [0, 1]")
+    hand_id = h.get("id")
+    fingers: list[Finger] = []
+    pointables = frame.get("pointables", [])
+    if not isinstance(pointables, list):
+        raise _Bad("bad_field", "frame.pointables is not a list")
+    for p in pointables:
+        if not isinstance(p, dict) or p.get("tool"):
+            continue
+        if hand_id is not None and p.get("handId") not in (None, hand_id):
+            continue
+        fingers.append(_finger(p, direction))
+    fingers.sort(key=lambda f: FINGER_NAMES.index(f.name))
+    return HandFrame(
+        timestamp_s=timestamp_us * 1e-6,
+        palm_position_m=palm,
+        palm_normal=normal,
+        direction=direction,
+        confidence=confidence,
+        fingers=tuple(fingers),
+        grab_strength=_number(h, "grabStrength", "hand", default=0.0),
+        pinch_strength=_number(h, "pinchStrength", "hand", default=0.0),
+        frame_id=int(_number(frame, "id", "frame", default=0.0)),
+    )

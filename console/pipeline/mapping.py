@@ -1,0 +1,86 @@
+"""Hand motion -> end-effector target, relative to a baseline (SPEC stage 2).
+
+At start the current hand pose becomes the baseline. Each frame's change of palm position
+is permuted into the robot's axes (Leap X -> robot Y, Y -> Z, Z -> X by default, signs per
+robot) and scaled (m of arm per mm of hand). The change of hand angles becomes a rotation
+of the end effector about the base axes, applied to the initial orientation:
+
+    p_target = p_init + scale * S P (palm - palm_0)
+    R_target = R_rpy(s_r d_a, s_p d_b, s_y d_c) R_init
+
+where P permutes axes, S holds the signs and (d_a, d_b, d_c) are the chosen Leap angle
+changes (for the HDT arm: roll = -yaw, pitch = pitch, yaw = -roll).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from console.pipeline.hand import HandFrame
+
+LEAP_AXES = ("x", "y", "z")
+LEAP_ANGLES = ("roll", "pitch", "yaw")
+MM_PER_M = 1000.0
+
+
+@dataclass(frozen=True)
+class AxisMap:
+    """Which tracker axis and angle drives each robot axis and angle, with signs."""
+
+    position_from: tuple[str, str, str] = ("z", "x", "y")  # for robot x, y, z
+    position_sign: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    rotation_from: tuple[str, str, str] = ("yaw", "pitch", "roll")  # robot roll, pitch, yaw
+    rotation_sign: tuple[float, float, float] = (-1.0, 1.0, -1.0)
+
+    def __post_init__(self) -> None:
+        if sorted(self.position_from) != sorted(LEAP_AXES):
+            raise ValueError(f"position_from must permute x, y, z: {self.position_from}")
+        if sorted(self.rotation_from) != sorted(LEAP_ANGLES):
+            raise ValueError(f"rotation_from must permute roll, pitch, yaw: {self.rotation_from}")
+        for s in (*self.position_sign, *self.rotation_sign):
+            if s not in (-1.0, 1.0):
+                raise ValueError("signs must be +1 or -1")
+
+
+def wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def hand_angles(hand: HandFrame) -> dict[str, float]:
+    return {"roll": hand.roll_rad, "pitch": hand.pitch_rad, "yaw": hand.yaw_rad}
+
+
+@dataclass(frozen=True)
+class Baseline:
+    palm_m: np.ndarray
+    angles_rad: dict[str, float]
+
+    @staticmethod
+    def of(hand: HandFrame) -> Baseline:
+        return Baseline(hand.palm_position_m.copy(), hand_angles(hand))
+
+
+def hand_offset(
+    hand: HandFrame, baseline: Baseline, axis_map: AxisMap, scale_m_per_mm: float
+) -> np.ndarray:
+    """The 6-vector [dx, dy, dz, droll, dpitch, dyaw] the hand asks of the arm."""
+    delta_mm = (hand.palm_position_m - baseline.palm_m) * MM_PER_M
+    out = np.empty(6)
+    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
+                                         strict=True)):
+        out[i] = sign * scale_m_per_mm * delta_mm[LEAP_AXES.index(axis)]
+    angles = hand_angles(hand)
+    for i, (name, sign) in enumerate(zip(axis_map.rotation_from, axis_map.rotation_sign,
+                                         strict=True)):
+        out[3 + i] = sign * wrap_angle(angles[name] - baseline.angles_rad[name])
+    return out
+
+
+def target_pose(initial: pin.SE3, offset: np.ndarray) -> pin.SE3:
+    """Apply a [dx, dy, dz, droll, dpitch, dyaw] offset to the initial end-effector pose."""
+    rotation = pin.rpy.rpyToMatrix(float(offset[3]), float(offset[4]), float(offset[5]))
+    return pin.SE3(rotation @ initial.rotation, initial.translation + offset[:3])

@@ -1,0 +1,147 @@
+"""The operator state machine: what the arm may do, and what the operator is told.
+
+    WAITING --start--> RUNNING <--> UNREACHABLE
+    RUNNING/UNREACHABLE --pause--> PAUSED --resume--> LOCKED --hand on sphere--> RUNNING
+    RUNNING/UNREACHABLE/LOCKED --no hand for the timeout--> HAND_LOST --hand back--> LOCKED
+    any --link lost--> LINK_LOST --link back--> LOCKED (or WAITING before any start)
+    any --emergency stop--> ESTOP --reset--> WAITING
+    any but ESTOP --home--> HOMING --arrived--> WAITING
+
+Only RUNNING follows the hand and only HOMING moves towards home; every other state holds
+the last command. Every transition is recorded as an event carrying the operator message.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+
+class State(str, Enum):
+    WAITING = "waiting"
+    RUNNING = "running"
+    PAUSED = "paused"
+    LOCKED = "locked"
+    UNREACHABLE = "unreachable"
+    HAND_LOST = "hand_lost"
+    LINK_LOST = "link_lost"
+    ESTOP = "estop"
+    HOMING = "homing"
+
+
+MESSAGES: dict[State, str] = {
+    State.WAITING: "Place your right hand over the sensor and press S to start",
+    State.RUNNING: "Running: the arm follows your right hand",
+    State.PAUSED: "Program is paused",
+    State.LOCKED: "Program is locked, place your right hand over the sphere to unlock",
+    State.UNREACHABLE: "Position not reachable",
+    State.HAND_LOST: "Hand lost: the arm is holding; bring your right hand back over the sensor",
+    State.LINK_LOST: "Link to the arm lost: holding until it returns",
+    State.ESTOP: "EMERGENCY STOP: the arm is stopped; reset to continue",
+    State.HOMING: "Moving to the home pose",
+}
+
+FOLLOWING = frozenset({State.RUNNING, State.UNREACHABLE})
+HOLDING = frozenset(
+    {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP}
+)
+
+
+@dataclass(frozen=True)
+class Transition:
+    time_s: float
+    before: State
+    after: State
+    cause: str
+    message: str
+
+
+class OperatorStateMachine:
+    def __init__(self, now_s: float = 0.0) -> None:
+        self.state = State.WAITING
+        self.message = MESSAGES[State.WAITING]
+        self.started = False  # a baseline exists
+        self.events: list[Transition] = [
+            Transition(now_s, State.WAITING, State.WAITING, "init", self.message)
+        ]
+
+    def _go(self, after: State, now_s: float, cause: str, message: str | None = None) -> Transition:
+        t = Transition(now_s, self.state, after, cause, message or MESSAGES[after])
+        self.state = after
+        self.message = t.message
+        self.events.append(t)
+        return t
+
+    # Operator commands ---------------------------------------------------------------
+
+    def start(self, now_s: float, hand_present: bool) -> Transition | None:
+        if self.state is not State.WAITING:
+            return None
+        if not hand_present:
+            # Stay waiting, but say why S did nothing.
+            return self._go(State.WAITING, now_s, "start_without_hand",
+                            "No right hand seen: place your right hand over the sensor, "
+                            "then press S")
+        self.started = True
+        return self._go(State.RUNNING, now_s, "start")
+
+    def toggle_pause(self, now_s: float) -> Transition | None:
+        if self.state in FOLLOWING or self.state is State.LOCKED:
+            return self._go(State.PAUSED, now_s, "pause")
+        if self.state is State.PAUSED:
+            return self._go(State.LOCKED, now_s, "resume")
+        return None
+
+    def emergency_stop(self, now_s: float) -> Transition | None:
+        if self.state is State.ESTOP:
+            return None
+        return self._go(State.ESTOP, now_s, "emergency_stop")
+
+    def reset(self, now_s: float) -> Transition | None:
+        if self.state is not State.ESTOP:
+            return None
+        self.started = False
+        return self._go(State.WAITING, now_s, "reset")
+
+    def home(self, now_s: float) -> Transition | None:
+        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST):
+            return None
+        self.started = False
+        return self._go(State.HOMING, now_s, "home")
+
+    # Observations ----------------------------------------------------------------------
+
+    def home_reached(self, now_s: float) -> Transition | None:
+        if self.state is State.HOMING:
+            return self._go(State.WAITING, now_s, "home_reached")
+        return None
+
+    def hand_missing_for(self, now_s: float, missing_s: float, timeout_s: float) -> Transition | None:
+        if missing_s > timeout_s and (self.state in FOLLOWING or self.state is State.LOCKED):
+            return self._go(State.HAND_LOST, now_s, "hand_lost")
+        return None
+
+    def hand_back(self, now_s: float) -> Transition | None:
+        if self.state is State.HAND_LOST:
+            return self._go(State.LOCKED, now_s, "hand_back")
+        return None
+
+    def ik_outcome(self, now_s: float, reachable: bool, detail: str = "") -> Transition | None:
+        if self.state is State.RUNNING and not reachable:
+            msg = MESSAGES[State.UNREACHABLE] + (f" ({detail})" if detail else "")
+            return self._go(State.UNREACHABLE, now_s, "unreachable", msg)
+        if self.state is State.UNREACHABLE and reachable:
+            return self._go(State.RUNNING, now_s, "reachable")
+        return None
+
+    def lock_check(self, now_s: float, distance_m: float, radius_m: float) -> Transition | None:
+        if self.state is State.LOCKED and distance_m <= radius_m:
+            return self._go(State.RUNNING, now_s, "unlocked")
+        return None
+
+    def link_status(self, now_s: float, connected: bool) -> Transition | None:
+        if not connected and self.state not in (State.LINK_LOST, State.ESTOP):
+            return self._go(State.LINK_LOST, now_s, "link_lost")
+        if connected and self.state is State.LINK_LOST:
+            return self._go(State.LOCKED if self.started else State.WAITING, now_s, "link_back")
+        return None

@@ -1,0 +1,240 @@
+"""Per-robot settings (``robot.toml`` next to each URDF) and the loaded ``Robot``.
+
+A settings file names the URDF, the base and tip frames, the arm joints, the initial pose
+(as joint angles, or as a pose with an IK seed), the hand-to-robot axis map, and how the
+operator's fingers drive the robot's hand. Any other arm works from ``--urdf`` alone: the
+chain runs from the root to the last link, the initial pose is the middle of the limits.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from console.params import SolveMode
+from console.pipeline.ik import IKSolver
+from console.pipeline.kinematics import ArmKinematics
+from console.pipeline.mapping import AxisMap
+from console.robots.paths import ROBOT_DESCRIPTION_DIR, resolve_urdf
+
+SETTINGS_NAME = "robot.toml"
+HDT_ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox")
+
+
+@dataclass(frozen=True)
+class HandSettings:
+    """How the operator's fingers drive the robot's hand.
+
+    kind "hdt": roles (thumb_base, thumb_prox, index_prox, middle_prox) -> joint names,
+    computed with the study's finger formulas. kind "gripper": joints driven together by
+    the grab strength from ``open`` to ``closed``. kind "none": no hand.
+    """
+
+    kind: str = "none"
+    roles: dict[str, str] = field(default_factory=dict)
+    gripper_joints: tuple[str, ...] = ()
+    open_value: float = 0.0
+    closed_value: float = 0.0
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        if self.kind == "hdt":
+            return tuple(self.roles[r] for r in HDT_ROLES if r in self.roles)
+        return self.gripper_joints
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    name: str
+    urdf: Path
+    base_frame: str | None
+    tip_frame: str
+    arm_joints: tuple[str, ...]
+    initial_joints: tuple[float, ...] | None = None
+    initial_xyz: tuple[float, float, float] | None = None
+    initial_rpy: tuple[float, float, float] | None = None
+    initial_seed: tuple[float, ...] | None = None
+    axis_map: AxisMap = AxisMap()
+    hand: HandSettings = HandSettings()
+    description: str = ""
+    settings_path: Path | None = None
+
+
+def _tuple(v: Any, n: int | None, what: str) -> tuple[float, ...]:
+    if not isinstance(v, list) or (n is not None and len(v) != n):
+        raise ValueError(f"{what} must be a list of {n or 'N'} numbers")
+    out = tuple(float(x) for x in v)
+    if not all(math.isfinite(x) for x in out):
+        raise ValueError(f"{what} must be finite")
+    return out
+
+
+def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSettings:
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    try:
+        initial = data.get("initial", {})
+        mapping = data.get("mapping", {})
+        hand = data.get("hand", {"kind": "none"})
+        kind = hand.get("kind", "none")
+        if kind not in ("none", "hdt", "gripper"):
+            raise ValueError(f"hand.kind must be none, hdt or gripper, not {kind!r}")
+        hand_settings = HandSettings(
+            kind=kind,
+            roles={r: hand[r] for r in HDT_ROLES if r in hand} if kind == "hdt" else {},
+            gripper_joints=tuple(hand.get("joints", ())) if kind == "gripper" else (),
+            open_value=float(hand.get("open", 0.0)),
+            closed_value=float(hand.get("closed", 0.0)),
+        )
+        axis_map = AxisMap(
+            position_from=tuple(mapping.get("position_from", AxisMap.position_from)),
+            position_sign=_tuple(mapping.get("position_sign", list(AxisMap.position_sign)), 3,
+                                 "mapping.position_sign"),
+            rotation_from=tuple(mapping.get("rotation_from", AxisMap.rotation_from)),
+            rotation_sign=_tuple(mapping.get("rotation_sign", list(AxisMap.rotation_sign)), 3,
+                                 "mapping.rotation_sign"),
+        )
+        return RobotSettings(
+            name=str(data["name"]),
+            urdf=urdf_override or resolve_urdf(str(data["urdf"]), path.parent),
+            base_frame=data.get("base_frame"),
+            tip_frame=str(data["tip_frame"]),
+            arm_joints=tuple(data["arm_joints"]),
+            initial_joints=_tuple(initial["joints"], None, "initial.joints")
+            if "joints" in initial else None,
+            initial_xyz=_tuple(initial["xyz"], 3, "initial.xyz") if "xyz" in initial else None,
+            initial_rpy=_tuple(initial["rpy"], 3, "initial.rpy") if "rpy" in initial else None,
+            initial_seed=_tuple(initial["seed"], None, "initial.seed")
+            if "seed" in initial else None,
+            axis_map=axis_map,
+            hand=hand_settings,
+            description=str(data.get("description", "")),
+            settings_path=path,
+        )
+    except KeyError as exc:
+        raise ValueError(f"{path}: missing setting {exc}") from exc
+
+
+def settings_for_bare_urdf(urdf: Path) -> RobotSettings:
+    """Settings inferred from a URDF alone: root to the deepest link, middle of limits."""
+    model = pin.buildModelFromUrdf(str(urdf))
+    if model.njoints < 2:
+        raise ValueError(f"{urdf}: no movable joints")
+    # The tip: the body frame furthest down the kinematic tree.
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    bodies = [f for f in model.frames if f.type == pin.FrameType.BODY]
+    tip = max(bodies, key=lambda f: (depth[f.parentJoint], f.name))
+    chain: list[str] = []
+    j = tip.parentJoint
+    while j > 0:
+        chain.append(model.names[j])
+        j = model.parents[j]
+    return RobotSettings(
+        name=urdf.stem, urdf=urdf, base_frame=None, tip_frame=tip.name,
+        arm_joints=tuple(reversed(chain)),
+    )
+
+
+@dataclass
+class Robot:
+    """A loaded robot: settings, the full model, the arm chain and where it starts."""
+
+    settings: RobotSettings
+    full_model: pin.Model
+    kinematics: ArmKinematics
+    initial_joints: np.ndarray  # arm joints, kinematics order
+    initial_pose: pin.SE3  # tip in base frame
+    hand_names: tuple[str, ...]
+    hand_lower: np.ndarray
+    hand_upper: np.ndarray
+    hand_max_velocity: np.ndarray
+    hand_initial: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return self.settings.name
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Every commanded joint: the arm (chain order) then the hand."""
+        return self.kinematics.names + self.hand_names
+
+
+def _joint_limits(model: pin.Model, name: str) -> tuple[float, float, float]:
+    j = model.joints[model.getJointId(name)]
+    if j.nq != 1:
+        raise ValueError(f"hand joint {name!r} must be a 1-DoF revolute or prismatic joint")
+    v = float(model.velocityLimit[j.idx_v])
+    return (float(model.lowerPositionLimit[j.idx_q]), float(model.upperPositionLimit[j.idx_q]),
+            v if v > 0 else 1.0)
+
+
+def build_robot(settings: RobotSettings) -> Robot:
+    if not settings.urdf.is_file():
+        raise FileNotFoundError(f"URDF not found: {settings.urdf}")
+    full = pin.buildModelFromUrdf(str(settings.urdf))
+    kin = ArmKinematics(full, list(settings.arm_joints), settings.tip_frame, settings.base_frame)
+    if settings.initial_joints is not None:
+        q0 = np.array(settings.initial_joints, dtype=float)
+        if q0.shape != (kin.n,):
+            raise ValueError(f"initial.joints needs {kin.n} values, got {q0.size}")
+        if np.any(q0 < kin.lower - 1e-9) or np.any(q0 > kin.upper + 1e-9):
+            raise ValueError("initial.joints lies outside the joint limits")
+    elif settings.initial_xyz is not None and settings.initial_rpy is not None:
+        target = pin.SE3(pin.rpy.rpyToMatrix(*settings.initial_rpy),
+                         np.array(settings.initial_xyz))
+        seed = (np.array(settings.initial_seed) if settings.initial_seed is not None
+                else kin.middle())
+        result = IKSolver(kin).solve(target, seed, mode=SolveMode.DISTANCE, budget_s=0.05,
+                                     tolerance=1e-6)
+        if result.q is None:
+            raise ValueError(f"{settings.name}: the initial pose is not reachable")
+        q0 = result.q
+    else:
+        q0 = kin.middle()
+    hand_names = settings.hand.joint_names
+    for n in hand_names:
+        if not full.existJointName(n):
+            raise ValueError(f"hand joint {n!r} not in the URDF")
+    limits = [_joint_limits(full, n) for n in hand_names]
+    lower = np.array([lim[0] for lim in limits])
+    upper = np.array([lim[1] for lim in limits])
+    if settings.hand.kind == "gripper":
+        hand_initial = np.full(len(hand_names), settings.hand.open_value)
+    else:
+        hand_initial = np.clip(np.zeros(len(hand_names)), lower, upper)
+    return Robot(
+        settings=settings, full_model=full, kinematics=kin, initial_joints=q0,
+        initial_pose=kin.fk(q0), hand_names=hand_names, hand_lower=lower, hand_upper=upper,
+        hand_max_velocity=np.array([lim[2] for lim in limits]), hand_initial=hand_initial,
+    )
+
+
+def available_robots() -> list[str]:
+    return sorted(p.parent.name for p in ROBOT_DESCRIPTION_DIR.glob(f"*/{SETTINGS_NAME}"))
+
+
+def load_robot(name: str = "hdt_adroit", urdf: Path | None = None,
+               settings_file: Path | None = None) -> Robot:
+    """By name (a folder of robot_description/), by settings file, or from a bare URDF."""
+    if settings_file is not None:
+        return build_robot(settings_from_toml(settings_file, urdf))
+    if urdf is not None:
+        beside = urdf.parent / SETTINGS_NAME
+        settings = (settings_from_toml(beside, urdf) if beside.is_file()
+                    else settings_for_bare_urdf(urdf))
+        return build_robot(settings)
+    path = ROBOT_DESCRIPTION_DIR / name / SETTINGS_NAME
+    if not path.is_file():
+        raise ValueError(f"unknown robot {name!r}; known: {', '.join(available_robots())}")
+    return build_robot(settings_from_toml(path))
