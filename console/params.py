@@ -10,12 +10,12 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, fields
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 
-class SolveMode(str, Enum):
+class SolveMode(StrEnum):
     """TRAC-IK's solve types."""
 
     SPEED = "speed"  # first solution found

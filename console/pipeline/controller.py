@@ -16,7 +16,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -42,7 +42,7 @@ from console.robots.config import Robot
 HOME_TOLERANCE_RAD = 1e-3
 
 
-class Command(str, Enum):
+class Command(StrEnum):
     START = "start"
     TOGGLE_PAUSE = "toggle_pause"
     ESTOP = "estop"
@@ -70,7 +70,6 @@ class TickResult:
     condition_number: float
     transitions: tuple[Transition, ...]
     accepted_frames: int
-    raw_accepted: tuple[Any, ...]  # accepted frames as received, for recording
 
 
 @dataclass
@@ -207,13 +206,13 @@ class Controller:
                 transitions.append(t)
 
         # 1. Input frames, in arrival order.
-        accepted: list[Any] = []
+        accepted = 0
         newest: HandFrame | None = None
         for frame in frames:
             hand = self._accept(frame)
             if hand is None:
                 continue
-            accepted.append(frame)
+            accepted += 1
             newest = hand
             self.latest_hand = hand
             self._last_hand_time_s = now_s
@@ -321,6 +320,5 @@ class Controller:
             hand=newest,
             hand_confidence=self.latest_hand.confidence if self.latest_hand is not None else 0.0,
             ik_time_s=ik_time, ik_ok=ik_ok, condition_number=condition,
-            transitions=tuple(transitions), accepted_frames=len(accepted),
-            raw_accepted=tuple(accepted),
+            transitions=tuple(transitions), accepted_frames=accepted,
         )

@@ -96,14 +96,14 @@ class IKSolver:
         """One LM descent from q0. Returns (q, max|e|, iterations)."""
         kin = self.kin
         model, data, fid = self._model, self._data, self._fid
-        lower, upper, span = kin.lower, kin.upper, self._span
+        lower, upper, _span = kin.lower, kin.upper, self._span
         wraps = self._wraps
         eye = self._eye3 if position_only else self._eye6
         q = q0.copy()
         history: list[float] = []
         err_inf = math.inf
         it = 0
-        for it in range(1, MAX_ITERS_PER_ATTEMPT + 1):  # noqa: B007 - it is returned
+        for it in range(1, MAX_ITERS_PER_ATTEMPT + 1):
             # computeJointJacobians also runs the forward kinematics (computeFrameJacobian
             # does not leave the placements in data).
             pin.computeJointJacobians(model, data, kin.to_config(q))

@@ -14,10 +14,10 @@ the last command. Every transition is recorded as an event carrying the operator
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 
-class State(str, Enum):
+class State(StrEnum):
     WAITING = "waiting"
     RUNNING = "running"
     PAUSED = "paused"
@@ -116,7 +116,9 @@ class OperatorStateMachine:
             return self._go(State.WAITING, now_s, "home_reached")
         return None
 
-    def hand_missing_for(self, now_s: float, missing_s: float, timeout_s: float) -> Transition | None:
+    def hand_missing_for(
+        self, now_s: float, missing_s: float, timeout_s: float
+    ) -> Transition | None:
         if missing_s > timeout_s and (self.state in FOLLOWING or self.state is State.LOCKED):
             return self._go(State.HAND_LOST, now_s, "hand_lost")
         return None

@@ -79,7 +79,7 @@ class McapRecorder:
         self._thread.start()
 
     def _ns(self, t_s: float) -> int:
-        return self._t0_ns + int(round(t_s * 1e9))
+        return self._t0_ns + round(t_s * 1e9)
 
     # Called from the control thread: cheap, never blocks.
     def joint_command(self, js: JointState) -> None:

@@ -60,8 +60,8 @@ class RobotSettings:
     initial_xyz: tuple[float, float, float] | None = None
     initial_rpy: tuple[float, float, float] | None = None
     initial_seed: tuple[float, ...] | None = None
-    axis_map: AxisMap = AxisMap()
-    hand: HandSettings = HandSettings()
+    axis_map: AxisMap = field(default_factory=AxisMap)
+    hand: HandSettings = field(default_factory=HandSettings)
     description: str = ""
     settings_path: Path | None = None
 

@@ -114,7 +114,8 @@ ARM_JOINTS: list[Joint] = [
     # larger range (135 degrees) bends the forearm forward.
     Joint("joint4", "link3", "link4", (0, 0, -0.140026), (0, 0, 0), (0, -1, 0),
           -PI / 4 - HALF_PI, PI - HALF_PI, 0.4, 150.0),
-    # Wrist: with the arm straight down joint 5 rolls, joint 6 yaws, joint 7 pitches (study 4.2.3.2).
+    # Wrist: with the arm straight down joint 5 rolls, joint 6 yaws, joint 7 pitches
+    # (study section 4.2.3.2).
     Joint("joint5", "link4", "link5", (0, 0, -0.118218), (0, 0, 0), (1, 0, 0),
           -PI, PI, 2.094, 60.0),
     Joint("joint6", "link5", "link6", (0, 0, -0.0566728), (0, 0, 0), (0, 0, -1),

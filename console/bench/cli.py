@@ -1,0 +1,41 @@
+"""``python -m console bench {ik,pipeline}``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+
+from console.robots.config import load_robot
+
+
+def machine() -> str:
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, " \
+           f"Python {platform.python_version()}"
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    try:
+        robot = load_robot(args.robot)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}")
+        return 2
+    if args.bench == "ik":
+        from console.bench.ik_bench import run_ik_bench
+
+        if args.n < 1:
+            print("error: --n must be >= 1")
+            return 2
+        result = run_ik_bench(robot, args.n, args.seed, args.budget_ms / 1e3,
+                              with_trac_ik=not args.no_trac_ik)
+    else:
+        from console.bench.pipeline_bench import run_pipeline_bench
+
+        result = run_pipeline_bench(robot, args.n)
+    result["machine"] = machine()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0

@@ -1,0 +1,119 @@
+"""Command line: ``python -m console [options]`` and ``python -m console bench ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from console.params import Params, load_params, params_from_dict
+from console.robots.config import available_robots, load_robot
+
+
+def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
+    out: dict[str, str | float | bool] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        v: str | float | bool = value
+        if value.lower() in ("true", "false"):
+            v = value.lower() == "true"
+        else:
+            try:
+                v = float(value)
+            except ValueError:
+                v = value
+        out[name.strip()] = v
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m console",
+        description="Gesture teleoperation console: a hand over a tracker drives a "
+                    "manipulator arm through filters, inverse kinematics and smoothing.",
+        epilog="Benchmarks: python -m console bench {ik,pipeline} --help",
+    )
+    p.add_argument("--robot", default="hdt_adroit",
+                   help="robot by name (default hdt_adroit; known: "
+                        f"{', '.join(available_robots())})")
+    p.add_argument("--urdf", type=Path,
+                   help="any other arm's URDF; settings come from a robot.toml beside it, "
+                        "from --robot-settings, or are inferred (root to last link)")
+    p.add_argument("--robot-settings", type=Path, metavar="TOML",
+                   help="a robot settings file (see robot_description/*/robot.toml)")
+    p.add_argument("--input", default="demo", metavar="SPEC",
+                   help="hand source: 'demo' (scripted operator, default) or 'replay:FILE' "
+                        "(a Leap .json.gz recording or a console .mcap)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="replay speed factor (default 1: the recorded timing)")
+    p.add_argument("--headless", action="store_true",
+                   help="run without the browser UI, printing status to the terminal")
+    p.add_argument("--auto-start", action="store_true",
+                   help="start (as if S were pressed) once a right hand is seen")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S seconds (needed for endless inputs such as demo)")
+    p.add_argument("--record", type=Path, metavar="OUT.mcap",
+                   help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler)")
+    p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
+    p.add_argument("--params", type=Path, metavar="JSON",
+                   help="load pipeline parameters from a settings file")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one pipeline parameter (repeatable), e.g. --set alpha=0.3; "
+                        f"names: {', '.join(Params().to_dict())}")
+    p.add_argument("--quiet", action="store_true", help="print state changes only")
+    return p
+
+
+def build_bench_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m console bench",
+                                description="Benchmarks of the real control path.")
+    sub = p.add_subparsers(dest="bench", required=True)
+    ik = sub.add_parser("ik", help="IK vs TRAC-IK on the same random reachable targets")
+    ik.add_argument("--robot", default="hdt_adroit")
+    ik.add_argument("--n", type=int, default=1000, help="number of targets (default 1000)")
+    ik.add_argument("--seed", type=int, default=0, help="random seed of the targets")
+    ik.add_argument("--budget-ms", type=float, default=5.0, help="time budget per solve")
+    ik.add_argument("--no-trac-ik", action="store_true", help="skip TRAC-IK")
+    ik.add_argument("--json", action="store_true", help="print one JSON object")
+    pl = sub.add_parser("pipeline", help="one frame from raw JSON to the command for the link")
+    pl.add_argument("--robot", default="hdt_adroit")
+    pl.add_argument("--n", type=int, default=2000, help="number of frames (default 2000)")
+    pl.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "bench":
+        from console.bench.cli import run_bench
+
+        return run_bench(build_bench_parser().parse_args(argv[1:]))
+    args = build_parser().parse_args(argv)
+    try:
+        params = load_params(args.params) if args.params else Params()
+        if args.set:
+            params = params_from_dict({**params.to_dict(), **_parse_set(args.set)})
+        robot = load_robot(args.robot, args.urdf, args.robot_settings)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not args.headless:
+        print("error: the browser console is not built yet (issue 3); run with --headless",
+              file=sys.stderr)
+        return 2
+    from console.app import RunOptions, run_headless
+
+    options = RunOptions(
+        input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
+        duration_s=args.duration, record=args.record, rate_hz=args.rate, quiet=args.quiet,
+    )
+    if args.input == "demo" and args.duration is None:
+        print("note: the demo operator never ends; stop with Ctrl-C or give --duration",
+              file=sys.stderr)
+    try:
+        return run_headless(robot, params, options)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,163 @@
+"""The scripted demo operator: a synthetic right hand that performs the study's trial.
+
+It emits Leap protocol v6 frames (the same JSON a real service sends, so the whole
+pipeline runs), about 110 per second, with a physiological tremor (an 8-12 Hz
+oscillation of a few tenths of a millimetre plus noise). The script: hold still over the
+sensor, move to the left buoy, stay in contact 10 s with the fingers closing, move to the
+right buoy, hold, come back to the middle, and repeat.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+FRAME_RATE_HZ = 110.0
+PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
+# Hand travel (mm) to each buoy: with the default scale of 0.005 m/mm this moves the arm's
+# tool 0.2 m to either side of its initial pose.
+BUOY_OFFSET_MM = 40.0
+TREMOR_MM = 0.35
+TREMOR_HZ = 9.5
+NOISE_MM = 0.15
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    duration_s: float
+    x_from_mm: float
+    x_to_mm: float
+    grab_from: float = 0.0
+    grab_to: float = 0.0
+
+
+SCRIPT: tuple[Phase, ...] = (
+    Phase("settle", 3.0, 0.0, 0.0),
+    Phase("to left buoy", 4.0, 0.0, BUOY_OFFSET_MM),
+    Phase("touch left buoy", 10.0, BUOY_OFFSET_MM, BUOY_OFFSET_MM, 0.0, 0.6),
+    Phase("to right buoy", 6.0, BUOY_OFFSET_MM, -BUOY_OFFSET_MM, 0.6, 0.0),
+    Phase("touch right buoy", 3.0, -BUOY_OFFSET_MM, -BUOY_OFFSET_MM),
+    Phase("back to middle", 4.0, -BUOY_OFFSET_MM, 0.0),
+)
+LOOP_FROM = 1  # after the first pass, repeat from "to left buoy"
+
+
+def min_jerk(s: float) -> float:
+    """Smooth 0 -> 1 profile with zero velocity and acceleration at both ends."""
+    s = min(1.0, max(0.0, s))
+    return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+def phase_at(t_s: float) -> tuple[Phase, float]:
+    """The script phase at time t and the fraction of it done."""
+    first = sum(p.duration_s for p in SCRIPT)
+    if t_s >= first:
+        loop = sum(p.duration_s for p in SCRIPT[LOOP_FROM:])
+        t_s = sum(p.duration_s for p in SCRIPT[:LOOP_FROM]) + (t_s - first) % loop
+    for p in SCRIPT:
+        if t_s < p.duration_s:
+            return p, t_s / p.duration_s
+        t_s -= p.duration_s
+    return SCRIPT[-1], 1.0
+
+
+# Finger layout of a right hand, palm down, fingers along -z (Leap's frame, mm):
+# (name, knuckle x offset, knuckle z offset, phalanx lengths)
+_FINGERS = (
+    ("thumb", -35.0, -10.0, (0.0, 40.0, 30.0, 25.0)),
+    ("index", -22.0, -55.0, (45.0, 40.0, 25.0, 20.0)),
+    ("middle", -5.0, -60.0, (45.0, 45.0, 28.0, 20.0)),
+    ("ring", 12.0, -55.0, (42.0, 42.0, 26.0, 19.0)),
+    ("pinky", 28.0, -48.0, (38.0, 32.0, 20.0, 18.0)),
+)
+
+
+def _finger_json(index: int, palm: np.ndarray, grab: float, hand_id: int) -> dict:
+    name, dx, dz, lengths = _FINGERS[index]
+    mcp = palm + np.array([dx, 0.0, dz])
+    if name == "thumb":
+        # The thumb leaves the palm's side forwards and inwards, closing under the palm.
+        direction = np.array([0.5 + 0.3 * grab, -0.3 * grab, -0.8])
+        direction = direction / np.linalg.norm(direction)
+        pts = [mcp]
+        for length in lengths[1:]:
+            pts.append(pts[-1] + direction * length)
+    else:
+        curl = grab * 1.3  # radians per joint at a full grab
+        pts = [mcp]
+        angle = 0.0
+        for length in lengths[1:]:
+            angle += curl / 3 * 1.5
+            d = np.array([0.0, -math.sin(angle), -math.cos(angle)])
+            pts.append(pts[-1] + d * length)
+        direction = (pts[-1] - pts[-2]) / np.linalg.norm(pts[-1] - pts[-2])
+    mcp_p, pip_p, dip_p, tip_p = pts
+    return {
+        "id": hand_id * 10 + index, "handId": hand_id, "type": index, "tool": False,
+        "extended": grab < 0.5, "length": float(sum(lengths[1:])), "width": 18.0,
+        "direction": direction.round(6).tolist(),
+        "mcpPosition": mcp_p.round(4).tolist(), "pipPosition": pip_p.round(4).tolist(),
+        "dipPosition": dip_p.round(4).tolist(), "tipPosition": tip_p.round(4).tolist(),
+        "carpPosition": (mcp_p + np.array([0.0, 0.0, 45.0])).round(4).tolist(),
+    }
+
+
+class ScriptedOperator:
+    """An input source: frames of the scripted hand up to the time asked for."""
+
+    def __init__(self, seed: int = 7, frame_rate_hz: float = FRAME_RATE_HZ) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._dt = 1.0 / frame_rate_hz
+        self._next_t = 0.0
+        self._frame_id = 1
+        self._phase_offset = self._rng.uniform(0, 2 * math.pi, size=3)
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
+
+    def frame_at(self, t_s: float) -> str:
+        phase, s = phase_at(t_s)
+        k = min_jerk(s)
+        x = phase.x_from_mm + (phase.x_to_mm - phase.x_from_mm) * k
+        grab = phase.grab_from + (phase.grab_to - phase.grab_from) * k
+        tremor = TREMOR_MM * np.sin(2 * math.pi * TREMOR_HZ * t_s + self._phase_offset)
+        palm = PALM_HOME_MM + np.array([x, 0.0, 0.0]) + tremor \
+            + self._rng.normal(0.0, NOISE_MM, 3)
+        wobble = 0.004 * math.sin(2 * math.pi * 7.0 * t_s)
+        direction = np.array([wobble, 0.0, -1.0])
+        direction /= np.linalg.norm(direction)
+        normal = np.array([0.0, -1.0, wobble])
+        normal /= np.linalg.norm(normal)
+        hand_id = 1
+        frame = {
+            "id": self._frame_id,
+            "timestamp": round(t_s * 1e6),
+            "currentFrameRate": 1.0 / self._dt,
+            "hands": [{
+                "id": hand_id, "type": "right", "confidence": 1.0,
+                "palmPosition": palm.round(4).tolist(),
+                "palmNormal": normal.round(6).tolist(),
+                "direction": direction.round(6).tolist(),
+                "palmVelocity": [0.0, 0.0, 0.0],
+                "grabStrength": round(grab, 4), "pinchStrength": 0.0,
+                "timeVisible": round(t_s, 3),
+            }],
+            "pointables": [_finger_json(i, palm, grab, hand_id) for i in range(5)],
+        }
+        self._frame_id += 1
+        return json.dumps(frame)
+
+    def poll(self, now_s: float) -> list[str]:
+        out: list[str] = []
+        while self._next_t <= now_s:
+            out.append(self.frame_at(self._next_t))
+            self._next_t += self._dt
+        return out

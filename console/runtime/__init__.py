@@ -1,0 +1,1 @@
+"""The backend control thread and the snapshot a UI reads from it."""

@@ -1,0 +1,233 @@
+"""The fixed-rate control thread.
+
+Every period (default 1/120 s) it takes the frames the input source has ready, runs one
+controller tick, sends the command to the hardware link and publishes an immutable
+``Snapshot``. Readers (a UI, a status printer) take the latest snapshot reference and
+never hold a lock the loop waits on; operator commands and parameter changes go in
+through a thread-safe queue and apply at the start of the next tick.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from console.inputs.base import InputSource
+from console.links.base import HardwareLink, JointState
+from console.params import Params
+from console.pipeline.controller import Command, Controller, TickResult
+from console.pipeline.states import State
+from console.recording.mcap_recorder import McapRecorder
+
+# A tick that starts later than this fraction of a period after its slot is late.
+LATE_FRACTION = 0.5
+# Falling further behind than this many periods resynchronises the schedule.
+RESYNC_PERIODS = 5
+RATE_WINDOW = 240
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    ticks: int = 0
+    late_ticks: int = 0
+    loop_hz: float = 0.0
+    input_hz: float = 0.0
+    tick_ms_p50: float = 0.0
+    ik_ms_last: float | None = None
+    ik_ms_p50: float = 0.0
+    latency_ms_p50: float = 0.0  # frame arrival -> command handed to the link
+    rejections: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def late_fraction(self) -> float:
+        return self.late_ticks / self.ticks if self.ticks else 0.0
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A consistent view of the loop after one tick."""
+
+    tick: TickResult
+    measured: JointState | None
+    params: Params
+    stats: LoopStats
+    joint_names: tuple[str, ...]
+    wall_time_s: float
+
+
+class ControlLoop:
+    def __init__(
+        self,
+        controller: Controller,
+        source: InputSource | None,
+        link: HardwareLink,
+        *,
+        rate_hz: float = 120.0,
+        recorder: McapRecorder | None = None,
+        auto_start: bool = False,
+        on_tick: Callable[[Snapshot], None] | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        if rate_hz <= 0:
+            raise ValueError("rate_hz must be > 0")
+        self.controller = controller
+        self.source = source
+        self.link = link
+        self.period_s = 1.0 / rate_hz
+        self.recorder = recorder
+        self.auto_start = auto_start
+        self._auto_started = False
+        self.on_tick = on_tick
+        self._clock = clock
+        self._inbox: queue.Queue[tuple[str, object]] = queue.Queue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._snapshot: Snapshot | None = None
+        self._t0: float | None = None
+        self._tick_times: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._tick_durations: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._frame_times: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._ik_times: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._latencies: deque[float] = deque(maxlen=RATE_WINDOW)
+        self._ticks = 0
+        self._late = 0
+        self._last_state: State | None = None
+        self.error: BaseException | None = None
+
+    # Thread-safe entry points ---------------------------------------------------------
+
+    def command(self, cmd: Command) -> None:
+        self._inbox.put(("command", cmd))
+
+    def set_params(self, params: Params) -> None:
+        self._inbox.put(("params", params.validated()))
+
+    def snapshot(self) -> Snapshot | None:
+        return self._snapshot
+
+    def elapsed_s(self) -> float:
+        return 0.0 if self._t0 is None else self._clock() - self._t0
+
+    # Lifecycle --------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def _run(self) -> None:
+        try:
+            self._t0 = self._clock()
+            next_t = self._t0
+            while not self._stop.is_set():
+                now = self._clock()
+                if now < next_t:
+                    time.sleep(next_t - now)
+                    now = self._clock()
+                if now - next_t > LATE_FRACTION * self.period_s:
+                    self._late += 1
+                if now - next_t > RESYNC_PERIODS * self.period_s:
+                    next_t = now
+                self.step(now - self._t0, self.period_s)
+                next_t += self.period_s
+        except BaseException as exc:  # surfaced by the caller; the arm is left holding
+            self.error = exc
+
+    # One tick (also called directly by tests and benchmarks) -----------------------------
+
+    def step(self, now_s: float, dt_s: float) -> Snapshot:
+        t_start = self._clock()
+        while True:
+            try:
+                kind, payload = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "command":
+                self.controller.command(payload)  # type: ignore[arg-type]
+            elif kind == "params":
+                self.controller.set_params(payload)  # type: ignore[arg-type]
+        frames = self.source.poll(now_s) if self.source is not None else []
+        arrival = self._clock()
+        tick = self.controller.tick(now_s, dt_s, frames, self.link.connected)
+        if self.auto_start and not self._auto_started and tick.state is State.WAITING \
+                and tick.hand is not None:
+            self._auto_started = True
+            self.controller.command(Command.START)
+        names = self.controller.robot.joint_names
+        command = JointState(now_s, names, tick.q, tick.velocity)
+        self.link.send(command)
+        sent = self._clock()
+        measured = self.link.measured()
+
+        self._ticks += 1
+        self._tick_times.append(now_s)
+        self._tick_durations.append(sent - t_start)
+        for _ in range(tick.accepted_frames):
+            self._frame_times.append(now_s)
+        if frames:
+            self._latencies.append(sent - arrival)
+        if tick.ik_time_s is not None:
+            self._ik_times.append(tick.ik_time_s)
+        if self.recorder is not None:
+            self._record(tick, frames, command, measured)
+        snap = Snapshot(tick, measured, self.controller.params, self._stats(tick), names,
+                        time.time())
+        self._snapshot = snap
+        if self.on_tick is not None:
+            self.on_tick(snap)
+        return snap
+
+    def _record(self, tick: TickResult, frames: list[str], command: JointState,
+                measured: JointState | None) -> None:
+        rec = self.recorder
+        assert rec is not None
+        # Every frame as received, good or bad, so a replay meets the same input.
+        for raw in frames:
+            rec.hand(raw, tick.time_s)
+        rec.joint_command(command)
+        if measured is not None:
+            rec.joint_state(JointState(tick.time_s, measured.names, measured.position,
+                                       measured.velocity))
+        rec.ee_pose(tick.ee_pose, tick.time_s)
+        if tick.target_pose is not None:
+            rec.target_pose(tick.target_pose, tick.time_s)
+        for t in tick.transitions:
+            rec.state(t.after.value, t.message, t.time_s)
+        if self._last_state is None and not tick.transitions:
+            rec.state(tick.state.value, tick.message, tick.time_s)
+        self._last_state = tick.state
+
+    def _stats(self, tick: TickResult) -> LoopStats:
+        def rate(times: deque[float]) -> float:
+            if len(times) < 2 or times[-1] <= times[0]:
+                return 0.0
+            return (len(times) - 1) / (times[-1] - times[0])
+
+        def p50(xs: deque[float]) -> float:
+            return float(np.median(xs)) * 1e3 if xs else 0.0
+
+        return LoopStats(
+            ticks=self._ticks,
+            late_ticks=self._late,
+            loop_hz=rate(self._tick_times),
+            input_hz=rate(self._frame_times),
+            tick_ms_p50=p50(self._tick_durations),
+            ik_ms_last=None if tick.ik_time_s is None else tick.ik_time_s * 1e3,
+            ik_ms_p50=p50(self._ik_times),
+            latency_ms_p50=p50(self._latencies),
+            rejections=dict(Counter(self.controller.rejections)),
+        )
