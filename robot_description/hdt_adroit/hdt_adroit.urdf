@@ -11,7 +11,7 @@
       <material name="arm_grey"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.041321" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.041321" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.082642"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -23,7 +23,7 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.03763" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.03763" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.07526"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -35,12 +35,12 @@
   </link>
   <link name="link2">
     <visual>
-      <origin xyz="0 0 0" rpy="0 1.5708 1.5708"/>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.05" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.05" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.1"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -57,7 +57,7 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.070013" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.070013" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.140026"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -69,12 +69,12 @@
   </link>
   <link name="link4">
     <visual>
-      <origin xyz="0 0 0" rpy="0 1.5708 -1.5708"/>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 -1.57079632679"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.059109" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.059109" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.118218"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -86,12 +86,12 @@
   </link>
   <link name="link5">
     <visual>
-      <origin xyz="0 0 0" rpy="0 1.5708 0"/>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 0"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.0283364" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.0283364" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.0566728"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -103,12 +103,12 @@
   </link>
   <link name="link6">
     <visual>
-      <origin xyz="0 0 0" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 0" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.025" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.025" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.05"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -120,12 +120,12 @@
   </link>
   <link name="link7">
     <visual>
-      <origin xyz="0 0 0" rpy="0 1.5708 1.5708"/>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.0175" rpy="0 3.14159 0"/>
+      <origin xyz="0 0 -0.0175" rpy="0 3.14159265359 0"/>
       <geometry><cylinder radius="0.035" length="0.035"/></geometry>
       <material name="arm_grey"/>
     </visual>
@@ -149,7 +149,7 @@
   </link>
   <link name="thumb_base_link">
     <visual>
-      <origin xyz="0.00107 -0.013795 0.0285" rpy="0 0.451972 -1.49339"/>
+      <origin xyz="0.00107 -0.013795 0.0285" rpy="0 0.451971512789 -1.493386981"/>
       <geometry><cylinder radius="0.012" length="0.0633624"/></geometry>
       <material name="hand_orange"/>
     </visual>
@@ -248,7 +248,7 @@
   <joint name="palm_mount" type="fixed">
     <parent link="link7"/>
     <child link="palm"/>
-    <origin xyz="0 0 -0.035" rpy="1.5708 0 3.14159"/>
+    <origin xyz="0 0 -0.035" rpy="1.57079632679 0 3.14159265359"/>
   </joint>
   <joint name="thumb_base" type="revolute">
     <parent link="palm"/>
@@ -281,6 +281,6 @@
   <joint name="tool_mount" type="fixed">
     <parent link="palm"/>
     <child link="tool_frame"/>
-    <origin xyz="0 -0.16325 0" rpy="1.5708 0 0"/>
+    <origin xyz="0 -0.16325 0" rpy="1.57079632679 0 0"/>
   </joint>
 </robot>

@@ -70,7 +70,7 @@ def _rpy_aligning_z(v: np.ndarray) -> Vec3:
 
 
 def _fmt(v: tuple[float, ...] | np.ndarray) -> str:
-    return " ".join(f"{float(x):.6g}" if abs(float(x)) > 1e-12 else "0" for x in v)
+    return " ".join(f"{float(x):.12g}" if abs(float(x)) > 1e-12 else "0" for x in v)
 
 
 def cylinder_between(

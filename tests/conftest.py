@@ -1,0 +1,33 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+from console.robots import Robot, load_robot
+from console.robots.paths import REPO_ROOT
+
+settings.register_profile(
+    "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile("ci")
+
+LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
+
+
+@pytest.fixture(scope="session")
+def leap_dir() -> Path:
+    if not LEAP_DIR.is_dir():
+        pytest.skip(f"recordings not found at {LEAP_DIR}")
+    return LEAP_DIR
+
+
+@pytest.fixture(scope="session")
+def hdt() -> Robot:
+    return load_robot("hdt_adroit")
+
+
+@pytest.fixture(scope="session")
+def panda() -> Robot:
+    return load_robot("panda")
