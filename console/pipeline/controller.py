@@ -42,6 +42,10 @@ from console.robots.config import Robot
 HOME_TOLERANCE_RAD = 1e-3
 
 
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return a is not None and b is not None and bool(np.array_equal(a, b))
+
+
 class Command(StrEnum):
     START = "start"
     TOGGLE_PAUSE = "toggle_pause"
@@ -103,6 +107,7 @@ class Controller:
         self._baseline: Baseline | None = None
         self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
         self._new_offset = False
+        self._solved_offset: np.ndarray | None = None  # the offset the last IK solved for
         self.latest_hand: HandFrame | None = None
         self._last_hand_time_s: float | None = None
         self.last_valid_ee_m = robot.initial_pose.translation.copy()
@@ -131,7 +136,11 @@ class Controller:
                 assert self.latest_hand is not None
                 self._baseline = Baseline.of(self.latest_hand)
                 self._input.reset()
+                # The dead band starts at the baseline (zero offset): tremor between the
+                # baseline frame and the next must not get through as the first sample.
+                self._input.deadband.reset(np.zeros(6))
                 self._offset = None
+                self._solved_offset = None
                 self._reset_output_filters()
             return t
         if cmd is Command.TOGGLE_PAUSE:
@@ -243,9 +252,12 @@ class Controller:
             if t is not None:
                 self._reset_output_filters()
                 self._new_offset = True  # solve for the hand's target right away
+                self._solved_offset = None
             note(t)
-        if sm.state in FOLLOWING and target is not None and self._new_offset:
+        if sm.state in FOLLOWING and target is not None and self._new_offset \
+                and not _same(self._offset, self._solved_offset):
             self._new_offset = False
+            self._solved_offset = None if self._offset is None else self._offset.copy()
             result = self.ik.solve(
                 target, self._q_ik, mode=p.solve_mode, budget_s=p.ik_budget_s,
                 tolerance=p.ik_tolerance, position_only=p.position_only, current=self.q_arm,

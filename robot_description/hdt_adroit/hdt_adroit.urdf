@@ -69,7 +69,7 @@
   </link>
   <link name="link4">
     <visual>
-      <origin xyz="0 0 0" rpy="0 1.57079632679 -1.57079632679"/>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
       <geometry><cylinder radius="0.045" length="0.07"/></geometry>
       <material name="joint_dark"/>
     </visual>
@@ -221,7 +221,7 @@
     <parent link="link3"/>
     <child link="link4"/>
     <origin xyz="0 0 -0.140026" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
+    <axis xyz="0 1 0"/>
     <limit lower="-2.35619" upper="1.5708" velocity="0.4" effort="150"/>
   </joint>
   <joint name="joint5" type="revolute">

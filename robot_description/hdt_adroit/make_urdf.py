@@ -111,8 +111,9 @@ ARM_JOINTS: list[Joint] = [
     Joint("joint3", "link2", "link3", (0, 0, -0.1), (0, 0, 0), (0, 0, 1),
           -PI, PI, 0.4, 150.0),
     # Elbow, zero shifted by pi/2 from HDT's description so that zero hangs straight; its
-    # larger range (135 degrees) bends the forearm forward.
-    Joint("joint4", "link3", "link4", (0, 0, -0.140026), (0, 0, 0), (0, -1, 0),
+    # larger range (135 degrees) folds the forearm back towards +x, the elbow-forward
+    # posture of the study's initial pose (shoulder pitched forward, wrist bent down).
+    Joint("joint4", "link3", "link4", (0, 0, -0.140026), (0, 0, 0), (0, 1, 0),
           -PI / 4 - HALF_PI, PI - HALF_PI, 0.4, 150.0),
     # Wrist: with the arm straight down joint 5 rolls, joint 6 yaws, joint 7 pitches
     # (study section 4.2.3.2).

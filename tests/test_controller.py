@@ -1,0 +1,162 @@
+import math
+
+import numpy as np
+import pytest
+
+from console.params import Params
+from console.pipeline.controller import Command, Controller
+from console.pipeline.states import State
+from tests.driver import DT, Driver
+
+
+def test_waiting_holds_the_initial_pose(hdt):
+    d = Driver(hdt)
+    r = d.run(0.5, (30, 250, -20))
+    assert r.state is State.WAITING
+    assert np.allclose(r.q[:7], hdt.initial_joints)
+
+
+def test_start_without_a_hand_says_why(hdt):
+    d = Driver(hdt)
+    d.c.command(Command.START)
+    r = d.tick()
+    assert r.state is State.WAITING and "No right hand" in r.message
+
+
+def test_the_arm_follows_the_hand_in_the_mapped_direction(hdt):
+    d = Driver(hdt).started()
+    start = d.results[-1].ee_pose.translation.copy()
+    # Hand 30 mm to the right (leap +x) -> robot +y by 0.15 m with the study's mapping.
+    r = d.run(4.0, (30, 200, 0))
+    assert r.state is State.RUNNING
+    moved = r.ee_pose.translation - start
+    assert moved[1] == pytest.approx(0.15, abs=0.01)
+    assert abs(moved[0]) < 0.01 and abs(moved[2]) < 0.01
+
+
+def test_tremor_inside_the_dead_band_leaves_the_arm_still(hdt):
+    d = Driver(hdt).started()
+    rng = np.random.default_rng(0)
+    r = d.run(2.0, lambda t: (0.8 * math.sin(60 * t) + rng.normal(0, 0.2), 200, 0))
+    assert r.state is State.RUNNING
+    assert np.allclose(r.q[:7], hdt.initial_joints, atol=1e-9)
+
+
+def test_pause_holds_resume_locks_and_the_sphere_unlocks(hdt):
+    d = Driver(hdt).started()
+    d.run(2.0, (20, 200, 0))
+    d.press(Command.TOGGLE_PAUSE)
+    paused = d.results[-1]
+    assert paused.state is State.PAUSED and paused.message == "Program is paused"
+    held = paused.q.copy()
+    sphere = paused.last_valid_ee_m.copy()
+    d.run(1.0, (-40, 220, 30))  # hand wanders while paused
+    assert np.array_equal(d.results[-1].q, held)
+    d.press(Command.TOGGLE_PAUSE)
+    r = d.run(1.0, (-40, 220, 30))  # still far from the sphere
+    assert r.state is State.LOCKED and "sphere" in r.message
+    assert np.array_equal(r.q, held)
+    assert np.allclose(r.last_valid_ee_m, sphere)
+    r = d.run(0.5, (20, 200, 0))  # back where the arm is
+    assert r.state is State.RUNNING
+
+
+def test_unreachable_holds_the_last_valid_pose(hdt):
+    d = Driver(hdt).started()
+    r = d.run(1.0, (0, 200, -400))  # 2 m out of the workspace
+    assert r.state is State.UNREACHABLE
+    assert r.message.startswith("Position not reachable")
+    q_hold = r.q.copy()
+    r = d.run(0.5, (0, 200, -400))
+    assert np.allclose(r.q, q_hold, atol=1e-3)
+    r = d.run(1.0, (0, 200, 0))
+    assert r.state is State.RUNNING
+
+
+def test_hand_lost_after_the_timeout_then_locked_on_return(hdt):
+    d = Driver(hdt).started()
+    d.run(0.5)
+    r = d.run(0.2, None)
+    assert r.state is State.RUNNING  # 0.2 s < 0.25 s
+    r = d.run(0.1, None)
+    assert r.state is State.HAND_LOST
+    held = r.q.copy()
+    d.run(0.5, None)
+    assert np.array_equal(d.results[-1].q, held)
+    # Back, but away from the arm: locked until the hand reaches the sphere.
+    assert d.hand((-60, 240, 40)).state is State.LOCKED
+    assert np.array_equal(d.results[-1].q, held)
+
+
+def test_left_hand_only_counts_as_no_hand(hdt):
+    d = Driver(hdt).started()
+    r = d.run(0.5, (0, 200, 0), kind="left")
+    assert r.state is State.HAND_LOST
+    assert d.c.rejections["left_hand_only"] > 0
+
+
+def test_estop_freezes_and_reset_waits(hdt):
+    d = Driver(hdt).started()
+    d.run(0.5, (20, 200, 0))
+    r = d.press(Command.ESTOP)
+    assert r.state is State.ESTOP
+    held = r.q.copy()
+    d.run(0.5, (40, 200, 0))
+    assert np.array_equal(d.results[-1].q, held)
+    d.press(Command.START)
+    assert d.results[-1].state is State.ESTOP
+    assert d.press(Command.RESET).state is State.WAITING
+
+
+def test_home_returns_to_the_initial_pose_within_speed_limits(hdt):
+    d = Driver(hdt).started()
+    d.run(4.0, (30, 200, 0))
+    assert not np.allclose(d.results[-1].q[:7], hdt.initial_joints, atol=1e-3)
+    n0 = len(d.results)
+    d.press(Command.HOME)
+    r = d.run(10.0)
+    assert r.state is State.WAITING
+    assert np.allclose(r.q[:7], hdt.initial_joints)
+    steps = np.abs(np.diff([x.q[:7] for x in d.results[n0 - 1:]], axis=0))
+    assert np.all(steps <= 0.5 * DT + 1e-9)
+
+
+def test_link_lost_holds_and_relocks(hdt):
+    d = Driver(hdt).started()
+    d.run(0.5, (10, 200, 0))
+    r = d.tick(link=False)
+    assert r.state is State.LINK_LOST
+    held = r.q.copy()
+    for _ in range(30):
+        r = d.tick(link=False)
+    assert np.array_equal(r.q, held)
+    assert d.hand((10, 200, 0)).state in (State.LOCKED, State.RUNNING)
+
+
+def test_params_change_takes_effect_on_the_next_tick(hdt):
+    d = Driver(hdt).started()
+    d.c.set_params(Params(scale_m_per_mm=0.0025))
+    start = d.results[-1].ee_pose.translation.copy()
+    r = d.run(4.0, (30, 200, 0))
+    assert (r.ee_pose.translation - start)[1] == pytest.approx(0.075, abs=0.01)
+
+
+def test_fingers_follow_a_grab(hdt):
+    d = Driver(hdt).started()
+    r = d.run(1.5, (0, 200, 0), grab=1.0)
+    idx = hdt.joint_names.index("index_prox")
+    assert r.q[idx] > 0.5
+
+
+def test_gripper_robot_closes_on_grab(panda):
+    d = Driver(panda).started()
+    r = d.run(1.0, (0, 200, 0), grab=1.0)
+    assert r.q[-1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_controller_never_raises_on_garbage(hdt):
+    c = Controller(hdt)
+    for i, junk in enumerate(["", "null", "{}", "[]", '{"hands": 5, "timestamp": 1}', "\x00",
+                              '{"hands": [{"type": "right"}], "timestamp": 2}']):
+        c.tick(i * DT, DT, [junk])
+    assert sum(c.rejections.values()) == 7

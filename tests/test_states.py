@@ -1,0 +1,66 @@
+from console.pipeline.states import MESSAGES, OperatorStateMachine, State
+
+
+def test_the_study_messages():
+    assert MESSAGES[State.WAITING] == \
+        "Place your right hand over the sensor and press S to start"
+    assert MESSAGES[State.PAUSED] == "Program is paused"
+    assert MESSAGES[State.LOCKED] == \
+        "Program is locked, place your right hand over the sphere to unlock"
+    assert MESSAGES[State.UNREACHABLE] == "Position not reachable"
+
+
+def test_start_pause_resume_lock_unlock():
+    sm = OperatorStateMachine()
+    t = sm.start(1.0, hand_present=False)
+    assert sm.state is State.WAITING and "No right hand" in t.message
+    assert sm.start(1.1, hand_present=True).after is State.RUNNING
+    assert sm.toggle_pause(2.0).after is State.PAUSED
+    assert sm.lock_check(2.1, 0.0, 0.07) is None  # paused stays paused
+    assert sm.toggle_pause(3.0).after is State.LOCKED
+    assert sm.lock_check(3.1, 0.08, 0.07) is None
+    assert sm.lock_check(3.2, 0.06, 0.07).after is State.RUNNING
+    causes = [e.cause for e in sm.events]
+    assert causes == ["init", "start_without_hand", "start", "pause", "resume", "unlocked"]
+    assert all(e.message for e in sm.events)
+
+
+def test_unreachable_hand_lost_and_back():
+    sm = OperatorStateMachine()
+    sm.start(0.0, True)
+    assert sm.ik_outcome(0.1, False, "too close to a singularity").after is State.UNREACHABLE
+    assert "singularity" in sm.message
+    assert sm.hand_missing_for(0.2, 0.1, 0.25) is None
+    assert sm.hand_missing_for(0.5, 0.3, 0.25).after is State.HAND_LOST
+    assert sm.ik_outcome(0.6, True) is None  # hand lost is not unreachable
+    assert sm.hand_back(0.7).after is State.LOCKED
+
+
+def test_estop_overrides_everything_and_needs_a_reset():
+    sm = OperatorStateMachine()
+    sm.start(0.0, True)
+    assert sm.emergency_stop(1.0).after is State.ESTOP
+    for action in (lambda: sm.start(1.1, True), lambda: sm.toggle_pause(1.2),
+                   lambda: sm.home(1.3), lambda: sm.hand_back(1.4),
+                   lambda: sm.lock_check(1.5, 0.0, 1.0), lambda: sm.link_status(1.6, False)):
+        assert action() is None
+        assert sm.state is State.ESTOP
+    assert sm.reset(2.0).after is State.WAITING
+
+
+def test_link_lost_then_back_locks_after_a_start():
+    sm = OperatorStateMachine()
+    assert sm.link_status(0.0, False).after is State.LINK_LOST
+    assert sm.link_status(0.1, True).after is State.WAITING
+    sm.start(0.2, True)
+    sm.link_status(0.3, False)
+    assert sm.link_status(0.4, True).after is State.LOCKED
+
+
+def test_home_then_waiting():
+    sm = OperatorStateMachine()
+    sm.start(0.0, True)
+    assert sm.home(1.0).after is State.HOMING
+    assert sm.toggle_pause(1.1) is None
+    assert sm.home_reached(2.0).after is State.WAITING
+    assert not sm.started
