@@ -33,7 +33,7 @@ class Driver:
     def run(self, seconds: float, palm: Callable[[float], tuple] | tuple | None = (0, 200, 0),
             **kw) -> TickResult:
         r = self.results[-1] if self.results else None
-        for _ in range(int(round(seconds / DT))):
+        for _ in range(round(seconds / DT)):
             if palm is None:
                 r = self.tick()
             else:

@@ -29,7 +29,7 @@ def frame_dict(t_s: float, hands: list[dict[str, Any]] | None = None, fingers: b
             palm = np.array(h["palmPosition"])
             pointables += [_finger_json(i, palm, h.get("grabStrength", 0.0), h["id"])
                            for i in range(5)]
-    return {"id": frame_id, "timestamp": int(round(t_s * 1e6)), "hands": hands,
+    return {"id": frame_id, "timestamp": round(t_s * 1e6), "hands": hands,
             "pointables": pointables}
 
 

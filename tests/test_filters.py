@@ -9,9 +9,9 @@ from console.pipeline.alpha_beta import AlphaBetaFilter
 from console.pipeline.deadband import DeadBand
 from console.pipeline.gate import FrameGate
 from console.pipeline.joint_limits import clamp_to_limits
+from console.pipeline.leap import parse_frame
 from console.pipeline.mean_filter import MeanFilter
 from console.pipeline.median_filter import MedianFilter
-from console.pipeline.leap import parse_frame
 from tests.frames import frame
 
 

@@ -95,6 +95,7 @@ def _bad(mutate):
     (_bad(lambda f: f["pointables"][0].pop("tipPosition")), "missing_field"),
     (_bad(lambda f: f.__setitem__("timestamp", "soon")), "bad_field"),
     ("[" * 100000, "malformed_json"),
+    (_bad(lambda f: f["hands"][0].__setitem__("palmPosition", [1e300, 0, 0])), "out_of_range"),
 ])
 def test_bad_frames_get_a_reason_and_never_raise(text, reason):
     r = parse_frame(text)

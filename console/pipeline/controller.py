@@ -39,7 +39,8 @@ from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Tran
 from console.pipeline.velocity_limit import limit_step
 from console.robots.config import Robot
 
-HOME_TOLERANCE_RAD = 1e-3
+# The velocity-limited step lands on its goal (to rounding) once within one step's reach.
+HOME_TOLERANCE_RAD = 1e-9
 
 
 def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -316,8 +317,6 @@ class Controller:
                     < HOME_TOLERANCE_RAD
                     and np.max(np.abs(self.q_hand - self.robot.hand_initial), initial=0.0)
                     < HOME_TOLERANCE_RAD):
-                self.q_arm = self.robot.initial_joints.copy()
-                self.q_hand = self.robot.hand_initial.copy()
                 self._reset_output_filters()
                 self.last_valid_ee_m = self.robot.initial_pose.translation.copy()
                 self._offset = None

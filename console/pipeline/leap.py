@@ -19,6 +19,8 @@ import numpy as np
 from console.pipeline.hand import FINGER_NAMES, Finger, HandFrame
 
 MM_TO_M = 1e-3
+# Leap's tracking range is 25-600 mm; a palm reported further than this is not a hand.
+MAX_RANGE_M = 1.5
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,8 @@ def _parse_dict(frame: Any) -> HandFrame:
         raise _Bad("two_hands", "two hands in view: keep only your right hand over the sensor")
     h = rights[0]
     palm = _vec3(h, "palmPosition", "hand") * MM_TO_M
+    if float(np.max(np.abs(palm))) > MAX_RANGE_M:
+        raise _Bad("out_of_range", f"palm reported {np.max(np.abs(palm)):.3g} m from the sensor")
     normal = _unit(_vec3(h, "palmNormal", "hand"), "hand.palmNormal")
     direction = _unit(_vec3(h, "direction", "hand"), "hand.direction")
     confidence = _number(h, "confidence", "hand", default=1.0)

@@ -1,0 +1,138 @@
+"""Safety invariants on random and hostile input streams (hypothesis).
+
+Whatever arrives — good frames, garbage, NaN, the wrong hand, two hands, impossible
+jumps, time running backwards, operator commands at any moment, the link dropping,
+parameters changing — every command stays inside the joint limits, no joint moves faster
+than its limit, and nothing moves while paused, locked, waiting, hand-lost, link-lost or
+emergency-stopped.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+
+from console.params import Params, SolveMode
+from console.pipeline.controller import Command, Controller
+from console.pipeline.states import HOLDING, State
+from console.robots import load_robot
+from tests.frames import frame_dict, hand_json
+
+DT = 1 / 120
+MOVING = {State.RUNNING, State.UNREACHABLE, State.HOMING}
+ROBOTS = {name: load_robot(name) for name in ("hdt_adroit", "panda")}
+
+finite = st.floats(-1.0, 1.0, allow_nan=False)
+unit_ish = st.tuples(finite, finite, finite).filter(lambda v: sum(x * x for x in v) > 0.01)
+
+
+@st.composite
+def good_frame(draw, t_s: float, palm: np.ndarray) -> str:
+    kw = {}
+    if draw(st.booleans()):
+        kw = {"direction": draw(unit_ish), "normal": draw(unit_ish)}
+    grab = draw(st.floats(0, 1))
+    f = frame_dict(t_s, [hand_json(tuple(palm), grab=grab, **kw)])
+    return json.dumps(f)
+
+
+@st.composite
+def hostile_frame(draw, t_s: float, palm: np.ndarray) -> str:
+    kind = draw(st.sampled_from(
+        ["garbage", "nan", "left", "two", "jump", "backwards", "low_conf", "missing", "huge"]))
+    if kind == "garbage":
+        return draw(st.text(max_size=40))
+    f = frame_dict(t_s, [hand_json(tuple(palm))])
+    h = f["hands"][0]
+    if kind == "nan":
+        h[draw(st.sampled_from(["palmPosition", "direction", "palmNormal"]))][0] = \
+            draw(st.sampled_from([float("nan"), float("inf"), -float("inf")]))
+    elif kind == "left":
+        h["type"] = "left"
+    elif kind == "two":
+        f["hands"].append(hand_json(kind=draw(st.sampled_from(["left", "right"])), hand_id=2))
+    elif kind == "jump":
+        h["palmPosition"] = [float(x) for x in palm + draw(
+            st.tuples(*[st.floats(-2000, 2000)] * 3))]
+    elif kind == "backwards":
+        f["timestamp"] = int((t_s - draw(st.floats(0.001, 5.0))) * 1e6)
+    elif kind == "low_conf":
+        h["confidence"] = draw(st.floats(0, 0.09))
+    elif kind == "missing":
+        h.pop(draw(st.sampled_from(["palmPosition", "palmNormal", "direction", "type"])))
+    elif kind == "huge":
+        h["palmPosition"] = [1e300, -1e300, 1e300]
+    return json.dumps(f, allow_nan=True)
+
+
+@st.composite
+def scenario(draw):
+    n_ticks = draw(st.integers(20, 160))
+    palm = np.array([0.0, 200.0, 0.0])
+    ticks = []
+    for k in range(n_ticks):
+        t = (k + 1) * DT
+        # A wandering hand: mostly small moves, sometimes a fast sweep out of reach.
+        palm = palm + np.array(draw(st.tuples(*[st.floats(-6.0, 6.0)] * 3)))
+        frames = []
+        for _ in range(draw(st.integers(0, 2))):
+            if draw(st.integers(0, 9)) < 7:
+                frames.append(draw(good_frame(t, palm)))
+            else:
+                frames.append(draw(hostile_frame(t, palm)))
+        cmd = draw(st.one_of(st.none(), st.none(), st.none(), st.none(),
+                             st.sampled_from(list(Command))))
+        link = draw(st.integers(0, 30)) > 0
+        params = None
+        if draw(st.integers(0, 40)) == 0:
+            params = Params(
+                velocity_limit_rad_s=draw(st.floats(0.05, 2.6)),
+                alpha=draw(st.floats(0.05, 1.0)),
+                median_window=draw(st.integers(1, 9)),
+                solve_mode=draw(st.sampled_from([SolveMode.SPEED, SolveMode.DISTANCE])),
+                position_only=draw(st.booleans()),
+                ik_budget_s=0.002,
+            )
+        ticks.append((frames, cmd, link, params))
+    # Start early so that the stream exercises running, not only waiting.
+    return [([json.dumps(frame_dict(0.0))], Command.START, True, None), *ticks]
+
+
+@pytest.mark.parametrize("robot_name", list(ROBOTS))
+# No shrinking: these streams are long and shrinking them takes minutes; a failure still
+# prints the whole falsifying stream.
+@settings(max_examples=50, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(scenario())
+def test_invariants_hold_on_any_stream(robot_name, events):
+    robot = ROBOTS[robot_name]
+    kin = robot.kinematics
+    lower = np.concatenate([kin.lower, robot.hand_lower])
+    upper = np.concatenate([kin.upper, robot.hand_upper])
+    c = Controller(robot)
+    prev_q = np.concatenate([c.q_arm, c.q_hand])
+    prev_state = c.states.state
+    n_arm = kin.n
+    for k, (frames, cmd, link, params) in enumerate(events):
+        if params is not None:
+            c.set_params(params)
+        if cmd is not None:
+            c.command(cmd)
+        r = c.tick(k * DT, DT, frames, link)
+        q = r.q
+        assert np.all(np.isfinite(q)) and np.all(np.isfinite(r.velocity))
+        assert np.all(q >= lower - 1e-12) and np.all(q <= upper + 1e-12), "outside limits"
+        arm_speed = np.minimum(c.params.velocity_limit_rad_s, kin.max_velocity)
+        step = np.abs(q - prev_q)
+        assert np.all(step[:n_arm] <= arm_speed * DT + 1e-9), "arm joint too fast"
+        assert np.all(step[n_arm:] <= robot.hand_max_velocity * DT + 1e-9), "hand too fast"
+        # A holding state must not move, unless this tick passed through a moving one
+        # (homing that arrived within one step, say).
+        passed_moving = prev_state in MOVING or any(t.after in MOVING for t in r.transitions)
+        if r.state in HOLDING and not passed_moving:
+            assert np.array_equal(q, prev_q), f"moved while {r.state.value}: {r.transitions}"
+        prev_q, prev_state = q, r.state
