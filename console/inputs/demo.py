@@ -17,9 +17,11 @@ import numpy as np
 
 FRAME_RATE_HZ = 110.0
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
-# Hand travel (mm) to each buoy: with the default scale of 0.005 m/mm this moves the arm's
-# tool 0.2 m to either side of its initial pose.
-BUOY_OFFSET_MM = 40.0
+# Hand travel (mm) to each buoy: with the default scale of 0.005 m/mm the tool moves 0.175 m
+# to the left of its initial pose and 0.08 m to the right, where the HDT-style arm's
+# workspace (with the initial orientation) ends near a singularity.
+LEFT_BUOY_MM = 35.0
+RIGHT_BUOY_MM = -16.0
 TREMOR_MM = 0.35
 TREMOR_HZ = 9.5
 NOISE_MM = 0.15
@@ -37,11 +39,11 @@ class Phase:
 
 SCRIPT: tuple[Phase, ...] = (
     Phase("settle", 3.0, 0.0, 0.0),
-    Phase("to left buoy", 4.0, 0.0, BUOY_OFFSET_MM),
-    Phase("touch left buoy", 10.0, BUOY_OFFSET_MM, BUOY_OFFSET_MM, 0.0, 0.6),
-    Phase("to right buoy", 6.0, BUOY_OFFSET_MM, -BUOY_OFFSET_MM, 0.6, 0.0),
-    Phase("touch right buoy", 3.0, -BUOY_OFFSET_MM, -BUOY_OFFSET_MM),
-    Phase("back to middle", 4.0, -BUOY_OFFSET_MM, 0.0),
+    Phase("to left buoy", 4.0, 0.0, LEFT_BUOY_MM),
+    Phase("touch left buoy", 10.0, LEFT_BUOY_MM, LEFT_BUOY_MM, 0.0, 0.6),
+    Phase("to right buoy", 6.0, LEFT_BUOY_MM, RIGHT_BUOY_MM, 0.6, 0.0),
+    Phase("touch right buoy", 3.0, RIGHT_BUOY_MM, RIGHT_BUOY_MM),
+    Phase("back to middle", 4.0, RIGHT_BUOY_MM, 0.0),
 )
 LOOP_FROM = 1  # after the first pass, repeat from "to left buoy"
 

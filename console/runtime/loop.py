@@ -30,6 +30,7 @@ LATE_FRACTION = 0.5
 # Falling further behind than this many periods resynchronises the schedule.
 RESYNC_PERIODS = 5
 RATE_WINDOW = 240
+MAX_DT_PERIODS = 2.0
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,7 @@ class ControlLoop:
         try:
             self._t0 = self._clock()
             next_t = self._t0
+            last: float | None = None
             while not self._stop.is_set():
                 now = self._clock()
                 if now < next_t:
@@ -142,7 +144,14 @@ class ControlLoop:
                     self._late += 1
                 if now - next_t > RESYNC_PERIODS * self.period_s:
                     next_t = now
-                self.step(now - self._t0, self.period_s)
+                # The real interval, not the nominal period: a tick that comes early after
+                # a late one must not let the velocity limit step further than the time
+                # that really passed. Capped, so one stall cannot produce a large step.
+                elapsed = now - self._t0
+                dt = self.period_s if last is None else min(elapsed - last, MAX_DT_PERIODS
+                                                            * self.period_s)
+                last = elapsed
+                self.step(elapsed, dt)
                 next_t += self.period_s
         except BaseException as exc:  # surfaced by the caller; the arm is left holding
             self.error = exc

@@ -1,0 +1,31 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("robot", ["hdt_adroit", "panda"])
+def test_ik_bench_prints_the_protocols_figures_for_both_solvers(robot):
+    proc = subprocess.run([sys.executable, "-m", "console", "bench", "ik", "--robot", robot,
+                           "--n", "40", "--json"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["robot"] == robot and out["n"] == 40
+    for solver in ("console", "trac_ik"):
+        figures = out["solvers"][solver]
+        assert set(figures) == {"solve_rate", "mean_ms", "median_ms", "p99_ms"}
+        assert 0.0 <= figures["solve_rate"] <= 1.0
+        assert 0 < figures["median_ms"] <= figures["p99_ms"]
+    assert out["solvers"]["console"]["solve_rate"] >= 0.9
+    assert set(out["tracking"]["console"]) == {"solve_rate", "median_ms", "p99_ms"}
+    assert out["tracking"]["console"]["solve_rate"] >= 0.95
+
+
+def test_pipeline_bench_times_the_real_path():
+    proc = subprocess.run([sys.executable, "-m", "console", "bench", "pipeline", "--n", "300",
+                           "--json"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert 0 < out["p50_ms"] <= out["p99_ms"]
+    assert out["ik_ran_fraction"] > 0.1  # the frames moved the target: IK was in the path

@@ -1,0 +1,124 @@
+"""End to end, as a user runs it: real processes, a replayed recording, an MCAP file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from console.recording.mcap_recorder import joint_positions, read_hand_frames, read_topic
+from console.robots import load_robot
+
+TOPICS = ["/joint_commands", "/joint_states", "/target_pose", "/ee_pose", "/console/state",
+          "/hand"]
+
+
+def run_console(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "console", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def grab_run(leap_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec") / "grab.mcap"
+    proc = run_console("--headless", "--input", f"replay:{leap_dir / 'grab.json.gz'}",
+                       "--auto-start", "--record", str(out), "--speed", "2", "--quiet")
+    return proc, out
+
+
+def test_replay_exits_zero_when_the_input_ends(grab_run):
+    proc, _ = grab_run
+    assert proc.returncode == 0, proc.stderr
+    assert "waiting -> running" in proc.stdout
+    assert "done:" in proc.stdout
+
+
+def test_recording_has_every_topic_with_ros2_types(grab_run):
+    from mcap.reader import make_reader
+
+    _, path = grab_run
+    with path.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary.header if hasattr(summary, "header") else True
+    topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert topics == {
+        "/joint_commands": "sensor_msgs/msg/JointState",
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/target_pose": "geometry_msgs/msg/PoseStamped",
+        "/ee_pose": "geometry_msgs/msg/PoseStamped",
+        "/console/state": "std_msgs/msg/String",
+        "/hand": "std_msgs/msg/String",
+    }
+    for c in summary.channels.values():
+        assert c.message_encoding == "cdr"
+
+
+def test_recorded_commands_are_safe_and_the_states_are_logged(grab_run, leap_dir):
+    _, path = grab_run
+    hdt = load_robot("hdt_adroit")
+    cmds = read_topic(path, "/joint_commands")
+    assert list(cmds[0][1].name) == list(hdt.joint_names)
+    q = joint_positions(cmds)
+    lower = np.concatenate([hdt.kinematics.lower, hdt.hand_lower])
+    upper = np.concatenate([hdt.kinematics.upper, hdt.hand_upper])
+    assert np.all(q >= lower - 1e-12) and np.all(q <= upper + 1e-12)
+    t = np.array([c[0] - cmds[0][0] for c in cmds]) * 1e-9  # integer ns first: float64
+    # cannot hold a POSIX time in ns to better than ~0.25 us
+    dq = np.abs(np.diff(q[:, :7], axis=0)) / np.diff(t)[:, None]
+    assert np.all(dq <= 0.5 + 1e-6)
+    states = [json.loads(m.data) for _, m in read_topic(path, "/console/state")]
+    assert states[0]["state"] == "waiting"
+    assert states[0]["message"].startswith("Place your right hand")
+    assert "running" in [s["state"] for s in states]
+    poses = read_topic(path, "/ee_pose")
+    assert poses[0][1].header.frame_id == "base_link"
+    measured = read_topic(path, "/joint_states")
+    assert len(measured) == len(cmds)
+    # Every input frame is kept, as received.
+    hands = list(read_hand_frames(path))
+    with __import__("gzip").open(leap_dir / "grab.json.gz", "rt") as fh:
+        n_frames = len(json.load(fh)["frames"])
+    assert len(hands) == n_frames
+
+
+def test_an_mcap_recording_replays(grab_run, tmp_path):
+    _, path = grab_run
+    again = tmp_path / "again.mcap"
+    proc = run_console("--headless", "--input", f"replay:{path}", "--auto-start", "--record",
+                       str(again), "--speed", "4", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert len(list(read_hand_frames(again))) == len(list(read_hand_frames(path)))
+
+
+def test_the_demo_operator_runs_for_a_duration():
+    proc = run_console("--headless", "--input", "demo", "--auto-start", "--duration", "6")
+    assert proc.returncode == 0, proc.stderr
+    assert "waiting -> running" in proc.stdout
+    assert "rejected frames: none" in proc.stdout
+
+
+def test_bad_arguments_are_refused_clearly(tmp_path):
+    proc = run_console("--headless", "--input", "replay:/no/such/file.json.gz")
+    assert proc.returncode == 2 and "no such recording" in proc.stderr
+    proc = run_console("--headless", "--robot", "nope")
+    assert proc.returncode == 2 and "unknown robot" in proc.stderr
+    proc = run_console("--headless", "--set", "alpha=7")
+    assert proc.returncode == 2 and "alpha" in proc.stderr
+    bad = tmp_path / "p.json"
+    bad.write_text("{")
+    proc = run_console("--headless", "--params", str(bad))
+    assert proc.returncode == 2 and "not valid JSON" in proc.stderr
+
+
+def test_help_documents_every_option():
+    proc = run_console("--help")
+    assert proc.returncode == 0
+    for opt in ["--robot", "--urdf", "--robot-settings", "--input", "--speed", "--headless",
+                "--auto-start", "--duration", "--record", "--rate", "--params", "--set",
+                "--quiet"]:
+        assert opt in proc.stdout
+    proc = run_console("bench", "ik", "--help")
+    assert proc.returncode == 0 and "--n" in proc.stdout

@@ -1,0 +1,84 @@
+import time
+
+import numpy as np
+
+from console.inputs.demo import ScriptedOperator, phase_at
+from console.links.sim import SimulatedArm
+from console.params import Params
+from console.pipeline.controller import Command, Controller
+from console.pipeline.states import State
+from console.runtime.loop import ControlLoop
+
+
+def make_loop(robot, **kw):
+    c = Controller(robot)
+    link = SimulatedArm(robot.joint_names, np.concatenate([c.q_arm, c.q_hand]),
+                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+    return ControlLoop(c, ScriptedOperator(), link, **kw), link
+
+
+def test_the_thread_runs_at_its_rate_and_takes_commands(hdt):
+    loop, _ = make_loop(hdt, rate_hz=120.0)
+    loop.start()
+    try:
+        time.sleep(0.5)
+        loop.command(Command.START)
+        time.sleep(0.3)
+        snap = loop.snapshot()
+        assert snap.tick.state is State.RUNNING
+        loop.set_params(Params(alpha=0.25))
+        time.sleep(0.1)
+        assert loop.snapshot().params.alpha == 0.25
+        loop.command(Command.TOGGLE_PAUSE)
+        time.sleep(0.1)
+        assert loop.snapshot().tick.state is State.PAUSED
+    finally:
+        loop.stop()
+    s = loop.snapshot().stats
+    assert loop.error is None
+    assert 90 < s.loop_hz < 130
+    assert s.input_hz > 80
+    assert s.ticks > 80
+
+
+def test_snapshots_are_immutable_views(hdt):
+    loop, _ = make_loop(hdt, auto_start=True)
+    a = loop.step(0.0, 1 / 120)
+    b = loop.step(1 / 120, 1 / 120)
+    assert a is not b and a.tick.time_s == 0.0 and b.tick.time_s > 0
+
+
+def test_auto_start_once_a_hand_is_seen(hdt):
+    loop, _ = make_loop(hdt, auto_start=True)
+    for k in range(5):
+        snap = loop.step(k / 120, 1 / 120)
+    assert snap.tick.state is State.RUNNING
+
+
+def test_simulated_arm_tracks_within_its_speed_limits(hdt):
+    names = hdt.joint_names
+    n = len(names)
+    arm = SimulatedArm(names, np.zeros(n), np.full(n, 1.0))
+    from console.links.base import JointState
+
+    arm.send(JointState(0.0, names, np.zeros(n), np.zeros(n)))
+    arm.send(JointState(0.1, names, np.full(n, 5.0), np.zeros(n)))
+    m = arm.measured()
+    assert np.allclose(m.position, 0.1) and np.allclose(m.velocity, 1.0)
+
+
+def test_demo_script_covers_the_trial():
+    names = {phase_at(t)[0].name for t in np.arange(0, 60, 0.5)}
+    assert {"to left buoy", "touch left buoy", "to right buoy"} <= names
+    assert phase_at(10.0)[0].name == "touch left buoy"
+
+
+def test_demo_operator_drives_the_arm_to_both_sides(hdt):
+    loop, _ = make_loop(hdt, auto_start=True)
+    ys = []
+    for k in range(30 * 120):
+        snap = loop.step(k / 120, 1 / 120)
+        ys.append(snap.tick.ee_pose.translation[1])
+    y0 = hdt.initial_pose.translation[1]
+    assert max(ys) > y0 + 0.15 and min(ys) < y0 - 0.07
+    assert sum(snap.stats.rejections.values()) == 0
