@@ -1,7 +1,7 @@
 """Time one frame from raw JSON text to the command handed to the link.
 
-Real Leap frames (a recording from shared/data/leap if present, else the scripted
-operator's) are fed one per tick to a running controller; each sample times
+Real Leap frames (the roll-and-pitch recording from shared/data/leap if present, else the
+scripted operator's sweep) are fed one per tick to a running controller; each sample times
 ``Controller.tick`` plus ``link.send``: parsing, validation, mapping, input filters, IK,
 output filters and the velocity limit.
 """
@@ -32,8 +32,9 @@ def bench_frames(n: int, recording: Path = RECORDING) -> list[str]:
         base = [json.loads(f.raw) for f in load_leap_recording(recording)]
         base = [f for f in base if any(h.get("type") == "right" for h in f.get("hands", []))]
     else:
+        # The demo operator's sweep to the left buoy (from 3 s): a moving hand, so IK runs.
         demo = ScriptedOperator()
-        base = [json.loads(demo.frame_at(i / 110)) for i in range(1000)]
+        base = [json.loads(demo.frame_at(3.0 + i / 110)) for i in range(440)]
     out: list[str] = []
     t_us = 0
     for i in range(n):
@@ -53,15 +54,22 @@ def run_pipeline_bench(robot: Robot, n: int) -> dict:
     controller.tick(0.0, dt, [frames[0]])
     controller.command(Command.START)
     times = np.empty(n)
-    ik_ran = 0
+    with_ik = np.zeros(n, dtype=bool)
     for i in range(n):
         now = (i + 1) * dt
         t0 = time.perf_counter()
         tick = controller.tick(now, dt, [frames[i + 1]])
         link.send(JointState(now, robot.joint_names, tick.q, tick.velocity))
         times[i] = time.perf_counter() - t0
-        ik_ran += tick.ik_time_s is not None
+        with_ik[i] = tick.ik_time_s is not None
     ms = times * 1e3
-    return {"robot": robot.name, "n": n, "p50_ms": round(float(np.median(ms)), 4),
-            "p99_ms": round(float(np.percentile(ms, 99)), 4), "ik_ran_fraction":
-            round(ik_ran / n, 4), "final_state": controller.states.state.value}
+    out = {"robot": robot.name, "n": n, "p50_ms": round(float(np.median(ms)), 4),
+           "p99_ms": round(float(np.percentile(ms, 99)), 4),
+           "ik_ran_fraction": round(float(with_ik.mean()), 4),
+           "final_state": controller.states.state.value}
+    if with_ik.any():
+        # The dead band holds most frames of a steady hand: the frames that reach the IK
+        # are the expensive ones, reported on their own.
+        out["with_ik_p50_ms"] = round(float(np.median(ms[with_ik])), 4)
+        out["with_ik_p99_ms"] = round(float(np.percentile(ms[with_ik], 99)), 4)
+    return out
