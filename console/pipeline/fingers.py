@@ -35,17 +35,26 @@ class FingerGains:
     finger_scale_per_deg: float = 0.01
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # numpy.cross costs ~10x this for single 3-vectors; this runs 10 times per frame.
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def bone_frame(direction: np.ndarray, palm_normal: np.ndarray) -> np.ndarray:
     """Rotation of a bone: z = -direction, y = -palm normal made orthogonal, x = y x z."""
     z = -direction / max(float(np.linalg.norm(direction)), 1e-9)
     y = -palm_normal - float(np.dot(-palm_normal, z)) * z
     ny = float(np.linalg.norm(y))
     if ny < 1e-6:  # bone along the normal: any perpendicular will do
-        y = np.cross(z, [1.0, 0.0, 0.0])
+        y = _cross(z, np.array([1.0, 0.0, 0.0]))
         ny = float(np.linalg.norm(y))
     y = y / ny
-    x = np.cross(y, z)
-    return np.column_stack([x, y, z])
+    R = np.empty((3, 3))
+    R[:, 0] = _cross(y, z)
+    R[:, 1] = y
+    R[:, 2] = z
+    return R
 
 
 def relative_rpy(frame_a: np.ndarray, frame_b: np.ndarray) -> np.ndarray:
