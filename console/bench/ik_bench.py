@@ -10,9 +10,12 @@ count failures. The tracking case follows a smooth joint-space trajectory sample
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,8 +102,9 @@ def trac_ik_solver(robot: Robot, budget_s: float) -> SolveFn:
 
     kin = robot.kinematics
     urdf = robot.settings.urdf.read_text()
-    solver = pytracik.TRAC_IK(kin.base_frame, kin.tip_frame, urdf, budget_s,
-                              SUCCESS_TOLERANCE, pytracik.SolveType.Speed)
+    with _stdout_silenced():  # KDL prints a root-inertia warning on stdout (harmless)
+        solver = pytracik.TRAC_IK(kin.base_frame, kin.tip_frame, urdf, budget_s,
+                                  SUCCESS_TOLERANCE, pytracik.SolveType.Speed)
     if pytracik.get_num_joints(solver) != kin.n:
         raise RuntimeError(f"TRAC-IK sees {pytracik.get_num_joints(solver)} joints, "
                            f"the model {kin.n}")
@@ -114,6 +118,20 @@ def trac_ik_solver(robot: Robot, budget_s: float) -> SolveFn:
         return np.asarray(r[1:], dtype=float) if r[0] >= 0 else None
 
     return solve
+
+
+@contextlib.contextmanager
+def _stdout_silenced() -> Iterator[None]:
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(devnull)
+        os.close(saved)
 
 
 def run_ik_bench(robot: Robot, n: int, seed: int = 0, budget_s: float = 0.005,

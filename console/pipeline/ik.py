@@ -37,10 +37,6 @@ MAX_ITERS_PER_ATTEMPT = 60
 # has stalled.
 STALL_RATIO = 0.9
 STALL_WINDOW = 6
-# Close to a solution, progress is slow near singular configurations but still progress:
-# allow an attempt this close more iterations before calling it stalled.
-NEAR_ERROR = 1e-2
-MAX_ITERS_NEAR = 40
 
 
 def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -83,8 +79,7 @@ class IKSolver:
         self._fid = kinematics.tip_frame_id
         self._eye6 = np.eye(6)
         self._eye3 = np.eye(3)
-        self._span = kinematics.upper - kinematics.lower
-        wraps = self._span >= TWO_PI - 1e-6
+        wraps = kinematics.upper - kinematics.lower >= TWO_PI - 1e-6
         self._wraps: np.ndarray | None = wraps if wraps.any() else None
 
     def _root_target(self, target_base: pin.SE3) -> pin.SE3:
@@ -96,12 +91,14 @@ class IKSolver:
         """One LM descent from q0. Returns (q, max|e|, iterations)."""
         kin = self.kin
         model, data, fid = self._model, self._data, self._fid
-        lower, upper, _span = kin.lower, kin.upper, self._span
+        lower, upper = kin.lower, kin.upper
         wraps = self._wraps
         eye = self._eye3 if position_only else self._eye6
+        n_err = 3 if position_only else 6
+        stall_sq = STALL_RATIO * STALL_RATIO
         q = q0.copy()
         history: list[float] = []
-        err_inf = math.inf
+        e = np.full(n_err, math.inf)
         it = 0
         for it in range(1, MAX_ITERS_PER_ATTEMPT + 1):
             # computeJointJacobians also runs the forward kinematics (computeFrameJacobian
@@ -117,38 +114,39 @@ class IKSolver:
                 M_err = M.actInv(target)
                 e = pin.log6(M_err).vector
                 A = pin.Jlog6(M_err) @ J
-            err_inf = float(abs(e).max())
-            if err_inf <= tol:
-                return q, err_inf, it - 1
-            if not math.isfinite(err_inf):
+            ee = float(e @ e)
+            # max|e_i| <= tol needs |e|_2 <= sqrt(n) tol: the exact test only near the end.
+            if ee <= n_err * tol * tol:
+                err_inf = float(np.abs(e).max())
+                if err_inf <= tol:
+                    return q, err_inf, it - 1
+            if not math.isfinite(ee):
                 break
-            history.append(err_inf)
-            if (
-                len(history) > STALL_WINDOW
-                and err_inf > STALL_RATIO * history[-STALL_WINDOW - 1]
-                and (err_inf > NEAR_ERROR or it > MAX_ITERS_NEAR)
-            ):
+            history.append(ee)
+            if len(history) > STALL_WINDOW and ee > stall_sq * history[-STALL_WINDOW - 1]:
                 break
             if time.perf_counter() > deadline:
                 break
-            lam = LAMBDA_0 + 0.5 * float(e @ e)
-            dq = A.T @ _spd_solve(A @ A.T + lam * eye, e)
-            q_new = q + dq
-            if wraps is not None:
-                # A revolute joint with 2 pi of range or more reaches the same place one
-                # turn round: wrap before clamping rather than stall at the limit.
-                over = wraps & ((q_new > upper) | (q_new < lower))
-                if over.any():
-                    q_new = np.where(over, q_new - np.sign(q_new) * TWO_PI, q_new)
-            blocked = (q_new > upper) | (q_new < lower)
-            if blocked.any():
-                # Bounded step: drop the joints that would cross a limit and let the others
-                # take up their share of the motion.
-                A_free = A * ~blocked
-                dq = A_free.T @ _spd_solve(A_free @ A_free.T + lam * eye, e)
-                q_new = q + dq
-            q = np.minimum(np.maximum(q_new, lower), upper)
-        return q, err_inf, it
+            lam = LAMBDA_0 + 0.5 * ee
+            H = A @ A.T
+            H.flat[:: n_err + 1] += lam
+            q_new = q + A.T @ _spd_solve(H, e)
+            out = (q_new > upper) | (q_new < lower)
+            if out.any():  # rare: most steps stay inside the limits
+                if wraps is not None and (wraps & out).any():
+                    # A revolute joint with 2 pi of range or more reaches the same place
+                    # one turn round: wrap rather than stall at the limit.
+                    turn = wraps & out
+                    q_new = np.where(turn, q_new - np.sign(q_new) * TWO_PI, q_new)
+                    out = (q_new > upper) | (q_new < lower)
+                if out.any():
+                    # Bounded step: drop the joints that would cross a limit and let the
+                    # others take up their share of the motion.
+                    A_free = A * ~out
+                    q_new = q + A_free.T @ _spd_solve(A_free @ A_free.T + lam * eye, e)
+                q_new = np.minimum(np.maximum(q_new, lower), upper)
+            q = q_new
+        return q, float(np.abs(e).max()), it
 
     def _score(self, q: np.ndarray, mode: SolveMode, current: np.ndarray) -> float:
         """Higher is better."""
