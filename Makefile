@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run headless test lint bench clean
+.PHONY: setup browser run headless test lint bench clean
 
 setup: $(STAMP)
 
@@ -16,13 +16,20 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# Debian's Chromium drives the browser tests (Playwright with executable_path; no browser
+# downloads). Installed here when missing; needs root, as on the project's machines.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+	@command -v chromium >/dev/null 2>&1 || { echo "error: chromium not installed" >&2; exit 1; }
+
 run: setup
 	$(PY) -m console
 
 headless: setup
 	$(PY) -m console --headless --input demo --auto-start --duration 20
 
-test: setup
+test: setup browser
 	$(PY) -m ruff check console tests robot_description
 	$(PY) -m pytest -q
 

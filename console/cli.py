@@ -44,8 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="a robot settings file (see robot_description/*/robot.toml)")
     p.add_argument("--input", default="demo", metavar="SPEC",
-                   help="hand source: 'demo' (scripted operator, default) or 'replay:FILE' "
-                        "(a Leap .json.gz recording or a console .mcap)")
+                   help="hand source: 'demo' (scripted operator, default), 'gizmo' (drag the "
+                        "target in the browser) or 'replay:FILE' (a Leap .json.gz recording "
+                        "or a console .mcap)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="replay speed factor (default 1: the recorded timing)")
     p.add_argument("--headless", action="store_true",
@@ -63,6 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override one pipeline parameter (repeatable), e.g. --set alpha=0.3; "
                         f"names: {', '.join(Params().to_dict())}")
     p.add_argument("--quiet", action="store_true", help="print state changes only")
+    p.add_argument("--host", default="127.0.0.1", help="browser console address (default "
+                   "127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="browser console port (default 8080); a taken port is an error")
+    p.add_argument("--settings-file", type=Path, default=Path("console_settings.json"),
+                   help="where the console's Save / Load settings buttons write and read")
+    p.add_argument("--report", type=Path, metavar="JSON",
+                   help="on exit, write the loop's timing (for `bench ui`)")
     return p
 
 
@@ -81,6 +90,11 @@ def build_bench_parser() -> argparse.ArgumentParser:
     pl.add_argument("--robot", default="hdt_adroit")
     pl.add_argument("--n", type=int, default=2000, help="number of frames (default 2000)")
     pl.add_argument("--json", action="store_true", help="print one JSON object")
+    ui = sub.add_parser("ui", help="loop rate and scene latency with a headless browser "
+                                   "connected")
+    ui.add_argument("--robot", default="hdt_adroit")
+    ui.add_argument("--seconds", type=float, default=20.0, help="measuring time (default 20)")
+    ui.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
 
@@ -100,7 +114,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if not args.headless:
-        print("error: the browser console is not built yet (issue 3); run with --headless",
+        from console.ui.app import UiOptions, serve
+        from console.ui.ports import PortTaken
+
+        if args.input == "gizmo" or args.input == "demo" or args.input.startswith("replay:"):
+            try:
+                return serve(robot, params, args.input, UiOptions(
+                    host=args.host, port=args.port, rate_hz=args.rate,
+                    auto_start=args.input == "demo" or args.auto_start,
+                    settings_path=args.settings_file), report=args.report)
+            except (PortTaken, RuntimeError, ValueError) as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+    if args.input == "gizmo":
+        print("error: the gizmo input needs the browser console (drop --headless)",
               file=sys.stderr)
         return 2
     from console.app import RunOptions, run_headless

@@ -29,6 +29,10 @@ def run_bench(args: argparse.Namespace) -> int:
             return 2
         result = run_ik_bench(robot, args.n, args.seed, args.budget_ms / 1e3,
                               with_trac_ik=not args.no_trac_ik)
+    elif args.bench == "ui":
+        from console.bench.ui_bench import run_ui_bench
+
+        result = run_ui_bench(robot, args.seconds)
     else:
         from console.bench.pipeline_bench import run_pipeline_bench
 

@@ -195,7 +195,9 @@ def build_robot(settings: RobotSettings) -> Robot:
                          np.array(settings.initial_xyz))
         seed = (np.array(settings.initial_seed) if settings.initial_seed is not None
                 else kin.middle())
-        result = IKSolver(kin).solve(target, seed, mode=SolveMode.DISTANCE, budget_s=0.05,
+        # From the seed, the first attempt lands on the seed's branch; the generous budget
+        # only matters if the machine stalls mid-solve.
+        result = IKSolver(kin).solve(target, seed, mode=SolveMode.SPEED, budget_s=1.0,
                                      tolerance=1e-6)
         if result.q is None:
             raise ValueError(f"{settings.name}: the initial pose is not reachable")

@@ -9,7 +9,9 @@ through a thread-safe queue and apply at the start of the next tick.
 
 from __future__ import annotations
 
+import os
 import queue
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -27,10 +29,34 @@ from console.recording.mcap_recorder import McapRecorder
 
 # A tick that starts later than this fraction of a period after its slot is late.
 LATE_FRACTION = 0.5
-# Falling further behind than this many periods resynchronises the schedule.
-RESYNC_PERIODS = 5
+# Falling further behind than this many periods resynchronises the schedule: after a
+# stall the loop skips the missed slots rather than running a burst of ticks with no time
+# between them (which would do nothing useful and count every one of them late).
+RESYNC_PERIODS = 1
 RATE_WINDOW = 240
 MAX_DT_PERIODS = 2.0
+GIL_SWITCH_INTERVAL_S = 0.0005
+RT_PRIORITY = 20
+
+
+def raise_thread_priority() -> str:
+    """Ask the OS to run the calling (control) thread ahead of the UI and the browser.
+
+    Real-time FIFO scheduling where allowed (root, or CAP_SYS_NICE), else a higher nice
+    priority, else as it is. The loop sleeps between ticks, so it never hogs a core.
+    Returns which one took effect.
+    """
+    tid = threading.get_native_id()
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        return "fifo"
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, -10)
+        return "nice"
+    except (AttributeError, OSError):
+        return "default"
 
 
 @dataclass(frozen=True)
@@ -100,6 +126,10 @@ class ControlLoop:
         self._late = 0
         self._last_state: State | None = None
         self.error: BaseException | None = None
+        self.scheduling = "not started"
+        # When each tick and each late tick started (loop time), for benchmarks' windows.
+        self.tick_log: deque[float] = deque(maxlen=200_000)
+        self.late_log: deque[float] = deque(maxlen=200_000)
 
     # Thread-safe entry points ---------------------------------------------------------
 
@@ -112,12 +142,20 @@ class ControlLoop:
     def snapshot(self) -> Snapshot | None:
         return self._snapshot
 
+    @property
+    def t0_perf(self) -> float:
+        """The clock (time.perf_counter) reading that tick times count from."""
+        return 0.0 if self._t0 is None else self._t0
+
     def elapsed_s(self) -> float:
         return 0.0 if self._t0 is None else self._clock() - self._t0
 
     # Lifecycle --------------------------------------------------------------------------
 
     def start(self) -> None:
+        # Python hands the GIL between threads every 5 ms by default: a UI thread busy in
+        # Python could hold the control thread past its slot. Hand over every 0.5 ms.
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL_S))
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
 
@@ -131,6 +169,7 @@ class ControlLoop:
         return self._thread is not None and self._thread.is_alive()
 
     def _run(self) -> None:
+        self.scheduling = raise_thread_priority()
         try:
             self._t0 = self._clock()
             next_t = self._t0
@@ -142,6 +181,7 @@ class ControlLoop:
                     now = self._clock()
                 if now - next_t > LATE_FRACTION * self.period_s:
                     self._late += 1
+                    self.late_log.append(now - self._t0)
                 if now - next_t > RESYNC_PERIODS * self.period_s:
                     next_t = now
                 # The real interval, not the nominal period: a tick that comes early after
@@ -151,6 +191,7 @@ class ControlLoop:
                 dt = self.period_s if last is None else min(elapsed - last, MAX_DT_PERIODS
                                                             * self.period_s)
                 last = elapsed
+                self.tick_log.append(elapsed)
                 self.step(elapsed, dt)
                 next_t += self.period_s
         except BaseException as exc:  # surfaced by the caller; the arm is left holding

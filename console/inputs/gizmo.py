@@ -1,0 +1,99 @@
+"""A hand made from a dragged target: the gizmo as an input device.
+
+With no hand tracker, the operator drags the end-effector gizmo in the browser. This
+source turns the gizmo's pose back into the Leap frame that would have asked for it (the
+inverse of ``pipeline.mapping``), so the drag goes through the very same pipeline as a
+hand: parsing, validation, dead band, mean filter, IK and output smoothing.
+
+    palm = palm_0 + P^-1 S (p_target - p_init) / scale
+    R_delta = R_target R_init^T  ->  (roll, pitch, yaw)  ->  Leap angles by the axis map
+
+Leap angles become vectors with dir = normalise(tan yaw, tan pitch, -1) and
+n = (sin roll, -cos roll, 0), which give back the same pitch, yaw and roll.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import numpy as np
+import pinocchio as pin
+
+from console.pipeline.mapping import LEAP_ANGLES, LEAP_AXES, AxisMap
+
+PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
+FRAME_RATE_HZ = 60.0
+# Leap angles past this cannot be written as a hand direction facing away from the operator.
+MAX_ANGLE_RAD = math.radians(80)
+
+
+def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
+                     scale_m_per_mm: float, t_s: float, frame_id: int) -> str:
+    offset = target.translation - initial.translation
+    palm = PALM_HOME_MM.copy()
+    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
+                                         strict=True)):
+        # m of arm -> mm of hand
+        palm[LEAP_AXES.index(axis)] += sign * offset[i] / scale_m_per_mm
+    rpy = pin.rpy.matrixToRpy(target.rotation @ initial.rotation.T)
+    angles = dict.fromkeys(LEAP_ANGLES, 0.0)
+    for i, (name, sign) in enumerate(zip(axis_map.rotation_from, axis_map.rotation_sign,
+                                         strict=True)):
+        angles[name] = max(-MAX_ANGLE_RAD, min(MAX_ANGLE_RAD, sign * float(rpy[i])))
+    direction = np.array([math.tan(angles["yaw"]), math.tan(angles["pitch"]), -1.0])
+    direction /= np.linalg.norm(direction)
+    normal = np.array([math.sin(angles["roll"]), -math.cos(angles["roll"]), 0.0])
+    frame = {
+        "id": frame_id, "timestamp": round(t_s * 1e6),
+        "hands": [{
+            "id": 1, "type": "right", "confidence": 1.0,
+            "palmPosition": palm.tolist(), "palmNormal": normal.tolist(),
+            "direction": direction.tolist(), "grabStrength": 0.0, "pinchStrength": 0.0,
+        }],
+        "pointables": [],
+    }
+    return json.dumps(frame)
+
+
+class GizmoOperator:
+    """An input source fed by the UI thread with the gizmo's latest pose."""
+
+    def __init__(self, initial: pin.SE3, axis_map: AxisMap, scale_m_per_mm: float) -> None:
+        self._initial = initial
+        self._axis_map = axis_map
+        self.scale_m_per_mm = scale_m_per_mm
+        self._target = initial.copy()
+        self._lock = threading.Lock()
+        self._dt = 1.0 / FRAME_RATE_HZ
+        self._next_t = 0.0
+        self._frame_id = 1
+
+    def set_target(self, target: pin.SE3) -> None:
+        with self._lock:
+            self._target = target.copy()
+
+    @property
+    def target(self) -> pin.SE3:
+        with self._lock:
+            return self._target.copy()
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
+
+    def poll(self, now_s: float) -> list[str]:
+        # A steady stream, like a tracker: the hand is "seen" while the console is open.
+        out: list[str] = []
+        if self._next_t <= now_s:
+            target = self.target
+            out.append(frame_for_target(target, self._initial, self._axis_map,
+                                        self.scale_m_per_mm, now_s, self._frame_id))
+            self._frame_id += 1
+            while self._next_t <= now_s:
+                self._next_t += self._dt
+        return out

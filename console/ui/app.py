@@ -1,0 +1,198 @@
+"""The browser console: a viser server over the control loop.
+
+The control thread runs the pipeline at its own rate; a UI thread reads the latest
+snapshot at 30 Hz and draws it, so drawing never delays a tick. Operator actions go into
+the loop's command queue; tuning goes in as a whole new ``Params``.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import viser
+
+from console.app import make_loop, make_source
+from console.inputs.base import InputSource
+from console.inputs.gizmo import GizmoOperator
+from console.params import Params
+from console.pipeline.controller import Command
+from console.robots.config import Robot, available_robots, load_robot
+from console.robots.paths import REPO_ROOT
+from console.runtime.loop import ControlLoop
+from console.ui.panel import ControlPanel
+from console.ui.ports import ensure_port_free
+from console.ui.scene import ConsoleScene
+
+UI_RATE_HZ = 30.0
+LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
+
+
+def input_choices(current: str) -> list[str]:
+    choices = ["gizmo", "demo"]
+    if LEAP_DIR.is_dir():
+        choices += [f"replay:{p}" for p in sorted(LEAP_DIR.glob("*.json.gz"))]
+    if current not in choices:
+        choices.append(current)
+    return choices
+
+
+@dataclass
+class UiOptions:
+    host: str = "127.0.0.1"
+    port: int = 8080
+    rate_hz: float = 120.0
+    ui_rate_hz: float = UI_RATE_HZ
+    auto_start: bool = True
+    settings_path: Path = Path("console_settings.json")
+
+
+class ConsoleApp:
+    def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
+        ensure_port_free(options.host, options.port)
+        self.options = options
+        self.server = viser.ViserServer(host=options.host, port=options.port,
+                                        label="Gesture teleoperation console")
+        if self.server.get_port() != options.port:
+            self.server.stop()
+            raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
+                               f"{options.port}")
+        self.url = f"http://{options.host}:{options.port}"
+        # Look at the arm from the front-left, z up: robots hang or stand around the origin.
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = (1.1, -1.3, 0.35)
+        self.server.initial_camera.look_at = (-0.1, 0.0, -0.25)
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._dragging = False
+        self.params = params
+        self.draw_count = 0
+        self._build(robot, input_spec)
+        self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
+        self._ui_thread.start()
+
+    # Building and switching -----------------------------------------------------------
+
+    def _build(self, robot: Robot, input_spec: str) -> None:
+        from console.app import RunOptions
+
+        self.robot = robot
+        self.input_spec = input_spec
+        self.gizmo_source: GizmoOperator | None = None
+        source: InputSource
+        if input_spec == "gizmo":
+            self.gizmo_source = GizmoOperator(robot.initial_pose, robot.settings.axis_map,
+                                              self.params.scale_m_per_mm)
+            source = self.gizmo_source
+        else:
+            source = make_source(input_spec, 1.0)
+        run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
+                         rate_hz=self.options.rate_hz)
+        self.loop: ControlLoop = make_loop(robot, self.params, run, source)
+        self.scene = ConsoleScene(self.server, robot, gizmo_is_input=self.gizmo_source is not None)
+        self.scene.gizmo.on_update(self._gizmo_moved)
+        self.scene.gizmo.on_drag_start(lambda _e: setattr(self, "_dragging", True))
+        self.scene.gizmo.on_drag_end(lambda _e: setattr(self, "_dragging", False))
+        self.panel = ControlPanel(
+            self.server, send=self.command, set_params=self.set_params,
+            get_params=lambda: self.params, robots=available_robots(), robot=robot.name,
+            inputs=input_choices(input_spec), input_spec=input_spec, on_switch=self.switch,
+            joint_names=robot.joint_names, settings_path=self.options.settings_path)
+        self.loop.start()
+
+    def switch(self, robot_name: str, input_spec: str) -> None:
+        """Reload with another robot or input (the arm holds while the scene is rebuilt)."""
+        with self._lock:
+            robot = self.robot if robot_name == self.robot.name else load_robot(robot_name)
+            self.loop.stop()
+            if self.loop.recorder is not None:
+                self.loop.recorder.close()
+            self.scene.remove()
+            self.server.gui.reset()
+            self._build(robot, input_spec)
+
+    # Entry points from the GUI (viser's threads) -----------------------------------------
+
+    def command(self, cmd: Command) -> None:
+        self.loop.command(cmd)
+
+    def set_params(self, params: Params) -> None:
+        self.params = params
+        if self.gizmo_source is not None:
+            self.gizmo_source.scale_m_per_mm = params.scale_m_per_mm
+        self.loop.set_params(params)
+
+    def _gizmo_moved(self, _event: object) -> None:
+        if self.gizmo_source is None:
+            return
+        g = self.scene.gizmo
+        w, x, y, z = (float(v) for v in g.wxyz)
+        rotation = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+        self.gizmo_source.set_target(pin.SE3(rotation, np.array(g.position, dtype=float)))
+
+    # The UI thread ----------------------------------------------------------------------
+
+    def _ui_loop(self) -> None:
+        period = 1.0 / self.options.ui_rate_hz
+        next_t = time.perf_counter()
+        while not self._stop.is_set():
+            with self._lock:
+                snap = self.loop.snapshot()
+                if snap is not None:
+                    measured = snap.measured.position if snap.measured is not None else None
+                    self.scene.draw(snap.tick, measured, snap.params.lock_radius_m,
+                                    self._dragging)
+                    self.panel.draw(snap)
+                    self.draw_count += 1
+            next_t += period
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_t = time.perf_counter()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._ui_thread.join(timeout=2)
+        self.loop.stop()
+        if self.loop.recorder is not None:
+            self.loop.recorder.close()
+        self.server.stop()
+
+
+def write_report(app: ConsoleApp, path: Path) -> None:
+    """What a benchmark driving this process from outside needs to know afterwards."""
+    snap = app.loop.snapshot()
+    path.write_text(json.dumps({
+        "t0_perf": app.loop.t0_perf, "scheduling": app.loop.scheduling,
+        "ticks": snap.stats.ticks if snap else 0,
+        "last_tick_s": snap.tick.time_s if snap else 0.0,
+        "tick_times_s": list(app.loop.tick_log),
+        "late_tick_times_s": list(app.loop.late_log),
+        "draws": app.draw_count,
+    }))
+
+
+def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
+          report: Path | None = None) -> int:
+    app = ConsoleApp(robot, params, input_spec, options)
+    print(f"console at {app.url} (robot {robot.name}, input {input_spec}); Ctrl-C stops",
+          flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+            if app.loop.error is not None:
+                print(f"error: the control loop stopped: {app.loop.error!r}")
+                return 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+        if report is not None:
+            write_report(app, report)
+    return 0

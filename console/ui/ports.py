@@ -1,0 +1,25 @@
+"""viser silently moves to the next port when its port is taken; the console must not."""
+
+from __future__ import annotations
+
+import socket
+
+
+class PortTaken(RuntimeError):
+    pass
+
+
+def ensure_port_free(host: str, port: int) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise PortTaken(f"port {port} on {host} is taken ({exc.strerror}); stop whatever "
+                            f"uses it or pass --port") from None
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
