@@ -29,3 +29,15 @@ def test_pipeline_bench_times_the_real_path():
     out = json.loads(proc.stdout)
     assert 0 < out["p50_ms"] <= out["p99_ms"]
     assert out["ik_ran_fraction"] > 0.1  # the frames moved the target: IK was in the path
+
+
+def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
+    proc = subprocess.run([sys.executable, "-m", "console", "bench", "ui", "--seconds", "3",
+                           "--json"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert {"loop_hz", "late_tick_fraction", "scene_latency_ms_median",
+            "scene_latency_ms_p90"} <= set(out)
+    assert out["scene_updates"] > 30  # ~30 Hz of scene updates reached the browser
+    assert 0 < out["scene_latency_ms_median"] <= out["scene_latency_ms_p90"]
+    assert 60 < out["loop_hz"] < 130

@@ -8,6 +8,7 @@ the loop's command queue; tuning goes in as a whole new ``Params``.
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -30,7 +31,21 @@ from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
 
 UI_RATE_HZ = 30.0
+CONSOLE_NICE = -5
 LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
+
+
+def raise_process_priority() -> str:
+    """Run the console's threads (UI, viser) ahead of other programs such as the browser
+    drawing it: a UI thread pre-empted while it holds the GIL would keep the control
+    thread waiting. Threads started afterwards inherit it; the control thread goes
+    further (real-time). Returns what took effect."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, min(os.getpriority(os.PRIO_PROCESS, 0),
+                                               CONSOLE_NICE))
+        return f"nice {CONSOLE_NICE}"
+    except (AttributeError, OSError):
+        return "default"
 
 
 def input_choices(current: str) -> list[str]:
@@ -55,6 +70,7 @@ class UiOptions:
 class ConsoleApp:
     def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
         ensure_port_free(options.host, options.port)
+        self.priority = raise_process_priority()
         self.options = options
         self.server = viser.ViserServer(host=options.host, port=options.port,
                                         label="Gesture teleoperation console")
@@ -65,8 +81,8 @@ class ConsoleApp:
         self.url = f"http://{options.host}:{options.port}"
         # Look at the arm from the front-left, z up: robots hang or stand around the origin.
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (1.1, -1.3, 0.35)
-        self.server.initial_camera.look_at = (-0.1, 0.0, -0.25)
+        self.server.initial_camera.position = (0.55, -1.0, 0.05)
+        self.server.initial_camera.look_at = (-0.2, 0.0, -0.4)
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._dragging = False
@@ -96,8 +112,6 @@ class ConsoleApp:
         self.loop: ControlLoop = make_loop(robot, self.params, run, source)
         self.scene = ConsoleScene(self.server, robot, gizmo_is_input=self.gizmo_source is not None)
         self.scene.gizmo.on_update(self._gizmo_moved)
-        self.scene.gizmo.on_drag_start(lambda _e: setattr(self, "_dragging", True))
-        self.scene.gizmo.on_drag_end(lambda _e: setattr(self, "_dragging", False))
         self.panel = ControlPanel(
             self.server, send=self.command, set_params=self.set_params,
             get_params=lambda: self.params, robots=available_robots(), robot=robot.name,
@@ -127,7 +141,17 @@ class ConsoleApp:
             self.gizmo_source.scale_m_per_mm = params.scale_m_per_mm
         self.loop.set_params(params)
 
-    def _gizmo_moved(self, _event: object) -> None:
+    def move_gizmo(self, pose: pin.SE3) -> None:
+        """Put the target gizmo somewhere, as if the operator had dragged it there."""
+        g = self.scene.gizmo
+        q = pin.Quaternion(pose.rotation)
+        g.position = pose.translation
+        g.wxyz = (q.w, q.x, q.y, q.z)
+        if self.gizmo_source is not None:
+            self.gizmo_source.set_target(pose)
+
+    def _gizmo_moved(self, event: viser.TransformControlsEvent) -> None:
+        self._dragging = event.phase != "end"
         if self.gizmo_source is None:
             return
         g = self.scene.gizmo

@@ -19,7 +19,7 @@ from console.robots.config import Robot
 from console.robots.paths import resolve_package_uri
 
 GHOST_RGBA = (0.35, 0.65, 1.0, 0.35)
-LOCK_RGB = (40, 200, 90)
+LOCK_RGB = (30, 210, 60)
 TRAIL_POINTS = 150
 # The measured arm is drawn when it differs from the command by more than this.
 GHOST_THRESHOLD_RAD = 0.01
@@ -63,10 +63,10 @@ class ConsoleScene:
         init = robot.initial_pose
         self.gizmo_is_input = gizmo_is_input
         self.gizmo = scene.add_transform_controls(
-            "/base/target", scale=0.18, wxyz=_wxyz(init.rotation), position=init.translation,
+            "/base/target", scale=0.25, wxyz=_wxyz(init.rotation), position=init.translation,
             opacity=1.0 if gizmo_is_input else 0.6)
         self.lock_sphere = scene.add_icosphere("/base/lock", radius=0.07, color=LOCK_RGB,
-                                               opacity=0.45, visible=False)
+                                               opacity=0.6, visible=False)
         self._lock_radius = 0.07
         self.label = scene.add_label("/base/status", "", position=(0.0, 0.0, 0.25),
                                      font_screen_scale=1.1)

@@ -1,0 +1,211 @@
+"""The console in a real browser: Debian's Chromium, headless, driven by Playwright.
+
+Each test drives the page the way an operator would (clicks, keys, a slider, a drag)
+and checks what the backend did, and for what is drawn, what the browser received or
+shows.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from PIL import Image
+
+from console.bench.browser import WsRecorder, launch
+from console.params import Params
+from console.pipeline.states import State
+from console.robots import load_robot
+from console.ui.app import ConsoleApp, UiOptions
+from console.ui.ports import PortTaken, ensure_port_free, free_port
+from console.ui.tuning import RANGES
+
+playwright = pytest.importorskip("playwright.sync_api")
+VIEW = {"width": 1400, "height": 850}
+PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with playwright.sync_playwright() as pw:
+        b = launch(pw)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def console(browser) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+                     UiOptions(port=free_port(), auto_start=False))
+    page = browser.new_page(viewport=VIEW)
+    recorder = WsRecorder(page)
+    page.goto(app.url)
+    wait_for(page, lambda: len(app.server.get_clients()) > 0, 20)
+    wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+    page.wait_for_timeout(1500)  # meshes in, first frames drawn
+    try:
+        yield app, page, recorder
+    finally:
+        page.close()
+        app.close()
+
+
+def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0) -> None:
+    for _ in range(int(timeout_s / 0.05)):
+        if predicate():
+            return
+        page.wait_for_timeout(50)
+    assert predicate(), "condition not met in time"
+
+
+def state(app: ConsoleApp) -> State:
+    return app.loop.snapshot().tick.state
+
+
+def screenshot(page) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
+
+
+def test_the_page_connects_and_draws_the_arm(console):
+    _, page, recorder = console
+    img = screenshot(page)[:, :PANEL_LEFT_PX]
+    # Not blank: the arm's greys and the hand's orange are on the canvas.
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 200
+    orange = (img[..., 0] > 180) & (img[..., 1] > 90) & (img[..., 1] < 180) & (img[..., 2] < 90)
+    assert orange.sum() > 50
+    received = [(m["type"], m["name"]) for _, msgs in recorder.take() for m in msgs
+                if isinstance(m.get("name"), str)]
+    assert any(t == "GlbMessage" and n.startswith("/robot/") for t, n in received)
+    assert any(n.startswith("/ghost/") for _, n in received)
+    assert any(n == "/base/target" for _, n in received)
+
+
+def test_buttons_change_the_backend_state(console):
+    app, page, _ = console
+    page.get_by_role("button", name="Start (S)").click()
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    page.get_by_role("button", name="Pause / Resume (space)").click()
+    wait_for(page, lambda: state(app) is State.PAUSED)
+    page.get_by_role("button", name="Pause / Resume (space)").click()
+    # Resumed: locked, and the gizmo (the "hand") is on the sphere, so it unlocks at once.
+    wait_for(page, lambda: "resume" in [e.cause for e in app.loop.controller.states.events])
+    page.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
+    wait_for(page, lambda: state(app) is State.ESTOP)
+    page.get_by_role("button", name="Reset after emergency stop").click()
+    wait_for(page, lambda: state(app) is State.WAITING)
+
+
+def test_keys_s_space_and_escape(console):
+    app, page, _ = console
+    page.mouse.click(300, 700)  # focus the scene, not a text field
+    page.keyboard.press("s")
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    page.keyboard.press("Space")
+    wait_for(page, lambda: state(app) is State.PAUSED)
+    page.keyboard.press("Escape")
+    wait_for(page, lambda: state(app) is State.ESTOP)
+
+
+def test_a_slider_change_reaches_the_running_pipeline(console):
+    app, page, _ = console
+    index = list(RANGES).index("alpha")
+    thumb = page.locator('[role="slider"]').nth(index)
+    assert thumb.get_attribute("aria-valuenow") == "0.4"
+    thumb.focus()
+    page.keyboard.press("ArrowRight")
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
+    assert math.isclose(app.loop.controller.params.alpha, 0.45)
+
+
+def _project(app: ConsoleApp, point: np.ndarray) -> np.ndarray:
+    """Pixel of a world point in the client's camera (OpenCV convention: z forward)."""
+    cam = next(iter(app.server.get_clients().values())).camera
+    R = _quat(cam.wxyz)
+    p = R.T @ (point - np.asarray(cam.position))
+    f = VIEW["height"] / 2 / math.tan(cam.fov / 2)
+    return np.array([VIEW["width"] / 2 + f * p[0] / p[2], VIEW["height"] / 2 + f * p[1] / p[2]])
+
+
+def _quat(wxyz) -> np.ndarray:
+    w, x, y, z = (float(v) for v in wxyz)
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+
+
+def test_dragging_the_gizmo_moves_the_arm(console):
+    app, page, _ = console
+    page.get_by_role("button", name="Start (S)").click()
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    start = app.loop.snapshot().tick.ee_pose.translation.copy()
+    g = app.scene.gizmo
+    centre = np.asarray(g.position)
+    # Grab one of the gizmo's arrows near its tip and pull along it, as an operator would.
+    R = _quat(g.wxyz)
+    scale = 0.25
+    moved = False
+    for axis_index in (1, 2, 0):
+        axis = R[:, axis_index]
+        for along in (0.9, 0.7, 1.0):
+            a = _project(app, centre + axis * scale * along)
+            b = _project(app, centre + axis * scale * (along + 0.4))
+            page.mouse.move(*a)
+            page.mouse.down()
+            for k in range(1, 11):
+                page.mouse.move(*(a + (b - a) * k / 10))
+                page.wait_for_timeout(30)
+            page.mouse.up()
+            page.wait_for_timeout(300)
+            if np.linalg.norm(np.asarray(g.position) - centre) > 0.02:
+                moved = True
+                break
+        if moved:
+            break
+    assert moved, "the drag did not move the gizmo"
+    wait_for(page, lambda: np.linalg.norm(
+        app.loop.snapshot().tick.ee_pose.translation - start) > 0.02, 10)
+
+
+def _greens(page) -> int:
+    img = screenshot(page)[:, :PANEL_LEFT_PX]
+    return int(((img[..., 1] > img[..., 0] + 50) & (img[..., 1] > img[..., 2] + 30)).sum())
+
+
+def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
+    app, page, _ = console
+    page.get_by_role("button", name="Start (S)").click()
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    page.wait_for_timeout(500)
+    before = _greens(page)
+    page.get_by_role("button", name="Pause / Resume (space)").click()
+    wait_for(page, lambda: state(app) is State.PAUSED)
+    here = app.gizmo_source.target
+    # While paused the operator's "hand" wanders off: on resume the arm stays locked.
+    away = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.15, 0.05]))
+    app.move_gizmo(away)
+    page.get_by_role("button", name="Pause / Resume (space)").click()
+    wait_for(page, lambda: state(app) is State.LOCKED)
+    wait_for(page, lambda: app.scene.lock_sphere.visible)
+    page.wait_for_timeout(800)
+    locked = _greens(page)
+    assert locked > before + 300
+    app.move_gizmo(here)  # back over the sphere
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    wait_for(page, lambda: not app.scene.lock_sphere.visible)
+    page.wait_for_timeout(800)
+    assert _greens(page) < locked - 300
+
+
+def test_a_taken_port_is_an_error_not_a_drift():
+    port = free_port()
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+                     UiOptions(port=port, auto_start=False))
+    try:
+        with pytest.raises(PortTaken, match=str(port)):
+            ensure_port_free("127.0.0.1", port)
+        with pytest.raises(PortTaken):
+            ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo", UiOptions(port=port))
+    finally:
+        app.close()
