@@ -38,9 +38,10 @@ def browser() -> Iterator[object]:
 
 
 @pytest.fixture
-def console(browser) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
+def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
     app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False))
+                     UiOptions(port=free_port(), auto_start=False,
+                               settings_path=tmp_path / "settings.json"))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     page.goto(app.url)
@@ -119,6 +120,40 @@ def test_a_slider_change_reaches_the_running_pipeline(console):
     page.keyboard.press("ArrowRight")
     wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
     assert math.isclose(app.loop.controller.params.alpha, 0.45)
+
+
+def test_settings_save_reset_and_load_from_the_panel(console):
+    app, page, _ = console
+    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("alpha"))
+    thumb.focus()
+    page.keyboard.press("ArrowRight")
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
+    page.get_by_role("button", name="Save settings").click()
+    path = app.options.settings_path
+    wait_for(page, path.exists)
+    assert '"alpha": 0.45' in path.read_text()
+    page.get_by_role("button", name="Reset to defaults").click()
+    wait_for(page, lambda: app.loop.snapshot().params == Params())
+    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.4")
+    page.get_by_role("button", name="Load settings").click()
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
+    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.45")
+
+
+def test_switching_robots_reloads_the_scene(console):
+    app, page, recorder = console
+    page.get_by_role("combobox", name="Robot").click()
+    page.get_by_role("option", name="panda", exact=True).click()
+    recorder.take()
+    page.get_by_role("button", name="Switch").click()
+    wait_for(page, lambda: app.robot.name == "panda", 30)
+    wait_for(page, lambda: app.loop.snapshot() is not None
+             and app.loop.snapshot().joint_names[0] == "panda_joint1", 30)
+    page.wait_for_timeout(1500)
+    names = {m["name"] for _, msgs in recorder.take() for m in msgs
+             if isinstance(m.get("name"), str)}
+    assert any("panda_link" in n for n in names)
+    assert page.get_by_role("button", name="Start (S)").count() == 1
 
 
 def _project(app: ConsoleApp, point: np.ndarray) -> np.ndarray:

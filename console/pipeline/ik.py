@@ -77,13 +77,14 @@ class IKSolver:
         self._model = kinematics.model
         self._data = kinematics.data
         self._fid = kinematics.tip_frame_id
+        self._root_M_base = kinematics.root_M_base
         self._eye6 = np.eye(6)
         self._eye3 = np.eye(3)
         wraps = kinematics.upper - kinematics.lower >= TWO_PI - 1e-6
         self._wraps: np.ndarray | None = wraps if wraps.any() else None
 
     def _root_target(self, target_base: pin.SE3) -> pin.SE3:
-        return self.kin._root_M_base * target_base
+        return self._root_M_base * target_base
 
     def _attempt(
         self, target: pin.SE3, q0: np.ndarray, tol: float, position_only: bool, deadline: float

@@ -92,6 +92,11 @@ class ArmKinematics:
             self._root_M_base = pin.SE3.Identity()
         self._base_M_root = self._root_M_base.inverse()
 
+    @property
+    def root_M_base(self) -> pin.SE3:
+        """Pose of the base frame in the model's root frame (where the URDF is drawn)."""
+        return self._root_M_base.copy()
+
     def to_config(self, theta: np.ndarray) -> np.ndarray:
         """Joint angles -> Pinocchio configuration vector."""
         if self._all_plain:

@@ -126,7 +126,7 @@ class ConsoleApp:
             self.loop.stop()
             if self.loop.recorder is not None:
                 self.loop.recorder.close()
-            self.scene.remove()
+            self.server.scene.reset()  # everything in the scene is this robot's
             self.server.gui.reset()
             self._build(robot, input_spec)
 

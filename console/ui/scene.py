@@ -55,7 +55,7 @@ class ConsoleScene:
         self._index = [robot.joint_names.index(n) if n in robot.joint_names else -1
                        for n in names]
         self._cfg = np.zeros(len(names))
-        root_M_base = robot.kinematics._root_M_base
+        root_M_base = robot.kinematics.root_M_base
         self.base = scene.add_frame("/base", wxyz=_wxyz(root_M_base.rotation),
                                     position=root_M_base.translation, axes_length=0.15,
                                     axes_radius=0.005)
@@ -122,10 +122,3 @@ class ConsoleScene:
                 self._trail.append(ee.translation.copy())
                 self.trail.points = np.array(self._trail)
             self.probe.position = (tick.time_s, 0.0, 0.0)
-
-    def remove(self) -> None:
-        self.urdf.remove()
-        self.ghost.remove()
-        for h in (self.base, self.tip, self.gizmo, self.lock_sphere, self.label, self.trail,
-                  self.probe):
-            h.remove()
