@@ -104,10 +104,11 @@ class Controller:
         self.q_arm = robot.initial_joints.copy()
         self.q_hand = robot.hand_initial.copy()
         self._hand_goal = self.q_hand.copy()
+        role_of = {joint: role for role, joint in robot.settings.hand.roles.items()}
+        self._hand_roles = [role_of.get(name, "") for name in robot.hand_names]
         self._q_ik = self.q_arm.copy()
         self._baseline: Baseline | None = None
         self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
-        self._new_offset = False
         self._solved_offset: np.ndarray | None = None  # the offset the last IK solved for
         self.latest_hand: HandFrame | None = None
         self._last_hand_time_s: float | None = None
@@ -187,15 +188,13 @@ class Controller:
         thresholds = np.array([p.deadband_position_m] * 3 + [p.deadband_orientation_rad] * 3)
         held = self._input.deadband.step(raw, thresholds)
         self._offset = self._input.mean.step(held, p.mean_window)
-        self._new_offset = True
 
     def _hand_goal_from(self, hand: HandFrame) -> np.ndarray:
         hs = self.robot.settings.hand
         if hs.kind == "hdt":
             angles = finger_angles(hand)
             goal = self._hand_goal.copy()
-            for i, name in enumerate(self.robot.hand_names):
-                role = next(r for r, j in hs.roles.items() if j == name)
+            for i, role in enumerate(self._hand_roles):
                 if role in angles and math.isfinite(angles[role]):
                     goal[i] = angles[role]
         elif hs.kind == "gripper":
@@ -204,6 +203,12 @@ class Controller:
         else:
             return self._hand_goal
         return clamp_to_limits(goal, self.robot.hand_lower, self.robot.hand_upper)
+
+    def _step_hand(self, goal: np.ndarray, dt_s: float) -> np.ndarray:
+        """Move the hand's joints towards goal at their own speed limits; the velocity."""
+        step = limit_step(self.q_hand, goal, self.robot.hand_max_velocity, dt_s, math.inf, 1.0)
+        self.q_hand = clamp_to_limits(step.q, self.robot.hand_lower, self.robot.hand_upper)
+        return step.velocity
 
     def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
              link_connected: bool = True) -> TickResult:
@@ -252,12 +257,10 @@ class Controller:
             t = sm.lock_check(now_s, distance, p.lock_radius_m)
             if t is not None:
                 self._reset_output_filters()
-                self._new_offset = True  # solve for the hand's target right away
-                self._solved_offset = None
+                self._solved_offset = None  # solve for the hand's target right away
             note(t)
-        if sm.state in FOLLOWING and target is not None and self._new_offset \
+        if sm.state in FOLLOWING and target is not None \
                 and not _same(self._offset, self._solved_offset):
-            self._new_offset = False
             self._solved_offset = None if self._offset is None else self._offset.copy()
             result = self.ik.solve(
                 target, self._q_ik, mode=p.solve_mode, budget_s=p.ik_budget_s,
@@ -298,20 +301,13 @@ class Controller:
             self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
             if newest is not None:
                 self._hand_goal = self._hand_goal_from(newest)
-            hand_step = limit_step(self.q_hand, self._hand_goal, self.robot.hand_max_velocity,
-                                   dt_s, math.inf, 1.0)
-            self.q_hand = clamp_to_limits(hand_step.q, self.robot.hand_lower,
-                                          self.robot.hand_upper)
-            velocity_hand = hand_step.velocity
+            velocity_hand = self._step_hand(self._hand_goal, dt_s)
         elif sm.state is State.HOMING:
             step = limit_step(self.q_arm, self.robot.initial_joints, speeds, dt_s,
                               p.jump_threshold_rad, p.jump_speed_fraction)
-            hand_step = limit_step(self.q_hand, self.robot.hand_initial,
-                                   self.robot.hand_max_velocity, dt_s, math.inf, 1.0)
             self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
-            self.q_hand = clamp_to_limits(hand_step.q, self.robot.hand_lower,
-                                          self.robot.hand_upper)
-            velocity_arm, velocity_hand = step.velocity, hand_step.velocity
+            velocity_arm = step.velocity
+            velocity_hand = self._step_hand(self.robot.hand_initial, dt_s)
             self._hand_goal = self.q_hand.copy()
             if (np.max(np.abs(self.q_arm - self.robot.initial_joints), initial=0.0)
                     < HOME_TOLERANCE_RAD

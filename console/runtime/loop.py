@@ -37,6 +37,7 @@ RATE_WINDOW = 240
 MAX_DT_PERIODS = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
 RT_PRIORITY = 20
+STATS_EVERY_S = 0.1
 
 
 def raise_thread_priority() -> str:
@@ -66,7 +67,6 @@ class LoopStats:
     loop_hz: float = 0.0
     input_hz: float = 0.0
     tick_ms_p50: float = 0.0
-    ik_ms_last: float | None = None
     ik_ms_p50: float = 0.0
     latency_ms_p50: float = 0.0  # frame arrival -> command handed to the link
     rejections: dict[str, int] = field(default_factory=dict)
@@ -127,6 +127,8 @@ class ControlLoop:
         self._last_state: State | None = None
         self.error: BaseException | None = None
         self.scheduling = "not started"
+        self._stats_cache: LoopStats | None = None
+        self._stats_at = 0.0
         # When each tick and each late tick started (loop time), for benchmarks' windows.
         self.tick_log: deque[float] = deque(maxlen=200_000)
         self.late_log: deque[float] = deque(maxlen=200_000)
@@ -234,7 +236,12 @@ class ControlLoop:
             self._ik_times.append(tick.ik_time_s)
         if self.recorder is not None:
             self._record(tick, frames, command, measured)
-        snap = Snapshot(tick, measured, self.controller.params, self._stats(tick), names,
+        # Medians over the windows cost more than the rest of the bookkeeping: refresh the
+        # figures a few times a second, which is as often as anyone reads them.
+        if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
+            self._stats_cache = self._stats(tick)
+            self._stats_at = now_s
+        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names,
                         time.time())
         self._snapshot = snap
         if self.on_tick is not None:
@@ -276,7 +283,6 @@ class ControlLoop:
             loop_hz=rate(self._tick_times),
             input_hz=rate(self._frame_times),
             tick_ms_p50=p50(self._tick_durations),
-            ik_ms_last=None if tick.ik_time_s is None else tick.ik_time_s * 1e3,
             ik_ms_p50=p50(self._ik_times),
             latency_ms_p50=p50(self._latencies),
             rejections=dict(Counter(self.controller.rejections)),
