@@ -244,3 +244,26 @@ def test_a_taken_port_is_an_error_not_a_drift():
             ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo", UiOptions(port=port))
     finally:
         app.close()
+
+
+def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "demo",
+                     UiOptions(port=free_port(), auto_start=True))
+    page = browser.new_page(viewport=VIEW)
+    recorder = WsRecorder(page)
+    try:
+        page.goto(app.url)
+        wait_for(page, lambda: len(app.server.get_clients()) > 0, 20)
+        page.wait_for_timeout(1000)
+        assert not app.scene._ghost_shown  # the arm is still: no ghost
+        recorder.take()
+        # The demo hand sweeps left from 3 s on; the simulated servos trail the command.
+        wait_for(page, lambda: app.scene._ghost_shown, 20)
+        page.wait_for_timeout(500)
+        shown = [m for _, msgs in recorder.take() for m in msgs
+                 if m.get("type") == "SetSceneNodeVisibilityMessage"
+                 and str(m.get("name", "")).startswith("/ghost") and m.get("visible")]
+        assert shown, "the browser never got the ghost made visible"
+    finally:
+        page.close()
+        app.close()

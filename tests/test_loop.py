@@ -58,13 +58,21 @@ def test_auto_start_once_a_hand_is_seen(hdt):
 def test_simulated_arm_tracks_within_its_speed_limits(hdt):
     names = hdt.joint_names
     n = len(names)
-    arm = SimulatedArm(names, np.zeros(n), np.full(n, 1.0))
     from console.links.base import JointState
 
+    arm = SimulatedArm(names, np.zeros(n), np.full(n, 1.0), response_time_s=0.0)
     arm.send(JointState(0.0, names, np.zeros(n), np.zeros(n)))
     arm.send(JointState(0.1, names, np.full(n, 5.0), np.zeros(n)))
     m = arm.measured()
     assert np.allclose(m.position, 0.1) and np.allclose(m.velocity, 1.0)
+    # With a servo lag, a small step is approached, not reached, in one short interval.
+    lagging = SimulatedArm(names, np.zeros(n), np.full(n, 10.0), response_time_s=0.1)
+    lagging.send(JointState(0.0, names, np.zeros(n), np.zeros(n)))
+    lagging.send(JointState(0.01, names, np.full(n, 0.1), np.zeros(n)))
+    assert np.allclose(lagging.measured().position, 0.01)
+    for k in range(2, 100):
+        lagging.send(JointState(0.01 * k, names, np.full(n, 0.1), np.zeros(n)))
+    assert np.allclose(lagging.measured().position, 0.1, atol=1e-4)
 
 
 def test_demo_script_covers_the_trial():

@@ -77,7 +77,8 @@ class ConsoleScene:
         # Carries the loop time of the tick drawn last, for the latency benchmark.
         self.probe = scene.add_frame("/latency_probe", show_axes=False, visible=False)
         self._last_q: np.ndarray | None = None
-        self._ghost_shown = True
+        self.ghost.show_visual = False  # until the measured arm differs from the command
+        self._ghost_shown = False
 
     def _cfg_of(self, q: np.ndarray) -> np.ndarray:
         for k, i in enumerate(self._index):
