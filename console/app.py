@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+import numpy as np
+
 from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
 from console.inputs.replay import ReplaySource
@@ -49,8 +51,8 @@ def make_source(spec: str, speed: float) -> InputSource:
 def make_loop(robot: Robot, params: Params, options: RunOptions,
               source: InputSource | None) -> ControlLoop:
     controller = Controller(robot, params)
-    link = SimulatedArm(robot.joint_names, controller.q_arm.tolist() + controller.q_hand.tolist(),
-                        list(robot.kinematics.max_velocity) + list(robot.hand_max_velocity))
+    link = SimulatedArm(robot.joint_names, np.concatenate([controller.q_arm, controller.q_hand]),
+                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
     recorder = None
     if options.record is not None:
         recorder = McapRecorder(options.record, robot.kinematics.base_frame, metadata={

@@ -117,15 +117,14 @@ def main(argv: list[str] | None = None) -> int:
         from console.ui.app import UiOptions, serve
         from console.ui.ports import PortTaken
 
-        if args.input == "gizmo" or args.input == "demo" or args.input.startswith("replay:"):
-            try:
-                return serve(robot, params, args.input, UiOptions(
-                    host=args.host, port=args.port, rate_hz=args.rate,
-                    auto_start=args.input == "demo" or args.auto_start,
-                    settings_path=args.settings_file), report=args.report)
-            except (PortTaken, RuntimeError, ValueError) as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
+        try:
+            return serve(robot, params, args.input, UiOptions(
+                host=args.host, port=args.port, rate_hz=args.rate,
+                auto_start=args.input == "demo" or args.auto_start,
+                settings_path=args.settings_file, record=args.record), report=args.report)
+        except (PortTaken, RuntimeError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if args.input == "gizmo":
         print("error: the gizmo input needs the browser console (drop --headless)",
               file=sys.stderr)

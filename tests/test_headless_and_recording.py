@@ -122,3 +122,28 @@ def test_help_documents_every_option():
         assert opt in proc.stdout
     proc = run_console("bench", "ik", "--help")
     assert proc.returncode == 0 and "--n" in proc.stdout
+
+
+def test_the_browser_console_records_too(tmp_path):
+    import signal
+    import time
+
+    from console.ui.ports import free_port
+
+    out = tmp_path / "ui.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "console", "--port", str(free_port()),
+                             "--record", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if line.startswith("console at "):
+                break
+        time.sleep(3)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+    assert proc.returncode == 0
+    assert len(read_topic(out, "/joint_commands")) > 200
+    assert len(list(read_hand_frames(out))) > 200

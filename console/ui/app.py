@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 import viser
 
-from console.app import make_loop, make_source
+from console.app import RunOptions, make_loop, make_source
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.params import Params
@@ -65,6 +65,7 @@ class UiOptions:
     ui_rate_hz: float = UI_RATE_HZ
     auto_start: bool = True
     settings_path: Path = Path("console_settings.json")
+    record: Path | None = None
 
 
 class ConsoleApp:
@@ -88,6 +89,7 @@ class ConsoleApp:
         self._dragging = False
         self.params = params
         self.draw_count = 0
+        self._record_path: Path | None = options.record
         self._build(robot, input_spec)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
@@ -95,8 +97,6 @@ class ConsoleApp:
     # Building and switching -----------------------------------------------------------
 
     def _build(self, robot: Robot, input_spec: str) -> None:
-        from console.app import RunOptions
-
         self.robot = robot
         self.input_spec = input_spec
         self.gizmo_source: GizmoOperator | None = None
@@ -108,7 +108,9 @@ class ConsoleApp:
         else:
             source = make_source(input_spec, 1.0)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
-                         rate_hz=self.options.rate_hz)
+                         rate_hz=self.options.rate_hz, record=self._record_path)
+        # A recording covers the robot and input it started with; a switch ends it.
+        self._record_path = None
         self.loop: ControlLoop = make_loop(robot, self.params, run, source)
         self.scene = ConsoleScene(self.server, robot, gizmo_is_input=self.gizmo_source is not None)
         self.scene.gizmo.on_update(self._gizmo_moved)
@@ -126,6 +128,7 @@ class ConsoleApp:
             self.loop.stop()
             if self.loop.recorder is not None:
                 self.loop.recorder.close()
+                print(f"recording {self.loop.recorder.path} ended at the switch", flush=True)
             self.server.scene.reset()  # everything in the scene is this robot's
             self.server.gui.reset()
             self._build(robot, input_spec)
@@ -207,6 +210,8 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
     app = ConsoleApp(robot, params, input_spec, options)
     print(f"console at {app.url} (robot {robot.name}, input {input_spec}); Ctrl-C stops",
           flush=True)
+    if options.record is not None:
+        print(f"recording to {options.record}", flush=True)
     try:
         while True:
             time.sleep(0.5)
