@@ -68,9 +68,5 @@ class ReplaySource:
     def finished(self) -> bool:
         return self._next >= len(self._frames)
 
-    @property
-    def duration_s(self) -> float:
-        return self._frames[-1].offset_s / self._speed if self._frames else 0.0
-
     def close(self) -> None:
         pass

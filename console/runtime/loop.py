@@ -85,7 +85,6 @@ class Snapshot:
     params: Params
     stats: LoopStats
     joint_names: tuple[str, ...]
-    wall_time_s: float
 
 
 class ControlLoop:
@@ -241,8 +240,7 @@ class ControlLoop:
         if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
             self._stats_cache = self._stats(tick)
             self._stats_at = now_s
-        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names,
-                        time.time())
+        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)
