@@ -35,8 +35,10 @@ LAMBDA_0 = 1e-9
 MAX_ITERS_PER_ATTEMPT = 60
 # An attempt whose error shrinks by less than this factor over STALL_WINDOW iterations
 # has stalled.
-STALL_RATIO = 0.9
-STALL_WINDOW = 6
+# (Chosen by a sweep on 3000-5000 random targets per robot: a quicker give-up buys more
+# restarts within the budget.)
+STALL_RATIO = 0.7
+STALL_WINDOW = 4
 
 
 def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
