@@ -48,11 +48,17 @@ def make_source(spec: str, speed: float) -> InputSource:
     raise ValueError(f"unknown input {spec!r}: use demo or replay:FILE")
 
 
+def simulated_arm(controller: Controller) -> SimulatedArm:
+    """The embedded link for a controller's robot, starting where the controller is."""
+    robot = controller.robot
+    return SimulatedArm(robot.joint_names, np.concatenate([controller.q_arm, controller.q_hand]),
+                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+
+
 def make_loop(robot: Robot, params: Params, options: RunOptions,
               source: InputSource | None) -> ControlLoop:
     controller = Controller(robot, params)
-    link = SimulatedArm(robot.joint_names, np.concatenate([controller.q_arm, controller.q_hand]),
-                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+    link = simulated_arm(controller)
     recorder = None
     if options.record is not None:
         recorder = McapRecorder(options.record, robot.kinematics.base_frame, metadata={

@@ -2,6 +2,7 @@ import time
 
 import numpy as np
 
+from console.app import simulated_arm
 from console.inputs.demo import ScriptedOperator, phase_at
 from console.links.sim import SimulatedArm
 from console.params import Params
@@ -12,8 +13,7 @@ from console.runtime.loop import ControlLoop
 
 def make_loop(robot, **kw):
     c = Controller(robot)
-    link = SimulatedArm(robot.joint_names, np.concatenate([c.q_arm, c.q_hand]),
-                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+    link = simulated_arm(c)
     return ControlLoop(c, ScriptedOperator(), link, **kw), link
 
 

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from console.app import simulated_arm
 from console.inputs.demo import ScriptedOperator
 from console.inputs.replay import load_leap_recording
 from console.links.base import JointState
-from console.links.sim import SimulatedArm
 from console.params import Params
 from console.pipeline.controller import Command, Controller
 from console.robots.config import Robot
@@ -48,8 +48,7 @@ def bench_frames(n: int, recording: Path = RECORDING) -> list[str]:
 def run_pipeline_bench(robot: Robot, n: int) -> dict:
     frames = bench_frames(n + 1)
     controller = Controller(robot, Params())
-    link = SimulatedArm(robot.joint_names, np.concatenate([controller.q_arm, controller.q_hand]),
-                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+    link = simulated_arm(controller)
     dt = 1 / 120
     controller.tick(0.0, dt, [frames[0]])
     controller.command(Command.START)

@@ -116,19 +116,18 @@ class ControlLoop:
         self._thread: threading.Thread | None = None
         self._snapshot: Snapshot | None = None
         self._t0: float | None = None
-        self._tick_times: deque[float] = deque(maxlen=RATE_WINDOW)
         self._tick_durations: deque[float] = deque(maxlen=RATE_WINDOW)
         self._frame_times: deque[float] = deque(maxlen=RATE_WINDOW)
         self._ik_times: deque[float] = deque(maxlen=RATE_WINDOW)
         self._latencies: deque[float] = deque(maxlen=RATE_WINDOW)
         self._ticks = 0
         self._late = 0
-        self._last_state: State | None = None
         self.error: BaseException | None = None
         self.scheduling = "not started"
         self._stats_cache: LoopStats | None = None
         self._stats_at = 0.0
-        # When each tick and each late tick started (loop time), for benchmarks' windows.
+        # When each tick and each late tick started (loop time): the loop rate, and the
+        # windows a benchmark counts in.
         self.tick_log: deque[float] = deque(maxlen=200_000)
         self.late_log: deque[float] = deque(maxlen=200_000)
 
@@ -192,7 +191,6 @@ class ControlLoop:
                 dt = self.period_s if last is None else min(elapsed - last, MAX_DT_PERIODS
                                                             * self.period_s)
                 last = elapsed
-                self.tick_log.append(elapsed)
                 self.step(elapsed, dt)
                 next_t += self.period_s
         except BaseException as exc:  # surfaced by the caller; the arm is left holding
@@ -225,7 +223,7 @@ class ControlLoop:
         measured = self.link.measured()
 
         self._ticks += 1
-        self._tick_times.append(now_s)
+        self.tick_log.append(now_s)
         self._tick_durations.append(sent - t_start)
         for _ in range(tick.accepted_frames):
             self._frame_times.append(now_s)
@@ -238,7 +236,7 @@ class ControlLoop:
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
         # figures a few times a second, which is as often as anyone reads them.
         if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
-            self._stats_cache = self._stats(tick)
+            self._stats_cache = self._stats()
             self._stats_at = now_s
         snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names)
         self._snapshot = snap
@@ -262,15 +260,16 @@ class ControlLoop:
             rec.target_pose(tick.target_pose, tick.time_s)
         for t in tick.transitions:
             rec.state(t.after.value, t.message, t.time_s)
-        if self._last_state is None and not tick.transitions:
+        if self._ticks == 1 and not tick.transitions:  # the state the run starts in
             rec.state(tick.state.value, tick.message, tick.time_s)
-        self._last_state = tick.state
 
-    def _stats(self, tick: TickResult) -> LoopStats:
+    def _stats(self) -> LoopStats:
         def rate(times: deque[float]) -> float:
-            if len(times) < 2 or times[-1] <= times[0]:
+            """Events per second over the last RATE_WINDOW of them."""
+            n = min(len(times), RATE_WINDOW)
+            if n < 2 or times[-1] <= times[-n]:
                 return 0.0
-            return (len(times) - 1) / (times[-1] - times[0])
+            return (n - 1) / (times[-1] - times[-n])
 
         def p50(xs: deque[float]) -> float:
             return float(np.median(xs)) * 1e3 if xs else 0.0
@@ -278,7 +277,7 @@ class ControlLoop:
         return LoopStats(
             ticks=self._ticks,
             late_ticks=self._late,
-            loop_hz=rate(self._tick_times),
+            loop_hz=rate(self.tick_log),
             input_hz=rate(self._frame_times),
             tick_ms_p50=p50(self._tick_durations),
             ik_ms_p50=p50(self._ik_times),
