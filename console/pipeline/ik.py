@@ -189,7 +189,8 @@ class IKSolver:
         q0 = np.minimum(np.maximum(np.asarray(seed, dtype=float), self.kin.lower), self.kin.upper)
         best_q: np.ndarray | None = None
         best_score = -math.inf
-        best_err = math.inf
+        best_err = math.inf  # the closest any attempt came
+        chosen_err = math.inf  # the error of the solution picked
         iterations = 0
         attempts = 0
         while True:
@@ -202,9 +203,9 @@ class IKSolver:
                     return IKResult(q, err, iterations, attempts, time.perf_counter() - t0)
                 score = self._score(q, mode, current)
                 if score > best_score:
-                    best_q, best_score = q, score
+                    best_q, best_score, chosen_err = q, score, err
             if time.perf_counter() > deadline:
                 break
             q0 = self.random_configuration()
-        return IKResult(best_q, best_err if best_q is None else 0.0, iterations, attempts,
-                        time.perf_counter() - t0)
+        return IKResult(best_q, best_err if best_q is None else chosen_err, iterations,
+                        attempts, time.perf_counter() - t0)
