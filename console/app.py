@@ -112,8 +112,6 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
         print("interrupted", file=out)
     finally:
         loop.stop()
-        if loop.recorder is not None:
-            loop.recorder.close()
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
         return 1

@@ -129,6 +129,8 @@ class McapRecorder:
                 self.dropped += 1
 
     def close(self) -> None:
+        if self._fh.closed:
+            return
         self._queue.put(_STOP)
         self._thread.join()
         self._writer.finish()

@@ -160,9 +160,12 @@ class ControlLoop:
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop the thread and finish the recording (the loop owns its recorder)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+        if self.recorder is not None:
+            self.recorder.close()
 
     @property
     def running(self) -> bool:

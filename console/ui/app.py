@@ -127,7 +127,6 @@ class ConsoleApp:
             robot = self.robot if robot_name == self.robot.name else load_robot(robot_name)
             self.loop.stop()
             if self.loop.recorder is not None:
-                self.loop.recorder.close()
                 print(f"recording {self.loop.recorder.path} ended at the switch", flush=True)
             self.server.scene.reset()  # everything in the scene is this robot's
             self.server.gui.reset()
@@ -187,8 +186,6 @@ class ConsoleApp:
         self._stop.set()
         self._ui_thread.join(timeout=2)
         self.loop.stop()
-        if self.loop.recorder is not None:
-            self.loop.recorder.close()
         self.server.stop()
 
 
