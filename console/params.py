@@ -50,6 +50,11 @@ class Params:
     # Singularity handling: slow down past the first condition number, refuse past the second.
     singularity_slow_cond: float = 60.0
     singularity_stop_cond: float = 250.0
+    # Collision safety: the distance between any two parts (links, keep-out volumes) at
+    # which steps towards each other are scaled down, and at which the arm holds.
+    collision_check: bool = True
+    collision_slow_distance_m: float = 0.05
+    collision_stop_distance_m: float = 0.01
     # Operator states
     lock_radius_m: float = 0.07
     hand_lost_timeout_s: float = 0.25
@@ -83,6 +88,10 @@ class Params:
         for name in ("mean_window", "median_window"):
             if not 1 <= getattr(self, name) <= 100:
                 raise ValueError(f"{name} must be an integer in [1, 100]")
+        if self.collision_stop_distance_m < 0:
+            raise ValueError("collision_stop_distance_m must be >= 0")
+        if self.collision_slow_distance_m <= self.collision_stop_distance_m:
+            raise ValueError("collision_slow_distance_m must exceed collision_stop_distance_m")
         if self.singularity_stop_cond <= self.singularity_slow_cond:
             raise ValueError("singularity_stop_cond must exceed singularity_slow_cond")
         return self

@@ -2,7 +2,7 @@
 
     frames -> parse -> gate -> map -> dead band -> mean   (per input frame)
            -> IK -> clamp -> alpha-beta -> median -> clamp -> singularity scale
-           -> velocity limit -> command                  (per control tick)
+           -> velocity limit -> collision guard -> command   (per control tick)
 
 The controller is pure computation: the control thread calls ``tick`` at a fixed rate
 with the frames that arrived since the last tick and what the link measured. Every stage
@@ -24,6 +24,7 @@ import pinocchio as pin
 
 from console.params import Params
 from console.pipeline.alpha_beta import AlphaBetaFilter
+from console.pipeline.collision import Clearance, CollisionChecker, GuardedStep, KeepOutBox
 from console.pipeline.deadband import DeadBand
 from console.pipeline.fingers import finger_angles, gripper_opening
 from console.pipeline.gate import FrameGate
@@ -75,6 +76,8 @@ class TickResult:
     condition_number: float
     transitions: tuple[Transition, ...]
     accepted_frames: int
+    clearance: Clearance | None = None  # at q; None while the collision check is off
+    collision_held: bool = False  # the guard stopped the arm short this tick
 
 
 @dataclass
@@ -114,6 +117,8 @@ class Controller:
         self._last_hand_time_s: float | None = None
         self.last_valid_ee_m = robot.initial_pose.translation.copy()
         self._pending: list[Command] = []
+        self.collision: CollisionChecker = robot.collision
+        self._clearance: Clearance | None = None  # at the current command
         self._reset_output_filters()
 
     # Commands from the operator (buttons, keys) are queued and applied at the next tick,
@@ -123,6 +128,38 @@ class Controller:
 
     def set_params(self, params: Params) -> None:
         self.params = params.validated()
+
+    def set_keep_out(self, volumes: Sequence[KeepOutBox]) -> None:
+        """Replace the keep-out volumes. The checker is built here, in the caller's thread;
+        the control thread picks up the new one, whole, at its next tick."""
+        self.collision = self.robot.collision.with_keep_out(volumes)
+
+    @property
+    def keep_out(self) -> tuple[KeepOutBox, ...]:
+        return self.collision.keep_out
+
+    def _command_q(self) -> np.ndarray:
+        return np.concatenate([self.q_arm, self.q_hand])
+
+    def _move_to(self, q_arm: np.ndarray, q_hand: np.ndarray, checker: CollisionChecker,
+                 dt_s: float) -> GuardedStep | None:
+        """Take the step to (q_arm, q_hand) through the collision guard; None when the
+        check is off."""
+        p = self.params
+        if not p.collision_check:
+            self.q_arm, self.q_hand = q_arm, q_hand
+            self._clearance = None
+            return None
+        q_now = self._command_q()
+        if self._clearance is None:
+            self._clearance = checker.clearance(q_now, p.collision_slow_distance_m)
+        guarded = checker.guard(q_now, self._clearance, np.concatenate([q_arm, q_hand]),
+                                dt_s, p.collision_slow_distance_m,
+                                p.collision_stop_distance_m)
+        self.q_arm = guarded.q[: self._n_arm].copy()
+        self.q_hand = guarded.q[self._n_arm:].copy()
+        self._clearance = guarded.clearance
+        return guarded
 
     def _reset_output_filters(self) -> None:
         self._alpha_beta.reset(self.q_arm)
@@ -205,10 +242,9 @@ class Controller:
         return clamp_to_limits(goal, self.robot.hand_lower, self.robot.hand_upper)
 
     def _step_hand(self, goal: np.ndarray, dt_s: float) -> np.ndarray:
-        """Move the hand's joints towards goal at their own speed limits; the velocity."""
+        """The hand's joints one step towards goal at their own speed limits."""
         step = limit_step(self.q_hand, goal, self.robot.hand_max_velocity, dt_s, math.inf, 1.0)
-        self.q_hand = clamp_to_limits(step.q, self.robot.hand_lower, self.robot.hand_upper)
-        return step.velocity
+        return clamp_to_limits(step.q, self.robot.hand_lower, self.robot.hand_upper)
 
     def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
              link_connected: bool = True) -> TickResult:
@@ -280,11 +316,15 @@ class Controller:
                 self.last_valid_ee_m = self.kin.fk(self._q_ik).translation.copy()
             note(sm.ik_outcome(now_s, ok, detail))
 
-        # 4. Output stabilisation and the velocity limit.
+        # 4. Output stabilisation, the velocity limit and the collision guard.
+        checker = self.collision  # one checker for the whole tick, even if one is swapped in
+        if p.collision_check and self._clearance is None:
+            self._clearance = checker.clearance(self._command_q(), p.collision_slow_distance_m)
         condition = self.kin.condition_number(self.q_arm, p.position_only)
-        velocity_arm = np.zeros(self._n_arm)
-        velocity_hand = np.zeros(len(self.q_hand))
+        q_before = self._command_q()
         speeds = np.minimum(p.velocity_limit_rad_s, self.kin.max_velocity)
+        guarded: GuardedStep | None = None
+        moved = False
         if sm.state in FOLLOWING:
             goal = clamp_to_limits(self._q_ik, self.kin.lower, self.kin.upper)
             smoothed = self._alpha_beta.step(goal, p.alpha, p.beta, p.sample_time_s)
@@ -297,17 +337,18 @@ class Controller:
                 notice = "Near a singularity: slowing down"
             elif step.large_jump:
                 notice = "Large move: the arm is moving there slowly"
-            velocity_arm = step.velocity
-            self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
             if newest is not None:
                 self._hand_goal = self._hand_goal_from(newest)
-            velocity_hand = self._step_hand(self._hand_goal, dt_s)
+            guarded = self._move_to(clamp_to_limits(step.q, self.kin.lower, self.kin.upper),
+                                    self._step_hand(self._hand_goal, dt_s), checker, dt_s)
+            moved = True
         elif sm.state is State.HOMING:
             step = limit_step(self.q_arm, self.robot.initial_joints, speeds, dt_s,
                               p.jump_threshold_rad, p.jump_speed_fraction)
-            self.q_arm = clamp_to_limits(step.q, self.kin.lower, self.kin.upper)
-            velocity_arm = step.velocity
-            velocity_hand = self._step_hand(self.robot.hand_initial, dt_s)
+            guarded = self._move_to(clamp_to_limits(step.q, self.kin.lower, self.kin.upper),
+                                    self._step_hand(self.robot.hand_initial, dt_s), checker,
+                                    dt_s)
+            moved = True
             self._hand_goal = self.q_hand.copy()
             if (np.max(np.abs(self.q_arm - self.robot.initial_joints), initial=0.0)
                     < HOME_TOLERANCE_RAD
@@ -317,15 +358,25 @@ class Controller:
                 self.last_valid_ee_m = self.robot.initial_pose.translation.copy()
                 self._offset = None
                 note(sm.home_reached(now_s))
+        if not p.collision_check:
+            self._clearance = None
+        held = guarded is not None and guarded.held
+        if held and self._clearance is not None:
+            notice = (f"Holding: {self._clearance.describe()}; "
+                      "move the hand away to carry on")
+        elif guarded is not None and guarded.scale < 1.0:
+            notice = f"Near a collision: {guarded.clearance.describe()}, slowing down"
+        velocity = (self._command_q() - q_before) / dt_s if moved and dt_s > 0 \
+            else np.zeros(len(q_before))
 
         ee = self.kin.fk(self.q_arm)
         return TickResult(
             time_s=now_s, state=sm.state, message=sm.message, notice=notice,
-            q=np.concatenate([self.q_arm, self.q_hand]),
-            velocity=np.concatenate([velocity_arm, velocity_hand]),
+            q=self._command_q(), velocity=velocity,
             target_pose=target, ee_pose=ee, last_valid_ee_m=self.last_valid_ee_m.copy(),
             hand=newest,
             hand_confidence=self.latest_hand.confidence if self.latest_hand is not None else 0.0,
             ik_time_s=ik_time, ik_ok=ik_ok, condition_number=condition,
             transitions=tuple(transitions), accepted_frames=accepted,
+            clearance=self._clearance, collision_held=held,
         )

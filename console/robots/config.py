@@ -1,27 +1,32 @@
 """Per-robot settings (``robot.toml`` next to each URDF) and the loaded ``Robot``.
 
 A settings file names the URDF, the base and tip frames, the arm joints, the initial pose
-(as joint angles, or as a pose with an IK seed), the hand-to-robot axis map, and how the
-operator's fingers drive the robot's hand. Any other arm works from ``--urdf`` alone: the
-chain runs from the root to the last link, the initial pose is the middle of the limits.
+(as joint angles, or as a pose with an IK seed), the hand-to-robot axis map, how the
+operator's fingers drive the robot's hand, and the keep-out volumes around the arm (the
+vehicle it is mounted on) with any link pairs the collision check should skip. Any other
+arm works from ``--urdf`` alone: the chain runs from the root to the last link, the initial
+pose is the middle of the limits.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import coal
 import numpy as np
 import pinocchio as pin
 
 from console.params import SolveMode
+from console.pipeline.collision import CollisionChecker, KeepOutBox
 from console.pipeline.ik import IKSolver
 from console.pipeline.kinematics import ArmKinematics
 from console.pipeline.mapping import AxisMap
-from console.robots.paths import ROBOT_DESCRIPTION_DIR, resolve_urdf
+from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir, resolve_urdf
 
 SETTINGS_NAME = "robot.toml"
 HDT_ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox")
@@ -62,6 +67,8 @@ class RobotSettings:
     initial_seed: tuple[float, ...] | None = None
     axis_map: AxisMap = field(default_factory=AxisMap)
     hand: HandSettings = field(default_factory=HandSettings)
+    keep_out: tuple[KeepOutBox, ...] = ()
+    ignore_pairs: tuple[tuple[str, str], ...] = ()
     description: str = ""
     settings_path: Path | None = None
 
@@ -73,6 +80,28 @@ def _tuple(v: Any, n: int | None, what: str) -> tuple[float, ...]:
     if not all(math.isfinite(x) for x in out):
         raise ValueError(f"{what} must be finite")
     return out
+
+
+def _keep_out(data: dict[str, Any]) -> tuple[KeepOutBox, ...]:
+    boxes = []
+    for i, box in enumerate(data.get("keep_out", [])):
+        try:
+            boxes.append(KeepOutBox(
+                name=str(box["name"]),
+                centre_m=_tuple(box["centre"], 3, f"keep_out[{i}].centre"),
+                size_m=_tuple(box["size"], 3, f"keep_out[{i}].size"),
+                ignore_links=tuple(str(n) for n in box.get("ignore", ())),
+            ))
+        except KeyError as exc:
+            raise ValueError(f"keep_out[{i}] needs {exc}") from exc
+    return tuple(boxes)
+
+
+def _ignore_pairs(data: dict[str, Any]) -> tuple[tuple[str, str], ...]:
+    pairs = data.get("collision", {}).get("ignore_pairs", [])
+    if not all(isinstance(p, list) and len(p) == 2 for p in pairs):
+        raise ValueError("collision.ignore_pairs must be a list of [link, link] pairs")
+    return tuple((str(a), str(b)) for a, b in pairs)
 
 
 def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSettings:
@@ -116,6 +145,8 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             if "seed" in initial else None,
             axis_map=axis_map,
             hand=hand_settings,
+            keep_out=_keep_out(data),
+            ignore_pairs=_ignore_pairs(data),
             description=str(data.get("description", "")),
             settings_path=path,
         )
@@ -159,6 +190,7 @@ class Robot:
     hand_upper: np.ndarray
     hand_max_velocity: np.ndarray
     hand_initial: np.ndarray
+    collision: CollisionChecker
 
     @property
     def name(self) -> str:
@@ -177,6 +209,22 @@ def _joint_limits(model: pin.Model, name: str) -> tuple[float, float, float]:
     v = float(model.velocityLimit[j.idx_v])
     return (float(model.lowerPositionLimit[j.idx_q]), float(model.upperPositionLimit[j.idx_q]),
             v if v > 0 else 1.0)
+
+
+def load_collision_geometry(full_model: pin.Model, urdf: Path) -> pin.GeometryModel:
+    """The URDF's collision elements; meshes replaced by their convex hulls (GJK on a hull
+    takes microseconds, on the mesh itself a hundred times longer)."""
+    package_dirs = []
+    with contextlib.suppress(FileNotFoundError):  # only erd's URDFs need it
+        package_dirs.append(str(example_robot_data_dir().parent))
+    geometry = pin.buildGeomFromUrdf(full_model, str(urdf), pin.GeometryType.COLLISION,
+                                     package_dirs=package_dirs)
+    for obj in geometry.geometryObjects:
+        shape = obj.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            shape.buildConvexHull(True, "Qt")
+            obj.geometry = shape.convex
+    return geometry
 
 
 def build_robot(settings: RobotSettings) -> Robot:
@@ -215,10 +263,16 @@ def build_robot(settings: RobotSettings) -> Robot:
         hand_initial = np.full(len(hand_names), settings.hand.open_value)
     else:
         hand_initial = np.clip(np.zeros(len(hand_names)), lower, upper)
+    collision = CollisionChecker(
+        full, load_collision_geometry(full, settings.urdf), kin.names + hand_names,
+        kin.names, kin.root_M_base, settings.keep_out, settings.ignore_pairs,
+        reference_configs=[np.concatenate([q0, hand_initial])],
+    )
     return Robot(
         settings=settings, full_model=full, kinematics=kin, initial_joints=q0,
         initial_pose=kin.fk(q0), hand_names=hand_names, hand_lower=lower, hand_upper=upper,
         hand_max_velocity=np.array([lim[2] for lim in limits]), hand_initial=hand_initial,
+        collision=collision,
     )
 
 

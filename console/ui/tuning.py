@@ -31,6 +31,8 @@ RANGES: dict[str, Range] = {
     "jump_speed_fraction": Range("Large jump speed (fraction)", 0.1, 1.0, 0.05),
     "singularity_slow_cond": Range("Singularity: slow from (cond)", 10, 500, 5),
     "singularity_stop_cond": Range("Singularity: stop at (cond)", 20, 2000, 10),
+    "collision_slow_distance_m": Range("Collision: slow within (m)", 0.01, 0.2, 0.005),
+    "collision_stop_distance_m": Range("Collision: stop at (m)", 0.0, 0.1, 0.001),
     "lock_radius_m": Range("Lock radius (m)", 0.01, 0.3, 0.005),
     "hand_lost_timeout_s": Range("Hand lost after (s)", 0.05, 2.0, 0.05),
     "min_confidence": Range("Minimum confidence", 0.0, 1.0, 0.05),
@@ -38,7 +40,7 @@ RANGES: dict[str, Range] = {
 }
 
 CHOICES: dict[str, tuple[str, ...]] = {"solve_mode": tuple(m.value for m in SolveMode)}
-SWITCHES = ("position_only",)
+SWITCHES = ("position_only", "collision_check")
 
 
 def all_controls_cover_params() -> bool:

@@ -11,10 +11,18 @@
       <material name="arm_grey"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.041321" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.082642"/></geometry>
+      <origin xyz="0 0 -0.023821" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.047642"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.08" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.16"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.023821" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.047642"/></geometry>
+    </collision>
   </link>
   <link name="link1">
     <visual>
@@ -23,10 +31,18 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.03763" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.07526"/></geometry>
+      <origin xyz="0 0 -0.01513" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.03026"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.01513" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.03026"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -40,10 +56,18 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.05" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.1"/></geometry>
+      <origin xyz="0 0 -0.0325" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.065"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.0325" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.065"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -57,10 +81,18 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.070013" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.140026"/></geometry>
+      <origin xyz="0 0 -0.047513" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.095026"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.047513" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.095026"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -74,10 +106,18 @@
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.059109" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.118218"/></geometry>
+      <origin xyz="0 0 -0.041609" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.083218"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.041609" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.083218"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -87,14 +127,22 @@
   <link name="link5">
     <visual>
       <origin xyz="0 0 0" rpy="0 1.57079632679 0"/>
-      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.0283364" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.0566728"/></geometry>
+      <origin xyz="0 0 -0.0133364" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.0266728"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 0"/>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.0133364" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.0266728"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -104,14 +152,22 @@
   <link name="link6">
     <visual>
       <origin xyz="0 0 0" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
-      <origin xyz="0 0 -0.025" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.05"/></geometry>
+      <origin xyz="0 0 -0.0075" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.015"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.0075" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.015"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -121,14 +177,22 @@
   <link name="link7">
     <visual>
       <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
-      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
       <material name="joint_dark"/>
     </visual>
     <visual>
       <origin xyz="0 0 -0.0175" rpy="0 3.14159265359 0"/>
-      <geometry><cylinder radius="0.035" length="0.035"/></geometry>
+      <geometry><cylinder radius="0.03" length="0.035"/></geometry>
       <material name="arm_grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 1.57079632679 1.57079632679"/>
+      <geometry><cylinder radius="0.035" length="0.06"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 -0.0175" rpy="0 3.14159265359 0"/>
+      <geometry><cylinder radius="0.03" length="0.035"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -141,6 +205,10 @@
       <geometry><box size="0.05 0.16 0.09"/></geometry>
       <material name="hand_orange"/>
     </visual>
+    <collision>
+      <origin xyz="0 -0.085 0" rpy="0 0 0"/>
+      <geometry><box size="0.05 0.16 0.09"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -153,6 +221,10 @@
       <geometry><cylinder radius="0.012" length="0.0633624"/></geometry>
       <material name="hand_orange"/>
     </visual>
+    <collision>
+      <origin xyz="0.00107 -0.013795 0.0285" rpy="0 0.451971512789 -1.493386981"/>
+      <geometry><cylinder radius="0.012" length="0.0633624"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -165,6 +237,10 @@
       <geometry><box size="0.02 0.02 0.06"/></geometry>
       <material name="hand_orange"/>
     </visual>
+    <collision>
+      <origin xyz="0 -0.02 0.03" rpy="0 0 0"/>
+      <geometry><box size="0.02 0.02 0.06"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -177,6 +253,10 @@
       <geometry><box size="0.022 0.07 0.02"/></geometry>
       <material name="hand_orange"/>
     </visual>
+    <collision>
+      <origin xyz="0 -0.035 0" rpy="0 0 0"/>
+      <geometry><box size="0.022 0.07 0.02"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>
@@ -189,6 +269,10 @@
       <geometry><box size="0.022 0.07 0.02"/></geometry>
       <material name="hand_orange"/>
     </visual>
+    <collision>
+      <origin xyz="0 -0.035 0" rpy="0 0 0"/>
+      <geometry><box size="0.022 0.07 0.02"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.5"/>
       <origin xyz="0 0 0"/>

@@ -12,7 +12,8 @@ the study's initial pose (x -0.268, y -0.070, z -0.614 m; rpy 3.136, -1.343, -3.
 reachable with orientation, which a test checks.
 
 Visual geometry is simple: a cylinder along every link offset, a box for the palm and
-fingers, so the model reads as an arm and hand without anyone's mesh files.
+fingers, so the model reads as an arm and hand without anyone's mesh files. The collision
+geometry is the same shapes.
 
 Run ``python robot_description/hdt_adroit/make_urdf.py`` to regenerate; a test checks the
 committed file is what this script writes.
@@ -159,12 +160,21 @@ def build_links() -> dict[str, Link]:
     # A tube from each link's origin to every child joint's origin along the arm.
     for j in ARM_JOINTS:
         offset = np.asarray(j.xyz, dtype=float)
+        # The wrist's 60 N m actuators are smaller than the shoulder's and elbow's.
+        wrist = j.effort < 100.0
+        radius, length = (0.035, 0.06) if wrist else (0.045, 0.07)
         if np.linalg.norm(offset) > 1e-6:
+            # The tube ends where the next joint's housing begins (inside it, it would be
+            # hidden, and as collision geometry it would stick out past the housing).
+            direction = offset / np.linalg.norm(offset)
+            along = j.axis is not None and abs(float(np.dot(j.axis, direction))) > 0.9
+            inset = (length / 2 if along else radius) if j.axis is not None else 0.0
             links[j.parent].visuals.append(
-                cylinder_between(np.zeros(3), offset, 0.035, GREY)
+                cylinder_between(np.zeros(3), offset - direction * inset,
+                                 0.03 if wrist else 0.035, GREY)
             )
         if j.axis is not None:
-            links[j.child].visuals.append(joint_housing(j.axis))
+            links[j.child].visuals.append(joint_housing(j.axis, radius, length))
 
     # Palm: a flat block reaching from the wrist to the knuckles (fingers point along -y).
     links["palm"].visuals.append(box_at((0, -0.085, 0), (0.05, 0.16, 0.09), ORANGE))
@@ -179,6 +189,13 @@ def build_links() -> dict[str, Link]:
         box_at((0, -0.02, 0.03), (0.02, 0.02, 0.06), ORANGE)
     )
     return links
+
+
+def as_collision(visual: str) -> str:
+    """The same geometry as a collision element (no material)."""
+    lines = [ln for ln in visual.splitlines() if "<material" not in ln]
+    return "\n".join(lines).replace("<visual>", "<collision>").replace("</visual>",
+                                                                       "</collision>")
 
 
 def inertial(mass_kg: float) -> str:
@@ -201,7 +218,9 @@ def urdf_text() -> str:
         f'  <material name="{ORANGE}"><color rgba="0.95 0.55 0.15 1"/></material>',
     ]
     for link in links.values():
-        body = list(link.visuals)
+        # Collision geometry is the visual geometry (cylinders and boxes, which coal's
+        # distance queries handle exactly, no meshes to approximate).
+        body = list(link.visuals) + [as_collision(v) for v in link.visuals]
         if link.name != "base_link" and link.name != "tool_frame":
             body.append(inertial(0.5))
         if body:
