@@ -267,3 +267,45 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
     finally:
         page.close()
         app.close()
+
+
+def test_keep_out_volumes_are_drawn_and_the_operator_can_add_and_remove_one(console):
+    app, page, recorder = console
+    received = {(m["type"], m.get("name")) for _, msgs in recorder.take() for m in msgs}
+    assert ("BoxMessage", "/base/keep_out/vehicle") in received
+    page.get_by_text("Keep-out volumes").click()
+    # (viser's labels point at another id than their inputs: find the field by its value.)
+    field_id = page.locator('input[value="obstacle 1"]').get_attribute("id")
+    name = page.locator(f'[id="{field_id}"]')
+    name.fill("rock")
+    name.press("Enter")
+    page.get_by_role("button", name="Add box").click()
+    wait_for(page, lambda: [b.name for b in app.loop.controller.keep_out] == ["vehicle", "rock"])
+    rock = app.loop.controller.keep_out[1]
+    assert rock.added_by_operator and rock.size_m == (0.2, 0.2, 0.2)
+    wait_for(page, lambda: ("BoxMessage", "/base/keep_out/rock") in {
+        (m["type"], m.get("name")) for _, msgs in recorder.take() for m in msgs})
+    # The vehicle came with the robot: the operator can only remove what they added.
+    page.get_by_role("button", name="Remove selected").click()
+    wait_for(page, lambda: [b.name for b in app.loop.controller.keep_out] == ["vehicle"])
+
+
+def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(console):
+    app, page, recorder = console
+    page.get_by_role("button", name="Start (S)").click()
+    wait_for(page, lambda: state(app) is State.RUNNING)
+    here = app.gizmo_source.target
+    recorder.take()
+    app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
+    wait_for(page, lambda: app.loop.snapshot().tick.collision_held, 30)
+    wait_for(page, lambda: len(app.scene.links_shown_too_close()) > 0, 5)
+    wait_for(page, lambda: page.get_by_text("Holding:").count() > 0, 5)
+    msgs = [m for _, ms in recorder.take() for m in ms]
+    shown = {m["name"] for m in msgs if str(m.get("name", "")).startswith("/too_close/")
+             and m.get("visible") is True}
+    assert shown, "no collision geometry was shown in red"
+    assert any(m.get("name") == "/base/keep_out/vehicle" and "color" in str(m) for m in msgs)
+    # Back down: the hold ends and the red goes.
+    app.move_gizmo(here)
+    wait_for(page, lambda: not app.loop.snapshot().tick.collision_held, 10)
+    wait_for(page, lambda: not app.scene.links_shown_too_close(), 30)

@@ -3,8 +3,9 @@
 Whatever arrives — good frames, garbage, NaN, the wrong hand, two hands, impossible
 jumps, time running backwards, operator commands at any moment, the link dropping,
 parameters changing — every command stays inside the joint limits, no joint moves faster
-than its limit, and nothing moves while paused, locked, waiting, hand-lost, link-lost or
-emergency-stopped.
+than its limit, no command brings any two parts (links, the vehicle) closer than the stop
+distance or closer than they already were, and nothing moves while paused, locked,
+waiting, hand-lost, link-lost or emergency-stopped.
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ def test_invariants_hold_on_any_stream(robot_name, events):
     c = Controller(robot)
     prev_q = np.concatenate([c.q_arm, c.q_hand])
     prev_state = c.states.state
+    prev_clearance = robot.collision.clearance(prev_q).distance_m
     n_arm = kin.n
     for k, (frames, cmd, link, params) in enumerate(events):
         if params is not None:
@@ -135,4 +137,9 @@ def test_invariants_hold_on_any_stream(robot_name, events):
         passed_moving = prev_state in MOVING or any(t.after in MOVING for t in r.transitions)
         if r.state in HOLDING and not passed_moving:
             assert np.array_equal(q, prev_q), f"moved while {r.state.value}: {r.transitions}"
-        prev_q, prev_state = q, r.state
+        # Measured by the robot's own checker, not the controller's (1e-5 m: the distance
+        # solvers' tolerance).
+        clearance = robot.collision.clearance(q).distance_m
+        assert clearance >= min(prev_clearance, c.params.collision_stop_distance_m) - 1e-5, \
+            "closer than the stop distance"
+        prev_q, prev_state, prev_clearance = q, r.state, clearance

@@ -18,7 +18,8 @@ it).
 The guard, for a step from q to q' over dt with slow-down distance s and stop distance t:
 
     accept q'                          if d(q') >= s or d(q') >= d(q)   (clear, or moving away)
-    else the approach a = d(q) - d(q') may be at most  a_max = (d(q) - t) dt / T:
+    else the approach a = d(q) - d(q') may be at most  a_max = (d(q) - t) dt / T
+         (0 within HOLD_MARGIN_M of t):
          k = min(1, a_max / a),  q_k = q + k (q' - q)
     accept q_k                         if d(q_k) >= t
     else hold q
@@ -45,6 +46,7 @@ import pinocchio as pin
 KEEP_OUT_PREFIX = "keep_out:"
 # Inside the slow-down distance the gap d may close at (d - stop) / APPROACH_TIME_S at most.
 APPROACH_TIME_S = 0.25
+HOLD_MARGIN_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -251,7 +253,9 @@ class CollisionChecker:
         d_now = clearance_now.distance_m
         if proposed.distance_m >= slow_m or proposed.distance_m >= d_now:
             return GuardedStep(q_next, proposed, 1.0, False)
-        allowed_m = max(0.0, d_now - stop_m) * dt_s / APPROACH_TIME_S
+        margin_m = d_now - stop_m
+        # The decay would creep on for ever: within HOLD_MARGIN_M of the stop, stop.
+        allowed_m = margin_m * dt_s / APPROACH_TIME_S if margin_m > HOLD_MARGIN_M else 0.0
         k = min(1.0, allowed_m / (d_now - proposed.distance_m))
         if k >= 1.0 and proposed.distance_m >= stop_m:
             return GuardedStep(q_next, proposed, 1.0, False)

@@ -78,6 +78,7 @@ class TickResult:
     accepted_frames: int
     clearance: Clearance | None = None  # at q; None while the collision check is off
     collision_held: bool = False  # the guard stopped the arm short this tick
+    collision_scale: float = 1.0  # the fraction of this tick's step the guard let through
 
 
 @dataclass
@@ -117,7 +118,9 @@ class Controller:
         self._last_hand_time_s: float | None = None
         self.last_valid_ee_m = robot.initial_pose.translation.copy()
         self._pending: list[Command] = []
-        self.collision: CollisionChecker = robot.collision
+        # Its own checker (the distance queries keep scratch data; a Robot may be shared).
+        self.collision: CollisionChecker = robot.collision.with_keep_out(
+            robot.collision.keep_out)
         self._clearance: Clearance | None = None  # at the current command
         self._reset_output_filters()
 
@@ -298,9 +301,17 @@ class Controller:
         if sm.state in FOLLOWING and target is not None \
                 and not _same(self._offset, self._solved_offset):
             self._solved_offset = None if self._offset is None else self._offset.copy()
+            ik_checker = self.collision
+            q_hand = self.q_hand.copy()
+
+            def clearance_of(q_arm: np.ndarray) -> float:
+                return ik_checker.clearance(np.concatenate([q_arm, q_hand])).distance_m
+
             result = self.ik.solve(
                 target, self._q_ik, mode=p.solve_mode, budget_s=p.ik_budget_s,
                 tolerance=p.ik_tolerance, position_only=p.position_only, current=self.q_arm,
+                clearance=clearance_of if p.collision_check else None,
+                clear_levels_m=(p.collision_stop_distance_m, p.collision_slow_distance_m),
             )
             ik_time = result.time_s
             ok = result.q is not None
@@ -379,4 +390,5 @@ class Controller:
             ik_time_s=ik_time, ik_ok=ik_ok, condition_number=condition,
             transitions=tuple(transitions), accepted_frames=accepted,
             clearance=self._clearance, collision_held=held,
+            collision_scale=guarded.scale if guarded is not None else 1.0,
         )

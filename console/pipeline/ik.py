@@ -14,13 +14,18 @@ TRAC-IK's KDL thread does, until a time budget runs out.
 Solve modes keep TRAC-IK's meanings: ``speed`` returns the first solution; ``distance``,
 ``manipulability1`` and ``manipulability2`` keep solving from fresh restarts for the whole
 budget and return the solution closest to the current joints, or with the largest
-sqrt(det(J J^T)), or with the largest sigma_min / sigma_max.
+sqrt(det(J J^T)), or with the largest sigma_min / sigma_max. Given a clearance function
+(the collision checker's distance) and clearance levels (the stop and slow-down
+distances), those modes rank solutions by how many levels their clearance reaches, then
+by their own score: a solution clear of everything beats one inside the slow-down
+distance, which beats one past the stop distance, whatever their scores.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,6 +181,8 @@ class IKSolver:
         tolerance: float = 1e-5,
         position_only: bool = False,
         current: np.ndarray | None = None,
+        clearance: Callable[[np.ndarray], float] | None = None,
+        clear_levels_m: tuple[float, ...] = (),
     ) -> IKResult:
         """Solve for the tip at ``target_base`` (a pose in the base frame).
 
@@ -189,6 +196,8 @@ class IKSolver:
         q0 = np.minimum(np.maximum(np.asarray(seed, dtype=float), self.kin.lower), self.kin.upper)
         best_q: np.ndarray | None = None
         best_score = -math.inf
+        best_tier = -1
+        top_tier = len(clear_levels_m) if clearance is not None else 0
         best_err = math.inf  # the closest any attempt came
         chosen_err = math.inf  # the error of the solution picked
         iterations = 0
@@ -202,8 +211,14 @@ class IKSolver:
                 if mode is SolveMode.SPEED:
                     return IKResult(q, err, iterations, attempts, time.perf_counter() - t0)
                 score = self._score(q, mode, current)
-                if score > best_score:
-                    best_q, best_score, chosen_err = q, score, err
+                # Clearance costs a distance query: only ask when the answer could matter.
+                if best_q is None or score > best_score or best_tier < top_tier:
+                    tier = 0
+                    if clearance is not None:
+                        d = clearance(q)
+                        tier = sum(d >= level for level in clear_levels_m)
+                    if (tier, score) > (best_tier, best_score):
+                        best_q, best_score, best_tier, chosen_err = q, score, tier, err
             if time.perf_counter() > deadline:
                 break
             q0 = self.random_configuration()

@@ -22,6 +22,7 @@ from console.app import RunOptions, make_loop, make_source
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.params import Params
+from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.robots.config import Robot, available_robots, load_robot
 from console.robots.paths import REPO_ROOT
@@ -118,7 +119,8 @@ class ConsoleApp:
             self.server, send=self.command, set_params=self.set_params,
             get_params=lambda: self.params, robots=available_robots(), robot=robot.name,
             inputs=input_choices(input_spec), input_spec=input_spec, on_switch=self.switch,
-            joint_names=robot.joint_names, settings_path=self.options.settings_path)
+            joint_names=robot.joint_names, settings_path=self.options.settings_path,
+            get_keep_out=lambda: self.loop.controller.keep_out, set_keep_out=self.set_keep_out)
         self.loop.start()
 
     def switch(self, robot_name: str, input_spec: str) -> None:
@@ -136,6 +138,13 @@ class ConsoleApp:
 
     def command(self, cmd: Command) -> None:
         self.loop.command(cmd)
+
+    def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
+        """Replace the keep-out volumes: in the control loop first, then on screen."""
+        with self._lock:
+            self.loop.controller.set_keep_out(volumes)
+            self.scene.show_keep_out(self.loop.controller.keep_out)
+            self.panel.show_keep_out(self.loop.controller.keep_out)
 
     def set_params(self, params: Params) -> None:
         self.params = params
@@ -171,8 +180,12 @@ class ConsoleApp:
                 snap = self.loop.snapshot()
                 if snap is not None:
                     measured = snap.measured.position if snap.measured is not None else None
-                    self.scene.draw(snap.tick, measured, snap.params.lock_radius_m,
-                                    self._dragging)
+                    p = snap.params
+                    # Red from a quarter of the way into the slow-down distance.
+                    too_close_m = p.collision_stop_distance_m + 0.25 * (
+                        p.collision_slow_distance_m - p.collision_stop_distance_m)
+                    self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
+                                    too_close_m)
                     self.panel.draw(snap)
                     self.draw_count += 1
             next_t += period

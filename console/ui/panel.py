@@ -13,6 +13,7 @@ import viser
 import viser.uplot as uplot
 
 from console.params import Params, SolveMode, load_params, save_params
+from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.runtime.loop import Snapshot
@@ -40,6 +41,8 @@ class ControlPanel:
         on_switch: Callable[[str, str], None],
         joint_names: tuple[str, ...],
         settings_path: Path,
+        get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
+        set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
     ) -> None:
         gui = server.gui
         self._send = send
@@ -86,9 +89,8 @@ class ControlPanel:
                                    step=int(r.step) if is_int else r.step,
                                    initial_value=value)
                 self.controls[name] = h
-            for name in SWITCHES:
-                self.controls[name] = gui.add_checkbox("Position only IK",
-                                                       initial_value=getattr(p, name))
+            for name, label in SWITCHES.items():
+                self.controls[name] = gui.add_checkbox(label, initial_value=getattr(p, name))
             for name, options in CHOICES.items():
                 self.controls[name] = gui.add_dropdown(
                     "IK solve mode", options, initial_value=getattr(p, name).value)
@@ -102,6 +104,23 @@ class ControlPanel:
             load.on_click(lambda _e: self._load())
             reset.on_click(lambda _e: self._apply(Params(), "defaults restored"))
             self.tuning_note = gui.add_markdown("")
+
+        self._get_keep_out = get_keep_out
+        self._set_keep_out = set_keep_out
+        with gui.add_folder("Keep-out volumes", expand_by_default=False):
+            self.keep_out_list = gui.add_markdown("")
+            self.keep_out_name = gui.add_text("Name", initial_value="obstacle 1")
+            self.keep_out_centre = gui.add_vector3("Centre (m, base frame)",
+                                                   initial_value=(-0.3, 0.3, -0.6), step=0.01)
+            self.keep_out_size = gui.add_vector3("Size (m)", initial_value=(0.2, 0.2, 0.2),
+                                                 step=0.01)
+            add = gui.add_button("Add box")
+            self.keep_out_remove = gui.add_dropdown("Added by you", ("(none)",))
+            remove = gui.add_button("Remove selected")
+            self.keep_out_note = gui.add_markdown("")
+            add.on_click(lambda _e: self._add_keep_out())
+            remove.on_click(lambda _e: self._remove_keep_out())
+        self.show_keep_out(get_keep_out())
 
         with gui.add_folder("Plots"):
             empty = np.zeros(2)
@@ -173,6 +192,39 @@ class ControlPanel:
         except (OSError, ValueError) as exc:
             self.tuning_note.content = f"**Not loaded:** {exc}"
 
+    # Keep-out volumes ---------------------------------------------------------------------
+
+    def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
+        lines = [f"- **{b.name}**{' (yours)' if b.added_by_operator else ''}: centre "
+                 f"{', '.join(f'{v:.2f}' for v in b.centre_m)} m, size "
+                 f"{', '.join(f'{v:.2f}' for v in b.size_m)} m" for b in volumes]
+        self.keep_out_list.content = "\n".join(lines) or "none"
+        mine = tuple(b.name for b in volumes if b.added_by_operator)
+        self.keep_out_remove.options = mine or ("(none)",)
+
+    def _add_keep_out(self) -> None:
+        volumes = self._get_keep_out()
+        name = self.keep_out_name.value.strip()
+        try:
+            if any(b.name == name for b in volumes):
+                raise ValueError(f"there is already a volume called {name!r}")
+            box = KeepOutBox(name, tuple(self.keep_out_centre.value),
+                             tuple(self.keep_out_size.value), added_by_operator=True)
+        except ValueError as exc:
+            self.keep_out_note.content = f"**Not added:** {exc}"
+            return
+        self._set_keep_out((*volumes, box))
+        self.keep_out_note.content = f"added **{name}**"
+
+    def _remove_keep_out(self) -> None:
+        name = self.keep_out_remove.value
+        volumes = self._get_keep_out()
+        if not any(b.name == name and b.added_by_operator for b in volumes):
+            self.keep_out_note.content = "**Nothing removed:** only volumes you added can go"
+            return
+        self._set_keep_out(tuple(b for b in volumes if b.name != name))
+        self.keep_out_note.content = f"removed **{name}**"
+
     # Each UI frame ------------------------------------------------------------------------
 
     def draw(self, snap: Snapshot) -> None:
@@ -212,6 +264,8 @@ class ControlPanel:
             self._next_figures = now + 0.5
             s = snap.stats
             rejected = ", ".join(f"{k}: {v}" for k, v in sorted(s.rejections.items())) or "none"
+            clearance = tick.clearance.describe() if tick.clearance is not None \
+                else "collision check off"
             self.figures.content = "\n".join([
                 "| figure | value |", "|---|---|",
                 f"| control loop | {s.loop_hz:.1f} Hz, {s.late_fraction:.2%} late |",
@@ -220,5 +274,6 @@ class ControlPanel:
                 f"| input rate | {s.input_hz:.1f} Hz |",
                 f"| frame to link p50 | {s.latency_ms_p50:.2f} ms |",
                 f"| condition number | {tick.condition_number:.0f} |",
+                f"| nearest contact | {clearance} |",
                 f"| rejected frames | {rejected} |",
             ])

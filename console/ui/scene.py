@@ -1,5 +1,6 @@
 """The 3D scene: the commanded arm, its measured ghost, the target gizmo, the lock sphere,
-the status label, the tool's trail and the base and tip axes."""
+the status label, the tool's trail, the base and tip axes, the keep-out volumes
+(translucent) and, in red, the collision geometry of links too close to something."""
 
 from __future__ import annotations
 
@@ -13,12 +14,18 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
+from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import TickResult
 from console.pipeline.states import State
 from console.robots.config import Robot
 from console.robots.paths import resolve_package_uri
 
 GHOST_RGBA = (0.35, 0.65, 1.0, 0.35)
+TOO_CLOSE_RGBA = (0.95, 0.12, 0.1, 0.6)
+KEEP_OUT_RGB = (70, 130, 200)
+OPERATOR_KEEP_OUT_RGB = (230, 170, 40)
+CLOSE_KEEP_OUT_RGB = (230, 50, 40)
+KEEP_OUT_OPACITY = 0.18
 LOCK_RGB = (30, 210, 60)
 TRAIL_POINTS = 150
 # The measured arm is drawn when it differs from the command by more than this.
@@ -32,8 +39,10 @@ def _filename_handler(fname: str, dir: Path) -> str:
     return yourdfpy.filename_handler_magic(fname, dir=dir)
 
 
-def load_urdf(path: Path) -> yourdfpy.URDF:
-    return yourdfpy.URDF.load(path, build_scene_graph=True, load_meshes=True,
+def load_urdf(path: Path, collision: bool = False) -> yourdfpy.URDF:
+    return yourdfpy.URDF.load(path, build_scene_graph=not collision, load_meshes=not collision,
+                              build_collision_scene_graph=collision,
+                              load_collision_meshes=collision,
                               filename_handler=partial(_filename_handler, dir=path.parent))
 
 
@@ -79,6 +88,67 @@ class ConsoleScene:
         self._last_q: np.ndarray | None = None
         self.ghost.show_visual = False  # until the measured arm differs from the command
         self._ghost_shown = False
+        # The links' collision geometry in red, each shown while its link is too close.
+        collision_urdf = load_urdf(robot.settings.urdf, collision=True)
+        self.too_close = ViserUrdf(server, collision_urdf, root_node_name="/too_close",
+                                   load_meshes=False, load_collision_meshes=True,
+                                   collision_mesh_color_override=TOO_CLOSE_RGBA)
+        # viser names each mesh <root>/collision/<link path>/<geometry>; the geometry's
+        # parent in the URDF's collision scene graph is its link.
+        parents = collision_urdf.collision_scene.graph.transforms.parents
+        self._link_meshes: dict[str, list[viser.SceneNodeHandle]] = {}
+        for mesh in self.too_close._meshes:
+            link = parents.get(mesh.name.rsplit("/", 1)[-1], collision_urdf.base_link)
+            self._link_meshes.setdefault(link, []).append(mesh)
+            mesh.visible = False
+        self._shown_close: frozenset[str] = frozenset()
+        self._keep_out: dict[str, viser.BoxHandle] = {}
+        self._keep_out_close: frozenset[str] = frozenset()
+        self.show_keep_out(robot.collision.keep_out)
+
+    def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
+        """Draw these keep-out volumes (and no others), in the base frame."""
+        for handle in self._keep_out.values():
+            handle.remove()
+        self._keep_out = {
+            box.name: self.server.scene.add_box(
+                f"/base/keep_out/{box.name}", dimensions=box.size_m, position=box.centre_m,
+                color=OPERATOR_KEEP_OUT_RGB if box.added_by_operator else KEEP_OUT_RGB,
+                opacity=KEEP_OUT_OPACITY)
+            for box in volumes
+        }
+        self._keep_out_ops = {box.name: box.added_by_operator for box in volumes}
+        self._keep_out_close = frozenset()
+
+    def links_shown_too_close(self) -> frozenset[str]:
+        return self._shown_close
+
+    def _draw_too_close(self, tick: TickResult, too_close_m: float) -> None:
+        """Red: the parts of the pair that slowed or stopped this step, and of any pair
+        closer than too_close_m."""
+        c = tick.clearance
+        names: set[str] = set()
+        if c is not None:
+            names = {n for a, b, d in c.close if d < too_close_m for n in (a, b)}
+            if c.pair is not None and (tick.collision_held or tick.collision_scale < 1.0):
+                names.update(c.pair)
+        links = frozenset(n for n in names if not n.startswith(KEEP_OUT_PREFIX)) \
+            & self._link_meshes.keys()
+        volumes = frozenset(n.removeprefix(KEEP_OUT_PREFIX) for n in names
+                            if n.startswith(KEEP_OUT_PREFIX))
+        if links:
+            self.too_close.update_cfg(self._cfg_of(tick.q))
+        if links != self._shown_close:
+            for link in links ^ self._shown_close:
+                for mesh in self._link_meshes[link]:
+                    mesh.visible = link in links
+            self._shown_close = links
+        if volumes != self._keep_out_close:
+            for name in volumes ^ self._keep_out_close:
+                if name in self._keep_out:
+                    self._keep_out[name].color = CLOSE_KEEP_OUT_RGB if name in volumes else (
+                        OPERATOR_KEEP_OUT_RGB if self._keep_out_ops[name] else KEEP_OUT_RGB)
+            self._keep_out_close = volumes
 
     def _cfg_of(self, q: np.ndarray) -> np.ndarray:
         for k, i in enumerate(self._index):
@@ -87,7 +157,7 @@ class ConsoleScene:
         return self._cfg.copy()
 
     def draw(self, tick: TickResult, measured_q: np.ndarray | None, lock_radius_m: float,
-             dragging: bool) -> None:
+             dragging: bool, too_close_m: float = 0.0) -> None:
         with self.server.atomic():
             if self._last_q is None or not np.array_equal(tick.q, self._last_q):
                 self.urdf.update_cfg(self._cfg_of(tick.q))
@@ -122,4 +192,5 @@ class ConsoleScene:
             if not self._trail or np.linalg.norm(ee.translation - self._trail[-1]) > 0.002:
                 self._trail.append(ee.translation.copy())
                 self.trail.points = np.array(self._trail)
+            self._draw_too_close(tick, too_close_m)
             self.probe.position = (tick.time_s, 0.0, 0.0)

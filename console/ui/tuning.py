@@ -40,7 +40,7 @@ RANGES: dict[str, Range] = {
 }
 
 CHOICES: dict[str, tuple[str, ...]] = {"solve_mode": tuple(m.value for m in SolveMode)}
-SWITCHES = ("position_only", "collision_check")
+SWITCHES = {"position_only": "Position only IK", "collision_check": "Collision check"}
 
 
 def all_controls_cover_params() -> bool:
