@@ -26,6 +26,7 @@ KEEP_OUT_RGB = (70, 130, 200)
 OPERATOR_KEEP_OUT_RGB = (230, 170, 40)
 CLOSE_KEEP_OUT_RGB = (230, 50, 40)
 KEEP_OUT_OPACITY = 0.18
+LARGE_VOLUME_M = 0.5
 LOCK_RGB = (30, 210, 60)
 TRAIL_POINTS = 150
 # The measured arm is drawn when it differs from the command by more than this.
@@ -102,23 +103,38 @@ class ConsoleScene:
             self._link_meshes.setdefault(link, []).append(mesh)
             mesh.visible = False
         self._shown_close: frozenset[str] = frozenset()
-        self._keep_out: dict[str, viser.BoxHandle] = {}
+        self._keep_out: dict[str, tuple[viser.BoxHandle, viser.BoxHandle]] = {}
         self._keep_out_close: frozenset[str] = frozenset()
         self.show_keep_out(robot.collision.keep_out)
 
     def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
-        """Draw these keep-out volumes (and no others), in the base frame."""
-        for handle in self._keep_out.values():
-            handle.remove()
-        self._keep_out = {
-            box.name: self.server.scene.add_box(
-                f"/base/keep_out/{box.name}", dimensions=box.size_m, position=box.centre_m,
-                color=OPERATOR_KEEP_OUT_RGB if box.added_by_operator else KEEP_OUT_RGB,
-                opacity=KEEP_OUT_OPACITY)
-            for box in volumes
-        }
+        """Draw these keep-out volumes (and no others), in the base frame: edges always,
+        translucent faces for small volumes, and for large ones (the vehicle) while a part
+        of the arm is near them (a software renderer pays for every translucent pixel)."""
+        for edges, faces in self._keep_out.values():
+            edges.remove()
+            faces.remove()
+        self._keep_out = {}
         self._keep_out_ops = {box.name: box.added_by_operator for box in volumes}
+        self._keep_out_large = {box.name for box in volumes if max(box.size_m) > LARGE_VOLUME_M}
+        for box in volumes:
+            colour = self._keep_out_colour(box.name, near=False)
+            common = {"dimensions": box.size_m, "position": box.centre_m, "color": colour,
+                      "cast_shadow": False, "receive_shadow": False}
+            self._keep_out[box.name] = (
+                self.server.scene.add_box(f"/base/keep_out/{box.name}", wireframe=True,
+                                          **common),
+                self.server.scene.add_box(f"/base/keep_out/{box.name}/faces",
+                                          opacity=KEEP_OUT_OPACITY,
+                                          visible=box.name not in self._keep_out_large,
+                                          **common | {"position": (0.0, 0.0, 0.0)}),
+            )
         self._keep_out_close = frozenset()
+
+    def _keep_out_colour(self, name: str, near: bool) -> tuple[int, int, int]:
+        if near:
+            return CLOSE_KEEP_OUT_RGB
+        return OPERATOR_KEEP_OUT_RGB if self._keep_out_ops[name] else KEEP_OUT_RGB
 
     def links_shown_too_close(self) -> frozenset[str]:
         return self._shown_close
@@ -146,8 +162,10 @@ class ConsoleScene:
         if volumes != self._keep_out_close:
             for name in volumes ^ self._keep_out_close:
                 if name in self._keep_out:
-                    self._keep_out[name].color = CLOSE_KEEP_OUT_RGB if name in volumes else (
-                        OPERATOR_KEEP_OUT_RGB if self._keep_out_ops[name] else KEEP_OUT_RGB)
+                    near = name in volumes
+                    edges, faces = self._keep_out[name]
+                    edges.color = faces.color = self._keep_out_colour(name, near)
+                    faces.visible = near or name not in self._keep_out_large
             self._keep_out_close = volumes
 
     def _cfg_of(self, q: np.ndarray) -> np.ndarray:
