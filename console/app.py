@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TextIO
 
@@ -16,7 +16,11 @@ from console.inputs.replay import ReplaySource
 from console.links.sim import SimulatedArm
 from console.params import Params
 from console.pipeline.controller import Controller
+from console.pipeline.mapping import palm_offset_mm
+from console.pipeline.states import State
+from console.pipeline.trial import TrialSpec
 from console.recording.mcap_recorder import McapRecorder
+from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot
 from console.runtime.loop import ControlLoop, Snapshot
 
@@ -36,10 +40,20 @@ class RunOptions:
     quiet: bool = False
 
 
-def make_source(spec: str, speed: float) -> InputSource:
+def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
+    """The scripted operator aiming its hand at this trial's buoys."""
+    home = robot.initial_pose.translation
+    axis_map = robot.settings.axis_map
+    return ScriptedOperator(
+        left_mm=palm_offset_mm(np.array(trial.left.centre_m) - home, axis_map, scale_m_per_mm),
+        right_mm=palm_offset_mm(np.array(trial.right.centre_m) - home, axis_map,
+                                scale_m_per_mm))
+
+
+def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None) -> InputSource:
     """``demo`` or ``replay:FILE`` (a Leap .json.gz recording or a console .mcap)."""
     if spec == "demo":
-        return ScriptedOperator()
+        return demo or ScriptedOperator()
     if spec.startswith("replay:"):
         path = Path(spec[len("replay:"):])
         if not path.is_file():
@@ -123,3 +137,78 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
               f"final state {snap.tick.state.value}, rejected frames: {rejected}",
               file=out, flush=True)
     return 0
+
+
+@dataclass(frozen=True)
+class TrialOptions:
+    spec: TrialSpec
+    operator: str = "anonymous"
+    preset: str = "defaults"
+    sessions: Path | None = Path("sessions")  # None: do not keep the result
+
+
+def _abort_and_wait(loop: ControlLoop, started: bool, timeout_s: float = 1.0) -> None:
+    """Abort a running trial and wait until the loop has applied it."""
+    if not started:
+        return
+    loop.abort_trial()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        snap = loop.snapshot()
+        if snap is not None and snap.trial is not None and snap.trial.ended:
+            return
+        time.sleep(0.01)
+
+
+def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial: TrialOptions,
+                       out: TextIO = sys.stdout) -> tuple[int, dict]:
+    """Run one buoy trial without a browser: start the arm when the hand is seen, start
+    the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
+    demo = demo_for_trial(robot, trial.spec, params.scale_m_per_mm)
+    source = make_source(options.input_spec, options.speed, demo)
+    loop = make_loop(robot, params, replace(options, auto_start=True), source)
+    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet)
+    loop.start()
+    started = False
+    ended_at: float | None = None
+    try:
+        while loop.running:
+            time.sleep(0.02)
+            snap = loop.snapshot()
+            if snap is None:
+                continue
+            if not started and snap.tick.state is State.RUNNING:
+                loop.start_trial(trial.spec)
+                started = True
+            if snap.trial is not None and snap.trial.ended:
+                break
+            if source.finished:
+                ended_at = loop.elapsed_s() if ended_at is None else ended_at
+                if loop.elapsed_s() - ended_at >= DRAIN_S:
+                    _abort_and_wait(loop, started)
+                    break
+    except KeyboardInterrupt:
+        _abort_and_wait(loop, started)
+    finally:
+        loop.stop()
+    snap = loop.snapshot()
+    status = snap.trial if snap is not None else None
+    if loop.error is not None:
+        print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
+        return 1, {}
+    if status is None or not status.ended:
+        reason = "the arm never started running" if not started else "the trial did not end"
+        return 1, {"outcome": "failed", "left_buoy_s": None, "total_s": None,
+                   "reason": reason}
+    result = {"outcome": status.phase.value, "left_buoy_s": status.left_buoy_s,
+              "right_buoy_s": status.right_buoy_s, "total_s": status.total_s,
+              "reason": status.reason, "robot": robot.name, "input": options.input_spec}
+    if trial.sessions is not None:
+        store = TrialResults(trial.sessions)
+        record = TrialRecord.of(status, operator=trial.operator, input_spec=options.input_spec,
+                                robot=robot.name, preset=trial.preset,
+                                params=params.to_dict())
+        store.add(record)
+        result["id"] = record.id
+        result["saved_to"] = str(store.path)
+    return 0, result

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from pathlib import Path
 
+from console.app import TrialOptions
 from console.params import Params, load_params, params_from_dict
-from console.robots.config import available_robots, load_robot
+from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
+from console.robots.config import Robot, available_robots, load_robot
 
 
 def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
@@ -33,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m console",
         description="Gesture teleoperation console: a hand over a tracker drives a "
                     "manipulator arm through filters, inverse kinematics and smoothing.",
-        epilog="Benchmarks: python -m console bench {ik,pipeline} --help",
+        epilog="The buoy trial: python -m console trial --help. Benchmarks: "
+               "python -m console bench {ik,pipeline,ui} --help",
     )
     p.add_argument("--robot", default="hdt_adroit",
                    help="robot by name (default hdt_adroit; known: "
@@ -70,9 +75,121 @@ def build_parser() -> argparse.ArgumentParser:
                    help="browser console port (default 8080); a taken port is an error")
     p.add_argument("--settings-file", type=Path, default=Path("console_settings.json"),
                    help="where the console's Save / Load settings buttons write and read")
+    p.add_argument("--sessions", type=Path, default=Path("sessions"),
+                   help="the folder whose trials.json keeps buoy-trial results across runs "
+                        "(default ./sessions)")
     p.add_argument("--report", type=Path, metavar="JSON",
                    help="on exit, write the loop's timing (for `bench ui`)")
     return p
+
+
+def _point(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres, got {text!r}") from exc
+    return (x, y, z)
+
+
+def build_trial_parser() -> argparse.ArgumentParser:
+    p = build_parser()
+    p.prog = "python -m console trial"
+    p.description = ("The study's buoy trial: touch the left buoy, stay in contact 10 s, "
+                     "touch the right buoy; over 5 min 30 s fails. Headless, it starts the "
+                     "arm and the trial by itself and stops when the trial ends; in the "
+                     "browser, the trial starts once the arm runs.")
+    p.epilog = None
+    p.add_argument("--operator", default="anonymous", help="who is operating (for the results)")
+    p.add_argument("--no-save", action="store_true", help="do not keep the result")
+    p.add_argument("--left-buoy", type=_point, metavar="X,Y,Z",
+                   help="the left buoy's centre, base frame (default: the robot's settings); "
+                        "write --left-buoy=-0.3,0.1,-0.6 when it starts with a minus")
+    p.add_argument("--right-buoy", type=_point, metavar="X,Y,Z", help="the right buoy's centre")
+    p.add_argument("--buoy-radius", type=float, metavar="M", help="both buoys' radius")
+    p.add_argument("--hold", type=float, default=HOLD_S,
+                   help=f"seconds in contact with the left buoy (default {HOLD_S:g})")
+    p.add_argument("--time-limit", type=float, default=TIME_LIMIT_S, metavar="S",
+                   help=f"a trial not done by then fails (default {TIME_LIMIT_S:g})")
+    p.add_argument("--json", action="store_true",
+                   help="print only the result, as one JSON object")
+    return p
+
+
+def trial_spec(robot_trial: TrialSpec | None, args: argparse.Namespace) -> TrialSpec:
+    """The robot's buoys with the command line's changes."""
+    if robot_trial is None and (args.left_buoy is None or args.right_buoy is None):
+        raise ValueError("this robot has no [trial] buoys in its settings: give "
+                         "--left-buoy and --right-buoy")
+    radius = args.buoy_radius if args.buoy_radius is not None else (
+        robot_trial.left.radius_m if robot_trial is not None else 0.05)
+    left = args.left_buoy or (robot_trial.left.centre_m if robot_trial else None)
+    right = args.right_buoy or (robot_trial.right.centre_m if robot_trial else None)
+    assert left is not None and right is not None
+    return TrialSpec(Buoy("left", left, radius), Buoy("right", right, radius),
+                     hold_s=args.hold, time_limit_s=args.time_limit)
+
+
+def run_trial_command(argv: list[str]) -> int:
+    args = build_trial_parser().parse_args(argv)
+    try:
+        params, robot = _params_and_robot(args)
+        spec = trial_spec(robot.settings.trial, args)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    preset = args.params.name if args.params else ("custom" if args.set else "defaults")
+    trial = TrialOptions(spec, operator=args.operator, preset=preset,
+                         sessions=None if args.no_save else args.sessions)
+    if not args.headless:
+        return _serve(args, params, robot, trial)
+    if args.input == "gizmo":
+        print("error: the gizmo input needs the browser console (drop --headless)",
+              file=sys.stderr)
+        return 2
+    from console.app import RunOptions, run_trial_headless
+
+    options = RunOptions(input_spec=args.input, speed=args.speed, record=args.record,
+                         rate_hz=args.rate, quiet=args.quiet or args.json)
+    out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
+    try:
+        code, result = run_trial_headless(robot, params, options, trial, out=out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"trial {result.get('outcome')}: left buoy {result.get('left_buoy_s')} s, "
+              f"total {result.get('total_s')} s" + (f" ({result['reason']})"
+                                                    if result.get("reason") else ""))
+    return code
+
+
+def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
+    params = load_params(args.params) if args.params else Params()
+    if args.set:
+        params = params_from_dict({**params.to_dict(), **_parse_set(args.set)})
+    robot = load_robot(args.robot, args.urdf, args.robot_settings)
+    return params, robot
+
+
+def _serve(args: argparse.Namespace, params: Params, robot: Robot,
+           trial: TrialOptions | None = None) -> int:
+    from console.ui.app import UiOptions, serve
+    from console.ui.ports import PortTaken
+
+    try:
+        return serve(robot, params, args.input, UiOptions(
+            host=args.host, port=args.port, rate_hz=args.rate,
+            auto_start=args.input == "demo" or args.auto_start,
+            settings_path=args.settings_file, record=args.record,
+            sessions=args.sessions, trial=trial), report=args.report)
+    except (PortTaken, RuntimeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 def build_bench_parser() -> argparse.ArgumentParser:
@@ -104,27 +221,16 @@ def main(argv: list[str] | None = None) -> int:
         from console.bench.cli import run_bench
 
         return run_bench(build_bench_parser().parse_args(argv[1:]))
+    if argv and argv[0] == "trial":
+        return run_trial_command(argv[1:])
     args = build_parser().parse_args(argv)
     try:
-        params = load_params(args.params) if args.params else Params()
-        if args.set:
-            params = params_from_dict({**params.to_dict(), **_parse_set(args.set)})
-        robot = load_robot(args.robot, args.urdf, args.robot_settings)
+        params, robot = _params_and_robot(args)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if not args.headless:
-        from console.ui.app import UiOptions, serve
-        from console.ui.ports import PortTaken
-
-        try:
-            return serve(robot, params, args.input, UiOptions(
-                host=args.host, port=args.port, rate_hz=args.rate,
-                auto_start=args.input == "demo" or args.auto_start,
-                settings_path=args.settings_file, record=args.record), report=args.report)
-        except (PortTaken, RuntimeError, ValueError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        return _serve(args, params, robot)
     if args.input == "gizmo":
         print("error: the gizmo input needs the browser console (drop --headless)",
               file=sys.stderr)

@@ -17,11 +17,11 @@ import numpy as np
 
 FRAME_RATE_HZ = 110.0
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
-# Hand travel (mm) to each buoy: with the default scale of 0.005 m/mm the tool moves 0.175 m
-# to the left of its initial pose and 0.08 m to the right, where the HDT-style arm's
-# workspace (with the initial orientation) ends near a singularity.
-LEFT_BUOY_MM = 35.0
-RIGHT_BUOY_MM = -16.0
+# Hand travel (mm) to each buoy when no buoys are given: with the default scale of
+# 0.005 m/mm the tool moves 0.175 m to the left of its initial pose and 0.08 m to the right,
+# where the HDT-style arm's workspace (with the initial orientation) ends near a singularity.
+LEFT_BUOY_MM = np.array([35.0, 0.0, 0.0])
+RIGHT_BUOY_MM = np.array([-16.0, 0.0, 0.0])
 TREMOR_MM = 0.35
 TREMOR_HZ = 9.5
 NOISE_MM = 0.15
@@ -31,19 +31,19 @@ NOISE_MM = 0.15
 class Phase:
     name: str
     duration_s: float
-    x_from_mm: float
-    x_to_mm: float
+    start: str  # where the palm is: "home", "left" or "right"
+    end: str
     grab_from: float = 0.0
     grab_to: float = 0.0
 
 
 SCRIPT: tuple[Phase, ...] = (
-    Phase("settle", 3.0, 0.0, 0.0),
-    Phase("to left buoy", 4.0, 0.0, LEFT_BUOY_MM),
-    Phase("touch left buoy", 10.0, LEFT_BUOY_MM, LEFT_BUOY_MM, 0.0, 0.6),
-    Phase("to right buoy", 6.0, LEFT_BUOY_MM, RIGHT_BUOY_MM, 0.6, 0.0),
-    Phase("touch right buoy", 3.0, RIGHT_BUOY_MM, RIGHT_BUOY_MM),
-    Phase("back to middle", 4.0, RIGHT_BUOY_MM, 0.0),
+    Phase("settle", 3.0, "home", "home"),
+    Phase("to left buoy", 4.0, "home", "left"),
+    Phase("touch left buoy", 10.0, "left", "left", 0.0, 0.6),
+    Phase("to right buoy", 6.0, "left", "right", 0.6, 0.0),
+    Phase("touch right buoy", 3.0, "right", "right"),
+    Phase("back to middle", 4.0, "right", "home"),
 )
 LOOP_FROM = 1  # after the first pass, repeat from "to left buoy"
 
@@ -111,7 +111,14 @@ def _finger_json(index: int, palm: np.ndarray, grab: float, hand_id: int) -> dic
 class ScriptedOperator:
     """An input source: frames of the scripted hand up to the time asked for."""
 
-    def __init__(self, seed: int = 7, frame_rate_hz: float = FRAME_RATE_HZ) -> None:
+    def __init__(self, seed: int = 7, frame_rate_hz: float = FRAME_RATE_HZ,
+                 left_mm: np.ndarray = LEFT_BUOY_MM,
+                 right_mm: np.ndarray = RIGHT_BUOY_MM) -> None:
+        """left_mm and right_mm: the palm's travel from home to each buoy (tracker axes);
+        ``pipeline.mapping.palm_offset_mm`` gives them for buoys placed in the robot's
+        frame."""
+        self._at = {"home": np.zeros(3), "left": np.asarray(left_mm, dtype=float),
+                    "right": np.asarray(right_mm, dtype=float)}
         self._rng = np.random.default_rng(seed)
         self._dt = 1.0 / frame_rate_hz
         self._next_t = 0.0
@@ -128,11 +135,11 @@ class ScriptedOperator:
     def frame_at(self, t_s: float) -> str:
         phase, s = phase_at(t_s)
         k = min_jerk(s)
-        x = phase.x_from_mm + (phase.x_to_mm - phase.x_from_mm) * k
+        start, end = self._at[phase.start], self._at[phase.end]
+        travel = start + (end - start) * k
         grab = phase.grab_from + (phase.grab_to - phase.grab_from) * k
         tremor = TREMOR_MM * np.sin(2 * math.pi * TREMOR_HZ * t_s + self._phase_offset)
-        palm = PALM_HOME_MM + np.array([x, 0.0, 0.0]) + tremor \
-            + self._rng.normal(0.0, NOISE_MM, 3)
+        palm = PALM_HOME_MM + travel + tremor + self._rng.normal(0.0, NOISE_MM, 3)
         wobble = 0.004 * math.sin(2 * math.pi * 7.0 * t_s)
         direction = np.array([wobble, 0.0, -1.0])
         direction /= np.linalg.norm(direction)

@@ -21,7 +21,7 @@ import threading
 import numpy as np
 import pinocchio as pin
 
-from console.pipeline.mapping import LEAP_ANGLES, LEAP_AXES, AxisMap
+from console.pipeline.mapping import LEAP_ANGLES, AxisMap, palm_offset_mm
 
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
 FRAME_RATE_HZ = 60.0
@@ -31,12 +31,8 @@ MAX_ANGLE_RAD = math.radians(80)
 
 def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
                      scale_m_per_mm: float, t_s: float, frame_id: int) -> str:
-    offset = target.translation - initial.translation
-    palm = PALM_HOME_MM.copy()
-    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
-                                         strict=True)):
-        # m of arm -> mm of hand
-        palm[LEAP_AXES.index(axis)] += sign * offset[i] / scale_m_per_mm
+    palm = PALM_HOME_MM + palm_offset_mm(target.translation - initial.translation, axis_map,
+                                         scale_m_per_mm)
     rpy = pin.rpy.matrixToRpy(target.rotation @ initial.rotation.T)
     angles = dict.fromkeys(LEAP_ANGLES, 0.0)
     for i, (name, sign) in enumerate(zip(axis_map.rotation_from, axis_map.rotation_sign,

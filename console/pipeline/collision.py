@@ -149,6 +149,7 @@ class CollisionChecker:
         self._q_full = pin.neutral(full_model)
         self._arm_names = tuple(arm_joint_names)
         hand_ids = _hand_joints(full_model, arm_joint_names)
+        self.hand_joint_ids = frozenset(hand_ids)
 
         geometry = pin.GeometryModel()
         self.link_of: list[str] = []  # per geometry object: its link, or the volume's name
@@ -210,6 +211,11 @@ class CollisionChecker:
                 if pdata.distanceResults[k].min_distance < self._contact_threshold_m:
                     touching.add((a, b))
         return touching
+
+    @property
+    def robot_geometry(self) -> pin.GeometryModel:
+        """The robot's own collision shapes (no keep-out volumes)."""
+        return self._robot_geometry
 
     def with_keep_out(self, keep_out: Sequence[KeepOutBox]) -> CollisionChecker:
         """A checker for the same robot with a different set of keep-out volumes."""

@@ -80,6 +80,16 @@ def hand_offset(
     return out
 
 
+def palm_offset_mm(offset_m: np.ndarray, axis_map: AxisMap, scale_m_per_mm: float) -> np.ndarray:
+    """The palm movement (mm, tracker axes) that asks for a tool offset (m, robot axes):
+    the position part of ``hand_offset``, inverted."""
+    palm = np.zeros(3)
+    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
+                                         strict=True)):
+        palm[LEAP_AXES.index(axis)] = sign * float(offset_m[i]) / scale_m_per_mm
+    return palm
+
+
 def target_pose(initial: pin.SE3, offset: np.ndarray) -> pin.SE3:
     """Apply a [dx, dy, dz, droll, dpitch, dyaw] offset to the initial end-effector pose."""
     rotation = pin.rpy.rpyToMatrix(float(offset[3]), float(offset[4]), float(offset[5]))

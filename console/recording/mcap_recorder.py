@@ -98,6 +98,11 @@ class McapRecorder:
         self._queue.put(("/console/state", "string",
                          json.dumps({"state": name, "message": message}), t_s))
 
+    def event(self, kind: str, detail: dict[str, Any], t_s: float) -> None:
+        """A console event that is not a state change (trial phases, collision holds)."""
+        self._queue.put(("/console/events", "string", json.dumps({"event": kind, **detail}),
+                         t_s))
+
     def hand(self, raw: Any, t_s: float) -> None:
         text = raw if isinstance(raw, str) else json.dumps(raw)
         self._queue.put(("/hand", "string", text, t_s))

@@ -26,6 +26,7 @@ from console.pipeline.collision import CollisionChecker, KeepOutBox
 from console.pipeline.ik import IKSolver
 from console.pipeline.kinematics import ArmKinematics
 from console.pipeline.mapping import AxisMap
+from console.pipeline.trial import Buoy, TrialSpec
 from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir, resolve_urdf
 
 SETTINGS_NAME = "robot.toml"
@@ -69,6 +70,7 @@ class RobotSettings:
     hand: HandSettings = field(default_factory=HandSettings)
     keep_out: tuple[KeepOutBox, ...] = ()
     ignore_pairs: tuple[tuple[str, str], ...] = ()
+    trial: TrialSpec | None = None  # the buoys of the study's trial, base frame
     description: str = ""
     settings_path: Path | None = None
 
@@ -95,6 +97,18 @@ def _keep_out(data: dict[str, Any]) -> tuple[KeepOutBox, ...]:
         except KeyError as exc:
             raise ValueError(f"keep_out[{i}] needs {exc}") from exc
     return tuple(boxes)
+
+
+def _trial(data: dict[str, Any]) -> TrialSpec | None:
+    t = data.get("trial")
+    if t is None:
+        return None
+    try:
+        radius = float(t["radius"])
+        return TrialSpec(Buoy("left", _tuple(t["left"], 3, "trial.left"), radius),
+                         Buoy("right", _tuple(t["right"], 3, "trial.right"), radius))
+    except KeyError as exc:
+        raise ValueError(f"trial needs {exc}") from exc
 
 
 def _ignore_pairs(data: dict[str, Any]) -> tuple[tuple[str, str], ...]:
@@ -147,6 +161,7 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             hand=hand_settings,
             keep_out=_keep_out(data),
             ignore_pairs=_ignore_pairs(data),
+            trial=_trial(data),
             description=str(data.get("description", "")),
             settings_path=path,
         )

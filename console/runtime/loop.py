@@ -25,6 +25,8 @@ from console.links.base import HardwareLink, JointState
 from console.params import Params
 from console.pipeline.controller import Command, Controller, TickResult
 from console.pipeline.states import State
+from console.pipeline.touch import TouchSensor
+from console.pipeline.trial import BuoyTrial, TrialSpec, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
 
 # A tick that starts later than this fraction of a period after its slot is late.
@@ -85,6 +87,7 @@ class Snapshot:
     params: Params
     stats: LoopStats
     joint_names: tuple[str, ...]
+    trial: TrialStatus | None = None  # the buoy trial, once one was started
 
 
 class ControlLoop:
@@ -130,6 +133,9 @@ class ControlLoop:
         # windows a benchmark counts in.
         self.tick_log: deque[float] = deque(maxlen=200_000)
         self.late_log: deque[float] = deque(maxlen=200_000)
+        self._trial: BuoyTrial | None = None
+        self._touch: TouchSensor | None = None
+        self._was_held = False
 
     # Thread-safe entry points ---------------------------------------------------------
 
@@ -138,6 +144,15 @@ class ControlLoop:
 
     def set_params(self, params: Params) -> None:
         self._inbox.put(("params", params.validated()))
+
+    def start_trial(self, spec: TrialSpec) -> None:
+        """Start the buoy trial at the next tick (its contact checks are built here, in
+        the caller's thread)."""
+        sensor = TouchSensor(self.controller.collision, (spec.left, spec.right))
+        self._inbox.put(("trial", (BuoyTrial(spec), sensor)))
+
+    def abort_trial(self) -> None:
+        self._inbox.put(("trial_abort", None))
 
     def snapshot(self) -> Snapshot | None:
         return self._snapshot
@@ -212,6 +227,12 @@ class ControlLoop:
                 self.controller.command(payload)  # type: ignore[arg-type]
             elif kind == "params":
                 self.controller.set_params(payload)  # type: ignore[arg-type]
+            elif kind == "trial":
+                self._trial, self._touch = payload  # type: ignore[misc]
+                assert self._trial is not None
+                self._trial.start(now_s)
+            elif kind == "trial_abort" and self._trial is not None:
+                self._trial.abort(now_s)
         frames = self.source.poll(now_s) if self.source is not None else []
         arrival = self._clock()
         tick = self.controller.tick(now_s, dt_s, frames, self.link.connected)
@@ -234,6 +255,17 @@ class ControlLoop:
             self._latencies.append(sent - arrival)
         if tick.ik_time_s is not None:
             self._ik_times.append(tick.ik_time_s)
+        trial = None
+        if self._trial is not None and self._touch is not None:
+            phase = self._trial.phase
+            touched = self._touch.touched(tick.q, tick.ee_pose.translation) \
+                if self._trial.active else frozenset()
+            trial = self._trial.update(now_s, touched)
+            if trial.phase is not phase and self.recorder is not None:
+                self.recorder.event("trial", {
+                    "phase": trial.phase.value, "elapsed_s": trial.elapsed_s,
+                    "left_buoy_s": trial.left_buoy_s, "total_s": trial.total_s,
+                    "reason": trial.reason}, now_s)
         if self.recorder is not None:
             self._record(tick, frames, command, measured)
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
@@ -241,7 +273,7 @@ class ControlLoop:
         if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
             self._stats_cache = self._stats()
             self._stats_at = now_s
-        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names)
+        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names, trial)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)
@@ -265,6 +297,10 @@ class ControlLoop:
             rec.state(t.after.value, t.message, t.time_s)
         if self._ticks == 1 and not tick.transitions:  # the state the run starts in
             rec.state(tick.state.value, tick.message, tick.time_s)
+        if tick.collision_held != self._was_held:  # the guard stopped the arm, or let go
+            self._was_held = tick.collision_held
+            rec.event("collision_hold" if tick.collision_held else "collision_clear",
+                      {"notice": tick.notice}, tick.time_s)
 
     def _stats(self) -> LoopStats:
         def rate(times: deque[float]) -> float:

@@ -18,18 +18,22 @@ import numpy as np
 import pinocchio as pin
 import viser
 
-from console.app import RunOptions, make_loop, make_source
+from console.app import RunOptions, TrialOptions, demo_for_trial, make_loop, make_source
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
+from console.pipeline.states import State
+from console.pipeline.trial import TrialSpec
+from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, available_robots, load_robot
 from console.robots.paths import REPO_ROOT
-from console.runtime.loop import ControlLoop
+from console.runtime.loop import ControlLoop, Snapshot
 from console.ui.panel import ControlPanel
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
+from console.ui.trial_panel import TrialPanel
 
 UI_RATE_HZ = 30.0
 CONSOLE_NICE = -5
@@ -67,6 +71,8 @@ class UiOptions:
     auto_start: bool = True
     settings_path: Path = Path("console_settings.json")
     record: Path | None = None
+    sessions: Path = Path("sessions")  # where trial results are kept
+    trial: TrialOptions | None = None  # start this trial once the arm runs
 
 
 class ConsoleApp:
@@ -91,6 +97,10 @@ class ConsoleApp:
         self.params = params
         self.draw_count = 0
         self._record_path: Path | None = options.record
+        self.results = TrialResults(options.sessions)
+        self._trial_override: TrialSpec | None = options.trial.spec if options.trial else None
+        self._auto_trial = options.trial is not None
+        self._trial_operator = "anonymous"
         self._build(robot, input_spec)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
@@ -100,12 +110,17 @@ class ConsoleApp:
     def _build(self, robot: Robot, input_spec: str) -> None:
         self.robot = robot
         self.input_spec = input_spec
+        self.trial_spec = self._trial_override or robot.settings.trial
+        self._trial_override = None  # a command-line trial is for the robot it started with
+        self._recorded_trial_s: float | None = None  # started_s of the last trial kept
         self.gizmo_source: GizmoOperator | None = None
         source: InputSource
         if input_spec == "gizmo":
             self.gizmo_source = GizmoOperator(robot.initial_pose, robot.settings.axis_map,
                                               self.params.scale_m_per_mm)
             source = self.gizmo_source
+        elif input_spec == "demo" and self.trial_spec is not None:
+            source = demo_for_trial(robot, self.trial_spec, self.params.scale_m_per_mm)
         else:
             source = make_source(input_spec, 1.0)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
@@ -121,6 +136,10 @@ class ConsoleApp:
             inputs=input_choices(input_spec), input_spec=input_spec, on_switch=self.switch,
             joint_names=robot.joint_names, settings_path=self.options.settings_path,
             get_keep_out=lambda: self.loop.controller.keep_out, set_keep_out=self.set_keep_out)
+        self.scene.show_buoys(self.trial_spec)
+        self.trial_panel = TrialPanel(self.server, self.results, start=self.start_trial,
+                                      abort=self.abort_trial,
+                                      available=self.trial_spec is not None)
         self.loop.start()
 
     def switch(self, robot_name: str, input_spec: str) -> None:
@@ -138,6 +157,32 @@ class ConsoleApp:
 
     def command(self, cmd: Command) -> None:
         self.loop.command(cmd)
+
+    def start_trial(self, operator: str) -> None:
+        if self.trial_spec is None:
+            return
+        self._trial_operator = operator.strip() or "anonymous"
+        self.loop.start_trial(self.trial_spec)
+
+    def abort_trial(self) -> None:
+        self.loop.abort_trial()
+
+    def _keep_finished_trial(self, snap: Snapshot) -> None:
+        """Keep each trial once, when it ends (called by the UI thread)."""
+        status = snap.trial
+        if status is None or not status.ended or status.started_s == self._recorded_trial_s:
+            return
+        self._recorded_trial_s = status.started_s
+        preset = "defaults" if snap.params == Params() else "custom"
+        record = TrialRecord.of(status, operator=self._trial_operator,
+                                input_spec=self.input_spec, robot=self.robot.name,
+                                preset=preset, params=snap.params.to_dict())
+        try:
+            self.results.add(record)
+        except OSError as exc:
+            self.trial_panel.note.content = f"**Result not kept:** {exc}"
+            return
+        self.trial_panel.recorded(record)
 
     def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
         """Replace the keep-out volumes: in the control loop first, then on screen."""
@@ -187,6 +232,13 @@ class ConsoleApp:
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
                     self.panel.draw(snap)
+                    self.scene.draw_trial(snap.trial)
+                    self.trial_panel.draw(snap.trial)
+                    self._keep_finished_trial(snap)
+                    if self._auto_trial and snap.tick.state is State.RUNNING:
+                        self._auto_trial = False
+                        self.start_trial(self.options.trial.operator
+                                         if self.options.trial else "anonymous")
                     self.draw_count += 1
             next_t += period
             delay = next_t - time.perf_counter()

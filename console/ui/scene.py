@@ -17,6 +17,7 @@ from viser.extras import ViserUrdf
 from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import TickResult
 from console.pipeline.states import State
+from console.pipeline.trial import TrialPhase, TrialSpec, TrialStatus
 from console.robots.config import Robot
 from console.robots.paths import resolve_package_uri
 
@@ -26,6 +27,8 @@ KEEP_OUT_RGB = (70, 130, 200)
 OPERATOR_KEEP_OUT_RGB = (230, 170, 40)
 CLOSE_KEEP_OUT_RGB = (230, 50, 40)
 KEEP_OUT_OPACITY = 0.18
+BUOY_RGB = (250, 200, 40)
+BUOY_TOUCHED_RGB = (40, 200, 90)
 LARGE_VOLUME_M = 0.5
 LOCK_RGB = (30, 210, 60)
 TRAIL_POINTS = 150
@@ -106,6 +109,39 @@ class ConsoleScene:
         self._keep_out: dict[str, tuple[viser.BoxHandle, viser.BoxHandle]] = {}
         self._keep_out_close: frozenset[str] = frozenset()
         self.show_keep_out(robot.collision.keep_out)
+        self._buoys: dict[str, viser.IcosphereHandle] = {}
+        self._buoy_touched: frozenset[str] = frozenset()
+        self.buoy_label = scene.add_label("/base/buoys/label", "", visible=False)
+
+    def show_buoys(self, spec: TrialSpec | None) -> None:
+        """Draw the trial's buoys (none without a spec)."""
+        for handle in self._buoys.values():
+            handle.remove()
+        self._buoys = {}
+        if spec is None:
+            return
+        for buoy in (spec.left, spec.right):
+            self._buoys[buoy.name] = self.server.scene.add_icosphere(
+                f"/base/buoys/{buoy.name}", radius=buoy.radius_m, color=BUOY_RGB,
+                position=buoy.centre_m, opacity=0.85, cast_shadow=False)
+        self.buoy_label.position = np.array(spec.left.centre_m) + np.array(
+            [0.0, 0.0, spec.left.radius_m + 0.05])
+        self._buoy_touched = frozenset()
+
+    def buoys_touched(self) -> frozenset[str]:
+        return self._buoy_touched
+
+    def draw_trial(self, status: TrialStatus | None) -> None:
+        touched = frozenset() if status is None else status.touching & self._buoys.keys()
+        if touched != self._buoy_touched:
+            for name in touched ^ self._buoy_touched:
+                self._buoys[name].color = BUOY_TOUCHED_RGB if name in touched else BUOY_RGB
+            self._buoy_touched = touched
+        counting = status is not None and status.phase is TrialPhase.HOLDING_LEFT
+        if counting and status is not None and status.hold_remaining_s is not None:
+            self.buoy_label.text = f"{status.hold_remaining_s:.1f} s"
+        if self.buoy_label.visible != counting:
+            self.buoy_label.visible = counting
 
     def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
         """Draw these keep-out volumes (and no others), in the base frame: edges always,

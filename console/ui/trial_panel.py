@@ -1,0 +1,153 @@
+"""The buoy trial in the panel: start / abort, the results table, the questionnaire, CSV
+export and the comparison of inputs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from console.pipeline.trial import TrialStatus
+from console.recording.trial_results import (
+    QUESTIONS,
+    InputSummary,
+    TrialRecord,
+    TrialResults,
+    compare_inputs,
+)
+
+RECENT_ROWS = 8
+
+
+def _s(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"
+
+
+def results_table(records: tuple[TrialRecord, ...]) -> str:
+    rows = ["| operator | input | robot | settings | left (s) | right (s) | total (s) "
+            "| outcome | answers |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in records[-RECENT_ROWS:][::-1]:
+        answers = "yes" if r.questionnaire else "-"
+        rows.append(f"| {r.operator} | {r.input} | {r.robot} | {r.preset} | "
+                    f"{_s(r.left_buoy_s)} | {_s(r.right_buoy_s)} | {_s(r.total_s)} | "
+                    f"{r.outcome} | {answers} |")
+    if not records:
+        rows.append("| no trials yet | | | | | | | | |")
+    return "\n".join(rows)
+
+
+def comparison_table(summaries: list[InputSummary]) -> str:
+    head = ("| input | trials | completed | total mean ± sd (s) | left mean (s) | "
+            + " | ".join(QUESTIONS) + " |")
+    rows = [head, "|" + "---|" * (5 + len(QUESTIONS))]
+    for s in summaries:
+        spread = "-" if s.total_mean_s is None else f"{s.total_mean_s:.1f} ± {s.total_sd_s:.1f}"
+        answers = " | ".join(f"{s.questionnaire_means[q]:.1f}" if q in s.questionnaire_means
+                             else "-" for q in QUESTIONS)
+        rows.append(f"| {s.input} | {s.trials} | {s.completion_rate:.0%} | {spread} | "
+                    f"{_s(s.left_mean_s)} | {answers} |")
+    return "\n".join(rows)
+
+
+class TrialPanel:
+    def __init__(self, server: viser.ViserServer, results: TrialResults, *,
+                 start: Callable[[str], None], abort: Callable[[], None],
+                 available: bool) -> None:
+        gui = server.gui
+        self.results = results
+        self._start = start
+        self._abort = abort
+        self.answer_for: str | None = None  # the trial the questionnaire is about
+        with gui.add_folder("Buoy trial", expand_by_default=False):
+            self.status = gui.add_markdown("Trial ready: press Start trial" if available else
+                                           "This robot has no buoys in its settings")
+            self.operator = gui.add_text("Operator", initial_value="anonymous")
+            self.start_button = gui.add_button("Start trial", disabled=not available)
+            self.abort_button = gui.add_button("Abort trial", disabled=True)
+            self.start_button.on_click(lambda _e: self._start(self.operator.value))
+            self.abort_button.on_click(lambda _e: self._abort())
+            self.table = gui.add_markdown(results_table(results.records))
+            export = gui.add_button("Export CSV")
+            export.on_click(self._export)
+            self.note = gui.add_markdown(results.note)
+        with gui.add_folder("Questionnaire", expand_by_default=False):
+            self.question_note = gui.add_markdown("Finish a trial, then rate it here.")
+            self.ratings = {name: gui.add_slider(text, min=1, max=5, step=1, initial_value=3)
+                            for name, text in QUESTIONS.items()}
+            self.save_answers = gui.add_button("Save answers", disabled=True)
+            self.save_answers.on_click(lambda _e: self._save_answers())
+        with gui.add_folder("Compare inputs", expand_by_default=False):
+            series = (uplot.Series(label="input #"),
+                      uplot.Series(label="total mean (s)", stroke="#3b6fd9", width=0,
+                                   points={"show": True, "size": 12}),
+                      uplot.Series(label="mean - sd", stroke="#3b6fd9", width=0, dash=[4, 4],
+                                   points={"show": True, "size": 6}),
+                      uplot.Series(label="mean + sd", stroke="#3b6fd9", width=0, dash=[4, 4],
+                                   points={"show": True, "size": 6}),
+                      uplot.Series(label="completed (%)", stroke="#3aa657", width=0,
+                                   scale="pct", points={"show": True, "size": 10}))
+            self.plot = gui.add_uplot((np.zeros(1),) * 5, series, title="Per input",
+                                      aspect=1.6, scales={"x": uplot.Scale(time=False),
+                                                          "pct": uplot.Scale(range=(0, 100))})
+            self.compare = gui.add_markdown("")
+        self.show_results()
+
+    def show_results(self) -> None:
+        records = self.results.records
+        self.table.content = results_table(records)
+        summaries = compare_inputs(records)
+        self.compare.content = comparison_table(summaries) + "\n\n" + "  \n".join(
+            f"input #{i + 1}: {s.input}" for i, s in enumerate(summaries))
+        if summaries:
+            x = np.arange(1, len(summaries) + 1, dtype=float)
+            mean = np.array([np.nan if s.total_mean_s is None else s.total_mean_s
+                             for s in summaries])
+            sd = np.array([np.nan if s.total_sd_s is None else s.total_sd_s
+                           for s in summaries])
+            pct = np.array([100.0 * s.completion_rate for s in summaries])
+            self.plot.data = (x, mean, mean - sd, mean + sd, pct)
+
+    def recorded(self, record: TrialRecord) -> None:
+        """A trial just ended and was kept: show it and ask about it."""
+        self.show_results()
+        self.answer_for = record.id
+        self.save_answers.disabled = False
+        self.question_note.content = (f"Rate the trial of **{record.operator}** "
+                                      f"({record.input}, {record.outcome}), 1 low to 5 high:")
+
+    def _save_answers(self) -> None:
+        if self.answer_for is None:
+            return
+        answers = {name: int(h.value) for name, h in self.ratings.items()}
+        try:
+            self.results.set_questionnaire(self.answer_for, answers)
+        except (ValueError, OSError) as exc:
+            self.question_note.content = f"**Not saved:** {exc}"
+            return
+        self.question_note.content = "Answers saved with the trial."
+        self.save_answers.disabled = True
+        self.answer_for = None
+        self.show_results()
+
+    def _export(self, event: viser.GuiEvent) -> None:
+        try:
+            path = self.results.export_csv()
+        except OSError as exc:
+            self.note.content = f"**Not exported:** {exc}"
+            return
+        self.note.content = f"exported to `{path}`"
+        if event.client is not None:
+            event.client.send_file_download("trials.csv", path.read_bytes())
+
+    def draw(self, status: TrialStatus | None) -> None:
+        if status is None:
+            return
+        text = status.describe()
+        if self.status.content != text:
+            self.status.content = text
+        active = not status.ended and status.phase.value != "ready"
+        if self.abort_button.disabled == active:
+            self.abort_button.disabled = not active
+            self.start_button.disabled = active
