@@ -10,15 +10,19 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Callable, Iterator
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from PIL import Image
 
+from console.app import TrialOptions
 from console.bench.browser import WsRecorder, launch
 from console.params import Params
 from console.pipeline.states import State
+from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
@@ -309,3 +313,53 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     app.move_gizmo(here)
     wait_for(page, lambda: not app.loop.snapshot().tick.collision_held, 10)
     wait_for(page, lambda: not app.scene.links_shown_too_close(), 30)
+
+
+def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_path):
+    """The operator starts a trial, drives the gizmo to the left buoy, holds, then to the
+    right one; the result lands in the table and the sessions file, the questionnaire is
+    saved with it, and the CSV downloads. (A 2 s hold keeps the test short.)"""
+    robot = load_robot("hdt_adroit")
+    spec = replace(robot.settings.trial, hold_s=2.0)
+    app = ConsoleApp(robot, Params(), "gizmo",
+                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+                               trial=TrialOptions(spec, operator="ann")))
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(app.url)
+        wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+        page.get_by_role("button", name="Start (S)").click()
+        wait_for(page, lambda: state(app) is State.RUNNING)
+        # Started by itself once the arm ran (the command-line trial), shown in the panel.
+        wait_for(page, lambda: app.loop.snapshot().trial is not None, 5)
+        page.get_by_text("Buoy trial").click()
+        wait_for(page, lambda: page.get_by_text("to left buoy").count() > 0, 5)
+        here = app.gizmo_source.target
+        app.move_gizmo(pin.SE3(here.rotation, np.array(spec.left.centre_m)))
+        wait_for(page, lambda: page.get_by_text("Holding the left buoy").count() > 0, 20)
+        assert "left" in app.scene.buoys_touched()
+        wait_for(page, lambda: app.loop.snapshot().trial.phase.value == "to right buoy", 10)
+        app.move_gizmo(pin.SE3(here.rotation, np.array(spec.right.centre_m)))
+        wait_for(page, lambda: len(app.results.records) == 1, 30)
+        kept = app.results.records[0]
+        assert kept.outcome == "completed" and kept.operator == "ann" and kept.input == "gizmo"
+        assert kept.total_s > kept.left_buoy_s + 2.0
+        wait_for(page, lambda: page.get_by_text("Completed in").count() > 0, 5)
+        page.get_by_text("Questionnaire").click()
+        page.get_by_role("button", name="Save answers").click()
+        wait_for(page, lambda: app.results.records[0].questionnaire is not None, 5)
+        assert TrialResults(tmp_path).records[0].questionnaire == dict.fromkeys(QUESTIONS, 3)
+        with page.expect_download() as download:
+            page.get_by_role("button", name="Export CSV").click()
+        text = Path(download.value.path()).read_text()
+        assert text.splitlines()[0].startswith("id,started_at,operator")
+        assert ",ann,gizmo,hdt_adroit," in text
+        # A second trial, aborted from the panel, is kept as aborted.
+        page.get_by_role("button", name="Start trial").click()
+        wait_for(page, lambda: page.get_by_role("button", name="Abort trial").is_enabled(), 5)
+        page.get_by_role("button", name="Abort trial").click()
+        wait_for(page, lambda: len(app.results.records) == 2, 10)
+        assert app.results.records[1].outcome == "aborted"
+    finally:
+        page.close()
+        app.close()

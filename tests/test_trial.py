@@ -15,6 +15,7 @@ import pinocchio as pin
 import pytest
 
 from console.pipeline.ik import IKSolver
+from console.pipeline.mapping import palm_offset_mm
 from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import Buoy, BuoyTrial, TrialPhase, TrialSpec
 from console.recording.trial_results import (
@@ -144,6 +145,12 @@ def test_every_robots_buoys_are_reachable_with_the_initial_orientation(name):
         target = pin.SE3(robot.initial_pose.rotation, np.array(buoy.centre_m))
         result = IKSolver(robot.kinematics).solve(target, robot.initial_joints, budget_s=0.5)
         assert result.q is not None, f"{name}: the {buoy.name} buoy is out of reach"
+    # Left and right as the operator sees them: moving the hand left (tracker -x) takes
+    # the tool to the left buoy.
+    home = robot.initial_pose.translation
+    am, scale = robot.settings.axis_map, 0.005
+    assert palm_offset_mm(np.subtract(spec.left.centre_m, home), am, scale)[0] < 0
+    assert palm_offset_mm(np.subtract(spec.right.centre_m, home), am, scale)[0] > 0
     # Either side of the arm, apart, and neither touched before the operator moves.
     d = np.linalg.norm(np.subtract(spec.left.centre_m, spec.right.centre_m))
     assert d > 4 * spec.left.radius_m
@@ -253,7 +260,7 @@ def test_the_scripted_operator_completes_the_trial_headless(tmp_path):
     assert p.returncode == 0, p.stderr
     result = json.loads(p.stdout)
     assert result["outcome"] == "completed"
-    # The script reaches the left buoy in about 5 s and the right about 10 s after the
+    # The script reaches the left buoy in about 5 s and the right about 6 s after the
     # hold; the whole trial takes about 21 s.
     assert 2.0 < result["left_buoy_s"] < 9.0
     assert result["left_buoy_s"] + 10.0 < result["total_s"] < 40.0

@@ -17,11 +17,12 @@ import numpy as np
 
 FRAME_RATE_HZ = 110.0
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
-# Hand travel (mm) to each buoy when no buoys are given: with the default scale of
-# 0.005 m/mm the tool moves 0.175 m to the left of its initial pose and 0.08 m to the right,
-# where the HDT-style arm's workspace (with the initial orientation) ends near a singularity.
-LEFT_BUOY_MM = np.array([35.0, 0.0, 0.0])
-RIGHT_BUOY_MM = np.array([-16.0, 0.0, 0.0])
+# Hand travel (mm) to each buoy when no buoys are given: the HDT-style arm's buoys (its
+# robot.toml). With the default scale of 0.005 m/mm the tool moves 0.10 m to the operator's
+# left of its initial pose, near where the workspace (with the initial orientation) ends,
+# and 0.175 m to the right.
+LEFT_BUOY_MM = np.array([-20.0, 0.0, 0.0])
+RIGHT_BUOY_MM = np.array([35.0, 0.0, 0.0])
 TREMOR_MM = 0.35
 TREMOR_HZ = 9.5
 NOISE_MM = 0.15

@@ -62,6 +62,25 @@ def input_choices(current: str) -> list[str]:
     return choices
 
 
+def operator_view(robot: Robot, distance_m: float = 1.3,
+                  height_m: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+    """A camera where the operator sits (on the tracker's +z side, which the axis map
+    says is which way on the robot), looking at the arm: moving the hand right moves the
+    tool right on the screen."""
+    am = robot.settings.axis_map
+
+    def robot_dir(leap_axis: str) -> np.ndarray:
+        i = am.position_from.index(leap_axis)
+        return np.eye(3)[i] * am.position_sign[i]
+
+    root_M_base = robot.kinematics.root_M_base
+    tool = root_M_base.act(robot.initial_pose.translation)
+    look_at = 0.5 * (tool + root_M_base.translation)
+    back = root_M_base.rotation @ robot_dir("z")
+    up = root_M_base.rotation @ robot_dir("y")
+    return look_at + back * distance_m + up * height_m, look_at
+
+
 @dataclass
 class UiOptions:
     host: str = "127.0.0.1"
@@ -87,10 +106,7 @@ class ConsoleApp:
             raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
                                f"{options.port}")
         self.url = f"http://{options.host}:{options.port}"
-        # Look at the arm from the front-left, z up: robots hang or stand around the origin.
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (0.55, -1.0, 0.05)
-        self.server.initial_camera.look_at = (-0.2, 0.0, -0.4)
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._dragging = False
@@ -128,6 +144,9 @@ class ConsoleApp:
         # A recording covers the robot and input it started with; a switch ends it.
         self._record_path = None
         self.loop: ControlLoop = make_loop(robot, self.params, run, source)
+        position, look_at = operator_view(robot)
+        self.server.initial_camera.position = position
+        self.server.initial_camera.look_at = look_at
         self.scene = ConsoleScene(self.server, robot, gizmo_is_input=self.gizmo_source is not None)
         self.scene.gizmo.on_update(self._gizmo_moved)
         self.panel = ControlPanel(

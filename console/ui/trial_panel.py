@@ -139,7 +139,7 @@ class TrialPanel:
             return
         self.note.content = f"exported to `{path}`"
         if event.client is not None:
-            event.client.send_file_download("trials.csv", path.read_bytes())
+            event.client.send_file_download("trials.csv", path.read_bytes(), save_immediately=True)
 
     def draw(self, status: TrialStatus | None) -> None:
         if status is None:
