@@ -12,6 +12,8 @@ import numpy as np
 
 from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
+from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
+from console.inputs.leap_service import LeapServiceSource
 from console.inputs.replay import ReplaySource
 from console.links.sim import SimulatedArm
 from console.params import Params
@@ -38,6 +40,7 @@ class RunOptions:
     rate_hz: float = 120.0
     status_every_s: float = 5.0
     quiet: bool = False
+    leap_url: str = LEAP_URL
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -50,16 +53,20 @@ def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> Scr
                                 scale_m_per_mm))
 
 
-def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None) -> InputSource:
-    """``demo`` or ``replay:FILE`` (a Leap .json.gz recording or a console .mcap)."""
+def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
+                leap_url: str = LEAP_URL) -> InputSource:
+    """``demo``, ``leap`` (the Leap service at leap_url) or ``replay:FILE`` (a Leap
+    .json.gz recording or a console .mcap)."""
     if spec == "demo":
         return demo or ScriptedOperator()
+    if spec == "leap":
+        return LeapServiceSource(leap_url)
     if spec.startswith("replay:"):
         path = Path(spec[len("replay:"):])
         if not path.is_file():
             raise ValueError(f"no such recording: {path}")
         return ReplaySource.from_file(path, speed)
-    raise ValueError(f"unknown input {spec!r}: use demo or replay:FILE")
+    raise ValueError(f"unknown input {spec!r}: use demo, leap or replay:FILE")
 
 
 def simulated_arm(controller: Controller) -> SimulatedArm:
@@ -82,14 +89,27 @@ def make_loop(robot: Robot, params: Params, options: RunOptions,
                        auto_start=options.auto_start)
 
 
+def source_status(source: InputSource | None) -> str:
+    """What a live source says of itself (its connection, its device), or ""."""
+    describe = getattr(source, "describe", None)
+    return describe() if callable(describe) else ""
+
+
 class StatusPrinter:
-    def __init__(self, out: TextIO, every_s: float, quiet: bool) -> None:
+    def __init__(self, out: TextIO, every_s: float, quiet: bool,
+                 source: InputSource | None = None) -> None:
         self.out = out
         self.every_s = every_s
         self.quiet = quiet
         self._next = every_s
+        self._source = source
+        self._source_said = ""
 
     def __call__(self, snap: Snapshot) -> None:
+        said = source_status(self._source)
+        if said != self._source_said:
+            self._source_said = said
+            print(f"[{snap.tick.time_s:7.2f} s] input: {said}", file=self.out, flush=True)
         for t in snap.tick.transitions:
             print(f"[{t.time_s:7.2f} s] {t.before.value} -> {t.after.value}: {t.message}",
                   file=self.out, flush=True)
@@ -105,9 +125,9 @@ class StatusPrinter:
 
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
-    source = make_source(options.input_spec, options.speed)
+    source = make_source(options.input_spec, options.speed, leap_url=options.leap_url)
     loop = make_loop(robot, params, options, source)
-    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet)
+    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz"
           + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
     loop.start()
@@ -165,9 +185,9 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
     demo = demo_for_trial(robot, trial.spec, params.scale_m_per_mm)
-    source = make_source(options.input_spec, options.speed, demo)
+    source = make_source(options.input_spec, options.speed, demo, options.leap_url)
     loop = make_loop(robot, params, replace(options, auto_start=True), source)
-    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet)
+    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     loop.start()
     started = False
     ended_at: float | None = None

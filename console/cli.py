@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from console.app import TrialOptions
+from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.params import Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
@@ -37,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m console",
         description="Gesture teleoperation console: a hand over a tracker drives a "
                     "manipulator arm through filters, inverse kinematics and smoothing.",
-        epilog="The buoy trial: python -m console trial --help. Benchmarks: "
+        epilog="The buoy trial: python -m console trial --help. A recording served as a "
+               "Leap service: python -m console leap-service --help. Benchmarks: "
                "python -m console bench {ik,pipeline,ui} --help",
     )
     p.add_argument("--robot", default="hdt_adroit",
@@ -49,9 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="a robot settings file (see robot_description/*/robot.toml)")
     p.add_argument("--input", default="demo", metavar="SPEC",
-                   help="hand source: 'demo' (scripted operator, default), 'gizmo' (drag the "
-                        "target in the browser) or 'replay:FILE' (a Leap .json.gz recording "
-                        "or a console .mcap)")
+                   help="hand source: 'demo' (scripted operator, default), 'leap' (the Leap "
+                        "Motion service, see --leap-url), 'gizmo' (drag the target in the "
+                        "browser) or 'replay:FILE' (a Leap .json.gz recording or a console "
+                        ".mcap)")
+    p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
+                   help=f"the Leap service's WebSocket (default {LEAP_URL}); "
+                        "`python -m console leap-service FILE` serves a recording there")
     p.add_argument("--speed", type=float, default=1.0,
                    help="replay speed factor (default 1: the recorded timing)")
     p.add_argument("--headless", action="store_true",
@@ -149,7 +155,8 @@ def run_trial_command(argv: list[str]) -> int:
     from console.app import RunOptions, run_trial_headless
 
     options = RunOptions(input_spec=args.input, speed=args.speed, record=args.record,
-                         rate_hz=args.rate, quiet=args.quiet or args.json)
+                         rate_hz=args.rate, quiet=args.quiet or args.json,
+                         leap_url=args.leap_url)
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
@@ -186,7 +193,7 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
             settings_path=args.settings_file, record=args.record,
-            sessions=args.sessions, trial=trial), report=args.report)
+            sessions=args.sessions, trial=trial, leap_url=args.leap_url), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -223,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
         return run_bench(build_bench_parser().parse_args(argv[1:]))
     if argv and argv[0] == "trial":
         return run_trial_command(argv[1:])
+    if argv and argv[0] == "leap-service":
+        from console.inputs.leap_server import main as leap_service
+
+        return leap_service(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         params, robot = _params_and_robot(args)
@@ -240,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     options = RunOptions(
         input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
         duration_s=args.duration, record=args.record, rate_hz=args.rate, quiet=args.quiet,
+        leap_url=args.leap_url,
     )
     if args.input == "demo" and args.duration is None:
         print("note: the demo operator never ends; stop with Ctrl-C or give --duration",

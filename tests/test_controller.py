@@ -7,6 +7,7 @@ from console.params import Params
 from console.pipeline.controller import Command, Controller
 from console.pipeline.states import State
 from tests.driver import DT, Driver
+from tests.frames import frame
 
 
 def test_waiting_holds_the_initial_pose(hdt):
@@ -160,3 +161,21 @@ def test_the_controller_never_raises_on_garbage(hdt):
                               '{"hands": [{"type": "right"}], "timestamp": 2}']):
         c.tick(i * DT, DT, [junk])
     assert sum(c.rejections.values()) == 7
+
+
+def test_a_tracker_that_restarts_its_clock_is_taken_back_after_hand_lost(hdt):
+    """A Leap service restarted mid-run sends timestamps from zero again: once the hand has
+    been lost, the new stream is accepted, and the arm locks on it."""
+    d = Driver(hdt).started()
+    d.run(0.5, (0, 200, 0))
+    d.run(0.5, None)  # nothing comes: hand lost
+    assert d.results[-1].state is State.HAND_LOST
+    restarted = [frame(0.001 + k * 0.009, (0, 200, 0)) for k in range(10)]
+    for f in restarted:
+        d.tick([f])
+    events = [(e.before, e.after) for e in d.c.states.events]
+    assert events[-2:] == [(State.HAND_LOST, State.LOCKED), (State.LOCKED, State.RUNNING)]
+    assert d.c.rejections["timestamp_not_increasing"] == 0
+    # While the hand is still seen, time going back is refused as before.
+    d.tick([frame(0.0005, (0, 200, 0))])
+    assert d.c.rejections["timestamp_not_increasing"] == 1

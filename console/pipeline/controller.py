@@ -199,7 +199,7 @@ class Controller:
         return (self._last_hand_time_s is not None
                 and now_s - self._last_hand_time_s <= self.params.hand_lost_timeout_s)
 
-    def _accept(self, frame: Any) -> HandFrame | None:
+    def _accept(self, frame: Any, now_s: float) -> HandFrame | None:
         """Parse and gate one raw frame; count the reason when it is refused."""
         try:
             hand = frame if isinstance(frame, HandFrame) else parse_frame(frame)
@@ -209,8 +209,13 @@ class Controller:
             if hand.confidence < self.params.min_confidence:
                 self.rejections["low_confidence"] += 1
                 return None
-            self._input.gate.max_palm_speed_m_s = self.params.max_palm_speed_m_s
-            refused = self._input.gate.check(hand)
+            gate = self._input.gate
+            gate.max_palm_speed_m_s = self.params.max_palm_speed_m_s
+            if not self._hand_fresh(now_s):
+                # The hand was lost: what comes now is a new stream (a restarted tracker
+                # starts its clock again), judged on its own. The arm locks on it.
+                gate.reset()
+            refused = gate.check(hand)
             if refused is not None:
                 self.rejections[refused.reason] += 1
                 return None
@@ -263,7 +268,7 @@ class Controller:
         accepted = 0
         newest: HandFrame | None = None
         for frame in frames:
-            hand = self._accept(frame)
+            hand = self._accept(frame, now_s)
             if hand is None:
                 continue
             accepted += 1

@@ -175,10 +175,13 @@ class ControlLoop:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the thread and finish the recording (the loop owns its recorder)."""
+        """Stop the thread, close the input and finish the recording (the loop owns its
+        source and recorder)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+        if self.source is not None:
+            self.source.close()
         if self.recorder is not None:
             self.recorder.close()
 

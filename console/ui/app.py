@@ -18,9 +18,17 @@ import numpy as np
 import pinocchio as pin
 import viser
 
-from console.app import RunOptions, TrialOptions, demo_for_trial, make_loop, make_source
+from console.app import (
+    RunOptions,
+    TrialOptions,
+    demo_for_trial,
+    make_loop,
+    make_source,
+    source_status,
+)
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
+from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
@@ -54,7 +62,7 @@ def raise_process_priority() -> str:
 
 
 def input_choices(current: str) -> list[str]:
-    choices = ["gizmo", "demo"]
+    choices = ["gizmo", "demo", "leap"]
     if LEAP_DIR.is_dir():
         choices += [f"replay:{p}" for p in sorted(LEAP_DIR.glob("*.json.gz"))]
     if current not in choices:
@@ -92,6 +100,7 @@ class UiOptions:
     record: Path | None = None
     sessions: Path = Path("sessions")  # where trial results are kept
     trial: TrialOptions | None = None  # start this trial once the arm runs
+    leap_url: str = LEAP_URL
 
 
 class ConsoleApp:
@@ -138,7 +147,7 @@ class ConsoleApp:
         elif input_spec == "demo" and self.trial_spec is not None:
             source = demo_for_trial(robot, self.trial_spec, self.params.scale_m_per_mm)
         else:
-            source = make_source(input_spec, 1.0)
+            source = make_source(input_spec, 1.0, leap_url=self.options.leap_url)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path)
         # A recording covers the robot and input it started with; a switch ends it.
@@ -250,6 +259,7 @@ class ConsoleApp:
                         p.collision_slow_distance_m - p.collision_stop_distance_m)
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
+                    self.panel.input_status = source_status(self.loop.source)
                     self.panel.draw(snap)
                     self.scene.draw_trial(snap.trial)
                     self.trial_panel.draw(snap.trial)

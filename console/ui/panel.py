@@ -49,6 +49,7 @@ class ControlPanel:
         self._set_params = set_params
         self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
+        self.input_status = ""  # what a live input says of itself (connection, device)
         self.joint_names = joint_names
 
         self.status = gui.add_markdown("**Starting...**")
@@ -237,6 +238,8 @@ class ControlPanel:
         if tick.notice:
             lines.append(f"*{tick.notice}*")
         lines.append(f"Hand confidence: {confidence}")
+        if self.input_status:
+            lines.append(f"Input: {self.input_status}")
         content = "\n\n".join(lines)
         if self.status.content != content:
             self.status.content = content

@@ -1,0 +1,200 @@
+"""A client of the Leap Motion service's WebSocket (protocol v6): ``--input leap``.
+
+The classic service (and Ultraleap's UltraleapTrackingWebSocket bridge for Gemini, which
+sends a subset of the fields) serves ``ws://127.0.0.1:6437/v6.json``: on connecting it
+sends a greeting ``{"version": 6}`` (the classic service adds ``serviceVersion``), then
+device events and frames. The client asks for frames in the background and says it is
+focused, as compact JSON: the bridge compares these strings exactly, so no spaces.
+
+A thread runs the connection (asyncio + websockets); the control thread only drains a
+bounded queue in ``poll``. When the service goes away the client says so and reconnects
+with exponential backoff (0.25 s doubling to 4 s). Frames go to the pipeline untouched
+(it validates and counts every bad one); greetings and events are consumed here. A service
+that stops sending makes the console go to hand-lost after its timeout; frames that come
+back (a reconnect) make it lock, not jump, through the same state machine.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+from websockets.asyncio.client import connect
+from websockets.exceptions import InvalidHandshake, InvalidURI, WebSocketException
+
+DEFAULT_URL = "ws://127.0.0.1:6437/v6.json"
+# The exact strings the Ultraleap bridge matches.
+BACKGROUND = json.dumps({"background": True}, separators=(",", ":"))
+FOCUSED = json.dumps({"focused": True}, separators=(",", ":"))
+PROTOCOL_VERSION = 6
+BACKOFF_START_S = 0.25
+BACKOFF_MAX_S = 4.0
+GREETING_TIMEOUT_S = 2.0
+QUEUE_FRAMES = 512  # about 4 s of frames; older ones go first if the loop stalls
+
+
+@dataclass(frozen=True)
+class LeapStatus:
+    connected: bool
+    device: str  # "attached", "not attached", "unknown" (the bridge sends no device events)
+    frames: int  # frames received over all connections
+    connects: int  # successful connections (1 + reconnects)
+    message: str  # for the operator
+
+
+class LeapServiceSource:
+    """An input source fed by a Leap service over its WebSocket."""
+
+    def __init__(self, url: str = DEFAULT_URL) -> None:
+        if not url.startswith(("ws://", "wss://")):
+            raise ValueError(f"a Leap service address starts with ws:// or wss://, not {url!r}")
+        self.url = url
+        self._queue: deque[str] = deque(maxlen=QUEUE_FRAMES)
+        self._lock = threading.Lock()
+        self.dropped = 0  # frames pushed out of a full queue
+        self._connected = False
+        self._device = "unknown"
+        self._frames = 0
+        self._connects = 0
+        self._message = f"connecting to the Leap service at {url}"
+        self._stop = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._thread = threading.Thread(target=self._run, name="leap-client", daemon=True)
+        self._thread.start()
+
+    # InputSource -------------------------------------------------------------------------
+
+    def poll(self, now_s: float) -> list[str]:
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+    @property
+    def finished(self) -> bool:
+        return False  # a live source: silence is "hand lost", not the end
+
+    def close(self) -> None:
+        self._stop.set()
+        loop, task = self._loop, self._task
+        if loop is not None and task is not None:
+            loop.call_soon_threadsafe(task.cancel)
+        self._thread.join(timeout=3)
+
+    @property
+    def status(self) -> LeapStatus:
+        with self._lock:
+            return LeapStatus(self._connected, self._device, self._frames, self._connects,
+                              self._message)
+
+    def describe(self) -> str:
+        return self.status.message
+
+    # The connection thread -----------------------------------------------------------------
+
+    def _set(self, **changes: object) -> None:
+        with self._lock:
+            for k, v in changes.items():
+                setattr(self, f"_{k}", v)
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        try:
+            self._task = loop.create_task(self._main())
+            loop.run_until_complete(self._task)
+        except asyncio.CancelledError:
+            pass
+        finally:
+            loop.close()
+
+    async def _main(self) -> None:
+        backoff = BACKOFF_START_S
+        while not self._stop.is_set():
+            try:
+                async with connect(self.url, open_timeout=GREETING_TIMEOUT_S,
+                                   max_size=2**22) as ws:
+                    greeting = await asyncio.wait_for(ws.recv(), GREETING_TIMEOUT_S)
+                    version = _version(greeting)
+                    if version != PROTOCOL_VERSION:
+                        raise _ProtocolError(f"the service speaks protocol {version}, "
+                                             f"not {PROTOCOL_VERSION}")
+                    await ws.send(BACKGROUND)
+                    await ws.send(FOCUSED)
+                    self._set(connected=True, connects=self._connects + 1,
+                              message="connected to the Leap service; waiting for frames")
+                    backoff = BACKOFF_START_S
+                    async for message in ws:
+                        self._receive(message if isinstance(message, str)
+                                      else message.decode("utf-8", "replace"))
+                reason = "the Leap service closed the connection"
+            except asyncio.CancelledError:
+                raise
+            except _ProtocolError as exc:
+                reason = str(exc)
+            except (OSError, TimeoutError, InvalidURI, InvalidHandshake,
+                    WebSocketException) as exc:
+                reason = f"no Leap service at {self.url} ({type(exc).__name__})"
+            self._set(connected=False, device="unknown",
+                      message=f"{reason}; retrying in {backoff:.2g} s")
+            # Sleep in short steps so close() is prompt.
+            end = time.monotonic() + backoff
+            while time.monotonic() < end and not self._stop.is_set():
+                await asyncio.sleep(0.05)
+            backoff = min(backoff * 2, BACKOFF_MAX_S)
+
+    def _receive(self, text: str) -> None:
+        kind, detail = _classify(text)
+        if kind == "event":
+            attached = bool(detail.get("attached", False))
+            self._set(device="attached" if attached else "not attached",
+                      message="Leap device attached" if attached else
+                      "the Leap service has no device: plug the Leap Motion in")
+            return
+        if kind == "greeting":
+            return
+        with self._lock:
+            if len(self._queue) == self._queue.maxlen:
+                self.dropped += 1
+            self._queue.append(text)
+            self._frames += 1
+            if self._frames == 1 or not self._message.startswith("receiving"):
+                device = "" if self._device == "unknown" else f", device {self._device}"
+                self._message = f"receiving frames from the Leap service{device}"
+
+
+class _ProtocolError(Exception):
+    pass
+
+
+def _version(text: str | bytes) -> object:
+    try:
+        data = json.loads(text)
+    except (ValueError, TypeError):
+        return None
+    return data.get("version") if isinstance(data, dict) else None
+
+
+def _classify(text: str) -> tuple[str, dict]:
+    """("event", device state) for device events, ("greeting", {}) for a repeated
+    greeting, else ("frame", {}): frames (and anything unreadable) go to the pipeline,
+    which validates them and counts what it refuses."""
+    if '"event"' not in text and '"version"' not in text:
+        return "frame", {}
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return "frame", {}
+    if isinstance(data, dict):
+        event = data.get("event")
+        if isinstance(event, dict):
+            state = event.get("state")
+            return "event", state if isinstance(state, dict) else {}
+        if "version" in data and "hands" not in data:
+            return "greeting", {}
+    return "frame", {}
