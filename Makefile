@@ -4,9 +4,11 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
+VENDOR := web_assets/vendor/.built
+
 .PHONY: setup browser run headless test lint bench clean
 
-setup: $(STAMP)
+setup: $(STAMP) $(VENDOR)
 
 # Reinstall only when the project's dependency list changes.
 $(STAMP): pyproject.toml
@@ -15,6 +17,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# The web pages' third-party files (MediaPipe's wasm from npm, the hand model from the
+# mediapipe wheel), fetched at set-up so that nothing downloads at run time. Needs npm
+# (Debian's nodejs and npm are installed when missing).
+$(VENDOR): $(STAMP) web_assets/build_vendor.py web_assets/package.json web_assets/package-lock.json
+	@command -v npm >/dev/null 2>&1 || { apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm >/dev/null; }
+	$(PY) web_assets/build_vendor.py
+	touch $(VENDOR)
 
 # Debian's Chromium drives the browser tests (Playwright with executable_path; no browser
 # downloads). Installed here when missing; needs root, as on the project's machines.
@@ -41,4 +52,4 @@ bench: setup
 	$(PY) -m console bench pipeline --json
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info
+	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info web_assets/vendor web_assets/node_modules build

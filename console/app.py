@@ -15,6 +15,8 @@ from console.inputs.demo import ScriptedOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.leap_service import LeapServiceSource
 from console.inputs.replay import ReplaySource
+from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
+from console.inputs.web_input import BrowserHandSource
 from console.links.sim import SimulatedArm
 from console.params import Params
 from console.pipeline.controller import Controller
@@ -41,6 +43,8 @@ class RunOptions:
     status_every_s: float = 5.0
     quiet: bool = False
     leap_url: str = LEAP_URL
+    web_host: str = "127.0.0.1"
+    web_port: int = WEB_PORT
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -54,19 +58,23 @@ def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> Scr
 
 
 def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
-                leap_url: str = LEAP_URL) -> InputSource:
-    """``demo``, ``leap`` (the Leap service at leap_url) or ``replay:FILE`` (a Leap
-    .json.gz recording or a console .mcap)."""
+                leap_url: str = LEAP_URL, web_host: str = "127.0.0.1",
+                web_port: int = WEB_PORT) -> InputSource:
+    """``demo``, ``leap`` (the Leap service at leap_url), ``webcam`` or ``gamepad`` (the
+    console's web pages, served on web_host:web_port) or ``replay:FILE`` (a Leap .json.gz
+    recording or a console .mcap)."""
     if spec == "demo":
         return demo or ScriptedOperator()
     if spec == "leap":
         return LeapServiceSource(leap_url)
+    if spec in ("webcam", "gamepad"):
+        return BrowserHandSource(spec, web_host, web_port)
     if spec.startswith("replay:"):
         path = Path(spec[len("replay:"):])
         if not path.is_file():
             raise ValueError(f"no such recording: {path}")
         return ReplaySource.from_file(path, speed)
-    raise ValueError(f"unknown input {spec!r}: use demo, leap or replay:FILE")
+    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad or replay:FILE")
 
 
 def simulated_arm(controller: Controller) -> SimulatedArm:
@@ -125,7 +133,8 @@ class StatusPrinter:
 
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
-    source = make_source(options.input_spec, options.speed, leap_url=options.leap_url)
+    source = make_source(options.input_spec, options.speed, leap_url=options.leap_url,
+                         web_host=options.web_host, web_port=options.web_port)
     loop = make_loop(robot, params, options, source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz"
@@ -185,7 +194,8 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
     demo = demo_for_trial(robot, trial.spec, params.scale_m_per_mm)
-    source = make_source(options.input_spec, options.speed, demo, options.leap_url)
+    source = make_source(options.input_spec, options.speed, demo, options.leap_url,
+                         options.web_host, options.web_port)
     loop = make_loop(robot, params, replace(options, auto_start=True), source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     loop.start()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from console.app import TrialOptions
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
+from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.params import Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
@@ -52,9 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a robot settings file (see robot_description/*/robot.toml)")
     p.add_argument("--input", default="demo", metavar="SPEC",
                    help="hand source: 'demo' (scripted operator, default), 'leap' (the Leap "
-                        "Motion service, see --leap-url), 'gizmo' (drag the target in the "
-                        "browser) or 'replay:FILE' (a Leap .json.gz recording or a console "
-                        ".mcap)")
+                        "Motion service, see --leap-url), 'webcam' (hand tracking in a "
+                        "browser tab, MediaPipe), 'gamepad' (jog with a gamepad in a browser "
+                        "tab), 'gizmo' (drag the target in the browser) or 'replay:FILE' (a "
+                        "Leap .json.gz recording or a console .mcap)")
+    p.add_argument("--web-port", type=int, default=WEB_PORT,
+                   help=f"port of the webcam and gamepad pages (default {WEB_PORT})")
     p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
                    help=f"the Leap service's WebSocket (default {LEAP_URL}); "
                         "`python -m console leap-service FILE` serves a recording there")
@@ -156,7 +160,7 @@ def run_trial_command(argv: list[str]) -> int:
 
     options = RunOptions(input_spec=args.input, speed=args.speed, record=args.record,
                          rate_hz=args.rate, quiet=args.quiet or args.json,
-                         leap_url=args.leap_url)
+                         leap_url=args.leap_url, web_host=args.host, web_port=args.web_port)
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
@@ -193,7 +197,8 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
             settings_path=args.settings_file, record=args.record,
-            sessions=args.sessions, trial=trial, leap_url=args.leap_url), report=args.report)
+            sessions=args.sessions, trial=trial, leap_url=args.leap_url,
+            web_port=args.web_port), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -251,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     options = RunOptions(
         input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
         duration_s=args.duration, record=args.record, rate_hz=args.rate, quiet=args.quiet,
-        leap_url=args.leap_url,
+        leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
     )
     if args.input == "demo" and args.duration is None:
         print("note: the demo operator never ends; stop with Ctrl-C or give --duration",

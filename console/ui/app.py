@@ -29,6 +29,7 @@ from console.app import (
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
+from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
@@ -62,7 +63,7 @@ def raise_process_priority() -> str:
 
 
 def input_choices(current: str) -> list[str]:
-    choices = ["gizmo", "demo", "leap"]
+    choices = ["gizmo", "demo", "leap", "webcam", "gamepad"]
     if LEAP_DIR.is_dir():
         choices += [f"replay:{p}" for p in sorted(LEAP_DIR.glob("*.json.gz"))]
     if current not in choices:
@@ -101,6 +102,7 @@ class UiOptions:
     sessions: Path = Path("sessions")  # where trial results are kept
     trial: TrialOptions | None = None  # start this trial once the arm runs
     leap_url: str = LEAP_URL
+    web_port: int = WEB_PORT
 
 
 class ConsoleApp:
@@ -147,7 +149,8 @@ class ConsoleApp:
         elif input_spec == "demo" and self.trial_spec is not None:
             source = demo_for_trial(robot, self.trial_spec, self.params.scale_m_per_mm)
         else:
-            source = make_source(input_spec, 1.0, leap_url=self.options.leap_url)
+            source = make_source(input_spec, 1.0, leap_url=self.options.leap_url,
+                                 web_host=self.options.host, web_port=self.options.web_port)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path)
         # A recording covers the robot and input it started with; a switch ends it.

@@ -1,0 +1,211 @@
+"""Hands from the browser: the webcam page (MediaPipe) and the gamepad page.
+
+viser serves no custom routes, so this is a small server of its own on another port
+(default 8090): it serves ``web_assets/`` (the two pages, MediaPipe's wasm files and the
+hand-landmarker model, all local: nothing comes from the internet at run time) and takes
+the pages' messages on ``/hand``:
+
+    {"kind": "landmarks", "t": ms, "width": px, "height": px, "mirrored": false,
+     "hands": [{"world": [[x, y, z] x 21], "image": [[x, y, z] x 21],
+                "handedness": "Left", "score": 0.97}]}
+    {"kind": "gamepad", "t": ms, "axes": [...], "buttons": [...]}
+
+and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``). Only the
+kind the console was started with drives the arm; the other kind, and anything malformed,
+is dropped and counted by reason. A page that stops sending, or closes, is a hand lost.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import mimetypes
+import threading
+from collections import Counter, deque
+from http import HTTPStatus
+from pathlib import Path
+from typing import Any
+
+from websockets.asyncio.server import ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Request, Response
+
+from console.inputs.gamepad import GamepadJog
+from console.inputs.landmarks import CameraModel, landmarks_to_frame
+from console.robots.paths import REPO_ROOT
+
+WEB_ASSETS = REPO_ROOT / "web_assets"
+DEFAULT_PORT = 8090
+PAGES = {"webcam": "webcam.html", "gamepad": "gamepad.html"}
+MESSAGE_KIND = {"webcam": "landmarks", "gamepad": "gamepad"}
+SERVED = {".html", ".js", ".mjs", ".wasm", ".task", ".css", ".png"}
+QUEUE_FRAMES = 256
+mimetypes.add_type("text/javascript", ".mjs")
+mimetypes.add_type("application/wasm", ".wasm")
+
+
+def static_file(root: Path, url_path: str) -> Path | None:
+    """The file under root a URL path names, or None (outside root, hidden, other types)."""
+    rel = url_path.split("?", 1)[0].lstrip("/") or "index.html"
+    if any(part.startswith(".") or part == "" for part in rel.split("/")):
+        return None
+    path = (root / rel).resolve()
+    if root.resolve() not in path.parents or path.suffix not in SERVED or not path.is_file():
+        return None
+    return path
+
+
+class BrowserHandSource:
+    """An input source fed by one of the console's web pages."""
+
+    def __init__(self, kind: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 assets: Path = WEB_ASSETS, camera: CameraModel | None = None) -> None:
+        if kind not in PAGES:
+            raise ValueError(f"unknown browser input {kind!r}: {', '.join(PAGES)}")
+        self.kind = kind
+        self.host, self.port = host, port
+        self.assets = assets
+        self.camera = camera
+        self.page_url = f"http://{host}:{port}/{PAGES[kind]}"
+        self.rejections: Counter[str] = Counter()
+        self._queue: deque[str] = deque(maxlen=QUEUE_FRAMES)
+        self._lock = threading.Lock()
+        self._jog = GamepadJog()
+        self._frame_id = 1
+        self.last_error = ""
+        self._clients = 0
+        self._frames = 0
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop: asyncio.Event | None = None
+        self._thread = threading.Thread(target=self._run, name=f"web-{kind}", daemon=True)
+        self._thread.start()
+        self._ready.wait(10)
+        if self._error is not None:
+            raise OSError(f"cannot serve the {kind} page on {host}:{port}: {self._error}")
+
+    # InputSource -------------------------------------------------------------------------
+
+    def poll(self, now_s: float) -> list[str]:
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+    @property
+    def finished(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(timeout=3)
+
+    def describe(self) -> str:
+        with self._lock:
+            clients, frames = self._clients, self._frames
+        if clients == 0:
+            return f"open {self.page_url} in a browser"
+        if self.kind == "gamepad":
+            return f"gamepad page connected ({frames} frames); hold LB to move the arm"
+        return f"webcam page connected ({frames} frames)"
+
+    # Server ---------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._main())
+        except BaseException as exc:  # reported by the constructor
+            self._error = exc
+            self._ready.set()
+
+    async def _main(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        async with serve(self._handler, self.host, self.port,
+                         process_request=self._http, max_size=2**20):
+            self._ready.set()
+            await self._stop.wait()
+
+    def _http(self, connection: ServerConnection, request: Request) -> Response | None:
+        if request.path.split("?", 1)[0] == "/hand":
+            return None  # the WebSocket
+        path = static_file(self.assets, request.path)
+        if path is None:
+            return connection.respond(HTTPStatus.NOT_FOUND, "not found\n")
+        body = path.read_bytes()
+        ctype = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+        headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))),
+                           ("Cache-Control", "no-cache")])
+        return Response(HTTPStatus.OK.value, "OK", headers, body)
+
+    async def _handler(self, ws: ServerConnection) -> None:
+        with self._lock:
+            self._clients += 1
+        try:
+            async for message in ws:
+                self.receive(message if isinstance(message, str) else message.decode())
+        except ConnectionClosed:
+            pass
+        finally:
+            with self._lock:
+                self._clients -= 1
+
+    # Messages -------------------------------------------------------------------------------
+
+    def receive(self, text: str) -> None:
+        """Turn one page message into frames, or count why not (also called by tests)."""
+        try:
+            msg = json.loads(text)
+        except ValueError:
+            self.rejections["malformed_json"] += 1
+            return
+        if not isinstance(msg, dict) or not isinstance(msg.get("t"), int | float) \
+                or not math.isfinite(msg["t"]):
+            self.rejections["bad_message"] += 1
+            return
+        kind = msg.get("kind")
+        if kind != MESSAGE_KIND[self.kind]:
+            known = kind in MESSAGE_KIND.values()
+            self.rejections[f"ignored_{kind}" if known else "bad_message"] += 1
+            return
+        t_s = float(msg["t"]) / 1000.0
+        try:
+            frame = self._gamepad(msg, t_s) if self.kind == "gamepad" else self._webcam(msg,
+                                                                                     t_s)
+        except (ValueError, TypeError, KeyError, IndexError) as exc:
+            self.rejections[f"bad_{self.kind}"] += 1
+            self.last_error = str(exc)
+            return
+        if frame is None:
+            return
+        with self._lock:
+            self._queue.append(json.dumps(frame))
+            self._frames += 1
+
+    def _gamepad(self, msg: dict[str, Any], t_s: float) -> dict[str, Any] | None:
+        axes = [float(a) for a in msg["axes"]]
+        buttons = [float(b) for b in msg["buttons"]]
+        return self._jog.update(axes, buttons, t_s)
+
+    def _webcam(self, msg: dict[str, Any], t_s: float) -> dict[str, Any]:
+        width, height = float(msg["width"]), float(msg["height"])
+        if not (width > 0 and height > 0):
+            raise ValueError("the image size must be positive")
+        camera = self.camera or CameraModel(aspect=width / height)
+        hands = msg["hands"]
+        if not isinstance(hands, list):
+            raise ValueError("hands must be a list")
+        frame: dict[str, Any] = {"id": self._frame_id, "timestamp": round(t_s * 1e6),
+                                 "hands": [], "pointables": []}
+        for k, h in enumerate(hands):
+            one = landmarks_to_frame(h["world"], h["image"], str(h["handedness"]),
+                                     float(h["score"]), t_s, self._frame_id, camera,
+                                     mirrored=bool(msg.get("mirrored", False)), hand_id=k + 1)
+            frame["hands"] += one["hands"]
+            frame["pointables"] += one["pointables"]
+        self._frame_id += 1
+        return frame
