@@ -107,11 +107,14 @@ class BrowserHandSource:
     def describe(self) -> str:
         with self._lock:
             clients, frames = self._clients, self._frames
+        dropped = sum(self.rejections.values())
+        note = f", {dropped} messages dropped ({self.last_error or 'see counts'})" \
+            if dropped else ""
         if clients == 0:
-            return f"open {self.page_url} in a browser"
+            return f"open {self.page_url} in a browser{note}"
         if self.kind == "gamepad":
-            return f"gamepad page connected ({frames} frames); hold LB to move the arm"
-        return f"webcam page connected ({frames} frames)"
+            return f"gamepad page connected ({frames} frames{note}); hold LB to move the arm"
+        return f"webcam page connected ({frames} frames{note})"
 
     # Server ---------------------------------------------------------------------------------
 
@@ -162,6 +165,7 @@ class BrowserHandSource:
             msg = json.loads(text)
         except ValueError:
             self.rejections["malformed_json"] += 1
+            self.last_error = "a message that is not JSON"
             return
         if not isinstance(msg, dict) or not isinstance(msg.get("t"), int | float) \
                 or not math.isfinite(msg["t"]):
@@ -171,6 +175,7 @@ class BrowserHandSource:
         if kind != MESSAGE_KIND[self.kind]:
             known = kind in MESSAGE_KIND.values()
             self.rejections[f"ignored_{kind}" if known else "bad_message"] += 1
+            self.last_error = f"{kind} messages, this console takes {MESSAGE_KIND[self.kind]}"
             return
         t_s = float(msg["t"]) / 1000.0
         try:
