@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import secrets
 import sys
 from pathlib import Path
 
@@ -81,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print state changes only")
     p.add_argument("--host", default="127.0.0.1", help="browser console address (default "
                    "127.0.0.1)")
+    p.add_argument("--token", metavar="TOKEN",
+                   help="access token a browser tab must give before any control appears "
+                        "(a wrong one sees the scene only); generated and printed when "
+                        "--host is not a loopback address and none is given")
     p.add_argument("--port", type=int, default=8080,
                    help="browser console port (default 8080); a taken port is an error")
     p.add_argument("--settings-file", type=Path, default=Path("console_settings.json"),
@@ -91,6 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", type=Path, metavar="JSON",
                    help="on exit, write the loop's timing (for `bench ui`)")
     return p
+
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def _point(text: str) -> tuple[float, float, float]:
@@ -192,13 +200,16 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
     from console.ui.app import UiOptions, serve
     from console.ui.ports import PortTaken
 
+    token = args.token
+    if token is None and args.host not in LOOPBACK:
+        token = secrets.token_urlsafe(9)
     try:
         return serve(robot, params, args.input, UiOptions(
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
             settings_path=args.settings_file, record=args.record,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
-            web_port=args.web_port), report=args.report)
+            web_port=args.web_port, token=token), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -18,6 +18,7 @@ is dropped and counted by reason. A page that stops sending, or closes, is a han
 from __future__ import annotations
 
 import asyncio
+import hmac
 import json
 import math
 import mimetypes
@@ -26,6 +27,7 @@ from collections import Counter, deque
 from http import HTTPStatus
 from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.datastructures import Headers
@@ -70,6 +72,9 @@ class BrowserHandSource:
         self.camera = camera
         self.page_url = f"http://{host}:{port}/{PAGES[kind]}"
         self.rejections: Counter[str] = Counter()
+        # When set, only a page opened with ?key=<accept_key> drives the arm (the browser
+        # console sets it to the key of the tab in control; "" takes nobody's).
+        self.accept_key: str | None = None
         self._queue: deque[str] = deque(maxlen=QUEUE_FRAMES)
         self._lock = threading.Lock()
         self._jog = GamepadJog()
@@ -146,11 +151,13 @@ class BrowserHandSource:
         return Response(HTTPStatus.OK.value, "OK", headers, body)
 
     async def _handler(self, ws: ServerConnection) -> None:
+        query = parse_qs(urlsplit(ws.request.path if ws.request else "").query)
+        key = query.get("key", [""])[0]
         with self._lock:
             self._clients += 1
         try:
             async for message in ws:
-                self.receive(message if isinstance(message, str) else message.decode())
+                self.receive(message if isinstance(message, str) else message.decode(), key)
         except ConnectionClosed:
             pass
         finally:
@@ -159,8 +166,12 @@ class BrowserHandSource:
 
     # Messages -------------------------------------------------------------------------------
 
-    def receive(self, text: str) -> None:
+    def receive(self, text: str, key: str = "") -> None:
         """Turn one page message into frames, or count why not (also called by tests)."""
+        if self.accept_key is not None and not hmac.compare_digest(key, self.accept_key):
+            self.rejections["not_in_control"] += 1
+            self.last_error = "a page opened by a tab that is not in control"
+            return
         try:
             msg = json.loads(text)
         except ValueError:

@@ -54,6 +54,7 @@ class Command(StrEnum):
     ESTOP = "estop"
     RESET = "reset"
     HOME = "home"
+    LOCK = "lock"  # another operator took control
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,12 @@ class Controller:
             return sm.reset(now_s)
         if cmd is Command.HOME:
             return sm.home(now_s)
+        if cmd is Command.LOCK:
+            t = sm.lock(now_s)
+            if t is not None:
+                self._reset_output_filters()
+                self.last_valid_ee_m = self.kin.fk(self.q_arm).translation.copy()
+            return t
         return None
 
     def _hand_fresh(self, now_s: float) -> bool:

@@ -92,6 +92,13 @@ class OperatorStateMachine:
             return self._go(State.LOCKED, now_s, "resume")
         return None
 
+    def lock(self, now_s: float, cause: str = "handed_over") -> Transition | None:
+        """Lock a following arm (a new operator took control: they must find the sphere
+        with their own hand before the arm moves again)."""
+        if self.state in FOLLOWING or self.state is State.HOMING:
+            return self._go(State.LOCKED, now_s, cause)
+        return None
+
     def emergency_stop(self, now_s: float) -> Transition | None:
         if self.state is State.ESTOP:
             return None

@@ -7,12 +7,16 @@ the loop's command queue; tuning goes in as a whole new ``Params``.
 
 from __future__ import annotations
 
+import hmac
 import json
 import os
+import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -30,6 +34,7 @@ from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
+from console.inputs.web_input import BrowserHandSource
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
@@ -38,6 +43,7 @@ from console.pipeline.trial import TrialSpec
 from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, available_robots, load_robot
 from console.robots.paths import REPO_ROOT
+from console.runtime.control_lease import TAKEOVER_AFTER_S, ControlLease, HandOver
 from console.runtime.loop import ControlLoop, Snapshot
 from console.ui.panel import ControlPanel
 from console.ui.ports import ensure_port_free
@@ -103,6 +109,22 @@ class UiOptions:
     trial: TrialOptions | None = None  # start this trial once the arm runs
     leap_url: str = LEAP_URL
     web_port: int = WEB_PORT
+    token: str | None = None  # required to control; None on loopback: no sign-in
+    takeover_after_s: float = TAKEOVER_AFTER_S
+
+
+@dataclass
+class ClientConsole:
+    """One signed-in browser tab's panels."""
+
+    client: viser.ClientHandle
+    panel: ControlPanel
+    trial_panel: TrialPanel
+    note: Any  # who is in control
+    take: Any
+    release: Any
+    web_link: Any
+    web_key: str  # ties a webcam or gamepad page to this tab
 
 
 class ConsoleApp:
@@ -128,7 +150,14 @@ class ConsoleApp:
         self._trial_override: TrialSpec | None = options.trial.spec if options.trial else None
         self._auto_trial = options.trial is not None
         self._trial_operator = "anonymous"
+        self.token = options.token
+        self.lease = ControlLease(options.takeover_after_s)
+        self.consoles: dict[int, ClientConsole] = {}
+        self._prompts: dict[int, list[Any]] = {}
+        self.ignored_gizmo_moves = 0
         self._build(robot, input_spec)
+        self.server.on_client_connect(self._client_connected)
+        self.server.on_client_disconnect(self._client_disconnected)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
 
@@ -161,17 +190,11 @@ class ConsoleApp:
         self.server.initial_camera.look_at = look_at
         self.scene = ConsoleScene(self.server, robot, gizmo_is_input=self.gizmo_source is not None)
         self.scene.gizmo.on_update(self._gizmo_moved)
-        self.panel = ControlPanel(
-            self.server, send=self.command, set_params=self.set_params,
-            get_params=lambda: self.params, robots=available_robots(), robot=robot.name,
-            inputs=input_choices(input_spec), input_spec=input_spec, on_switch=self.switch,
-            joint_names=robot.joint_names, settings_path=self.options.settings_path,
-            get_keep_out=lambda: self.loop.controller.keep_out, set_keep_out=self.set_keep_out)
         self.scene.show_buoys(self.trial_spec)
-        self.trial_panel = TrialPanel(self.server, self.results, start=self.start_trial,
-                                      abort=self.abort_trial,
-                                      available=self.trial_spec is not None)
+        self._route_web_input()
         self.loop.start()
+        for cid in list(self.consoles):  # after a switch: each signed-in tab's panel anew
+            self._open_console(self.consoles[cid].client)
 
     def switch(self, robot_name: str, input_spec: str) -> None:
         """Reload with another robot or input (the arm holds while the scene is rebuilt)."""
@@ -181,8 +204,150 @@ class ConsoleApp:
             if self.loop.recorder is not None:
                 print(f"recording {self.loop.recorder.path} ended at the switch", flush=True)
             self.server.scene.reset()  # everything in the scene is this robot's
-            self.server.gui.reset()
+            for console in self.consoles.values():
+                console.client.gui.reset()
             self._build(robot, input_spec)
+
+    # Tabs: sign-in, one in control -----------------------------------------------------
+
+    def _client_connected(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            if self.token is None:
+                self._signed_in(client)
+                return
+            gui = client.gui
+            note = gui.add_markdown("**Access token** (printed where the console started): "
+                                    "until then you see the scene only.")
+            field = gui.add_text("Access token", initial_value="")
+            enter = gui.add_button("Sign in")
+            self._prompts[client.client_id] = [note, field, enter]
+            enter.on_click(lambda _e: self._try_token(client, field.value, note))
+
+    def _try_token(self, client: viser.ClientHandle, given: str, note: Any) -> None:
+        with self._lock:
+            assert self.token is not None
+            if not hmac.compare_digest(given.strip().encode(), self.token.encode()):
+                note.content = "**Wrong token.** The scene stays read-only."
+                return
+            for handle in self._prompts.pop(client.client_id, []):
+                handle.remove()
+            self._signed_in(client)
+
+    def _signed_in(self, client: viser.ClientHandle) -> None:
+        handover = self.lease.connect(client.client_id, self.loop.elapsed_s())
+        self._open_console(client)
+        if handover is not None:
+            self._handed_over(handover)
+        self._show_control()
+
+    def _client_disconnected(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self._prompts.pop(client.client_id, None)
+            if self.consoles.pop(client.client_id, None) is not None:
+                self.lease.disconnect(client.client_id, self.loop.elapsed_s())
+                self._show_control()
+
+    def _open_console(self, client: viser.ClientHandle) -> None:
+        cid = client.client_id
+        gui = client.gui
+        key = self.consoles[cid].web_key if cid in self.consoles else secrets.token_hex(8)
+        with gui.add_folder("Control"):
+            note = gui.add_markdown("")
+            take = gui.add_button("Take control")
+            release = gui.add_button("Release control")
+            web_link = gui.add_markdown("")
+        take.on_click(lambda _e: self.take_control(cid))
+        release.on_click(lambda _e: self.release_control(cid))
+        holder_only = self._holder_only
+        panel = ControlPanel(
+            gui, send=lambda c: self._client_command(cid, c),
+            set_params=lambda p: holder_only(cid, self.set_params, p),
+            get_params=lambda: self.params, robots=available_robots(), robot=self.robot.name,
+            inputs=input_choices(self.input_spec), input_spec=self.input_spec,
+            on_switch=lambda r, i: holder_only(cid, self.switch, r, i),
+            joint_names=self.robot.joint_names, settings_path=self.options.settings_path,
+            get_keep_out=lambda: self.loop.controller.keep_out,
+            set_keep_out=lambda v: holder_only(cid, self.set_keep_out, v))
+        trial_panel = TrialPanel(gui, self.results,
+                                 start=lambda op: holder_only(cid, self.start_trial, op),
+                                 abort=lambda: holder_only(cid, self.abort_trial),
+                                 available=self.trial_spec is not None)
+        self.consoles[cid] = ClientConsole(client, panel, trial_panel, note, take, release,
+                                           web_link, key)
+        self._show_control()
+
+    def _holder_only(self, cid: int, action: Callable[..., None], *args: Any) -> None:
+        if self.lease.is_holder(cid):
+            action(*args)
+        elif cid in self.consoles:
+            self.consoles[cid].note.content = "**Not in control:** take control first."
+
+    def _client_command(self, cid: int, cmd: Command) -> None:
+        # Emergency stop works from every signed-in tab, always.
+        if cmd is Command.ESTOP or self.lease.is_holder(cid):
+            self.command(cmd)
+        elif cid in self.consoles:
+            self.consoles[cid].note.content = "**Not in control:** take control first."
+
+    def take_control(self, cid: int) -> None:
+        with self._lock:
+            now = self.loop.elapsed_s()
+            reason = self.lease.why_not(cid, now)
+            if reason is not None:
+                if cid in self.consoles:
+                    self.consoles[cid].note.content = f"**Cannot take control:** {reason}"
+                return
+            handover = self.lease.take(cid, now)
+            if handover is not None:
+                # A new operator's hand is somewhere else: lock until it finds the sphere.
+                self.command(Command.LOCK)
+                self._handed_over(handover)
+            self._show_control()
+
+    def release_control(self, cid: int) -> None:
+        with self._lock:
+            handover = self.lease.release(cid, self.loop.elapsed_s())
+            if handover is not None:
+                self.command(Command.LOCK)
+                self._handed_over(handover)
+            self._show_control()
+
+    def _handed_over(self, handover: HandOver) -> None:
+        """Tell everyone, record it, and point the webcam stream at the new holder."""
+        text = handover.describe()
+        for console in self.consoles.values():
+            console.client.add_notification("Control", text, auto_close_seconds=6.0)
+        if self.loop.recorder is not None:
+            self.loop.recorder.event("control", {
+                "before": handover.before, "after": handover.after, "cause": handover.cause},
+                handover.time_s)
+        self._route_web_input()
+
+    def _route_web_input(self) -> None:
+        source = self.loop.source if hasattr(self, "loop") else None
+        if isinstance(source, BrowserHandSource):
+            holder = self.consoles.get(self.lease.holder) if self.lease.holder is not None \
+                else None
+            # Only the page opened from the tab in control drives the arm.
+            source.accept_key = holder.web_key if holder is not None else ""
+
+    def _show_control(self) -> None:
+        holder = self.lease.holder
+        for cid, console in self.consoles.items():
+            mine = cid == holder
+            console.note.content = ("**You are in control.**" if mine else
+                                    "Watching: another tab is in control." if holder is not None
+                                    else "Nobody is in control: take control to drive the arm.")
+            console.take.disabled = mine
+            console.release.disabled = not mine
+            console.panel.set_in_control(mine)
+            console.trial_panel.set_in_control(mine)
+            source = self.loop.source
+            if isinstance(source, BrowserHandSource):
+                console.web_link.content = (
+                    f"Your {source.kind} page: [{source.page_url}?key={console.web_key}]"
+                    f"({source.page_url}?key={console.web_key})")
+        self._route_web_input()
 
     # Entry points from the GUI (viser's threads) -----------------------------------------
 
@@ -211,16 +376,20 @@ class ConsoleApp:
         try:
             self.results.add(record)
         except OSError as exc:
-            self.trial_panel.note.content = f"**Result not kept:** {exc}"
+            for console in self.consoles.values():
+                console.trial_panel.note.content = f"**Result not kept:** {exc}"
             return
-        self.trial_panel.recorded(record)
+        for cid, console in self.consoles.items():
+            console.trial_panel.recorded(record)
+            console.trial_panel.set_in_control(self.lease.is_holder(cid))
 
     def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
         """Replace the keep-out volumes: in the control loop first, then on screen."""
         with self._lock:
             self.loop.controller.set_keep_out(volumes)
             self.scene.show_keep_out(self.loop.controller.keep_out)
-            self.panel.show_keep_out(self.loop.controller.keep_out)
+            for console in self.consoles.values():
+                console.panel.show_keep_out(self.loop.controller.keep_out)
 
     def set_params(self, params: Params) -> None:
         self.params = params
@@ -238,9 +407,15 @@ class ConsoleApp:
             self.gizmo_source.set_target(pose)
 
     def _gizmo_moved(self, event: viser.TransformControlsEvent) -> None:
-        self._dragging = event.phase != "end"
         if self.gizmo_source is None:
             return
+        if event.client_id is not None and not self.lease.is_holder(event.client_id):
+            # Only the operator in control drives the arm: put the gizmo back.
+            self.ignored_gizmo_moves += 1
+            self._dragging = False
+            self.move_gizmo(self.gizmo_source.target)
+            return
+        self._dragging = event.phase != "end"
         g = self.scene.gizmo
         w, x, y, z = (float(v) for v in g.wxyz)
         rotation = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
@@ -262,10 +437,12 @@ class ConsoleApp:
                         p.collision_slow_distance_m - p.collision_stop_distance_m)
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
-                    self.panel.input_status = source_status(self.loop.source)
-                    self.panel.draw(snap)
+                    said = source_status(self.loop.source)
+                    for console in self.consoles.values():
+                        console.panel.input_status = said
+                        console.panel.draw(snap)
+                        console.trial_panel.draw(snap.trial)
                     self.scene.draw_trial(snap.trial)
-                    self.trial_panel.draw(snap.trial)
                     self._keep_finished_trial(snap)
                     if self._auto_trial and snap.tick.state is State.RUNNING:
                         self._auto_trial = False
@@ -304,6 +481,9 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
     app = ConsoleApp(robot, params, input_spec, options)
     print(f"console at {app.url} (robot {robot.name}, input {input_spec}); Ctrl-C stops",
           flush=True)
+    if options.token is not None:
+        print(f"access token: {options.token} (a tab must give it before it can control)",
+              flush=True)
     if options.record is not None:
         print(f"recording to {options.record}", flush=True)
     try:

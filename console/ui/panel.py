@@ -29,7 +29,7 @@ JOINT_COLOURS = ("#e8474b", "#f08c2e", "#d1b000", "#3aa657", "#1aa3a3", "#3b6fd9
 class ControlPanel:
     def __init__(
         self,
-        server: viser.ViserServer,
+        gui: viser.GuiApi,
         *,
         send: Callable[[Command], None],
         set_params: Callable[[Params], None],
@@ -44,7 +44,6 @@ class ControlPanel:
         get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
     ) -> None:
-        gui = server.gui
         self._send = send
         self._set_params = set_params
         self._get_params = get_params
@@ -75,7 +74,7 @@ class ControlPanel:
         with gui.add_folder("Robot and input"):
             self.robot_dropdown = gui.add_dropdown("Robot", robots, initial_value=robot)
             self.input_dropdown = gui.add_dropdown("Input", inputs, initial_value=input_spec)
-            apply = gui.add_button("Switch")
+            apply = self.switch_button = gui.add_button("Switch")
             apply.on_click(lambda _e: on_switch(self.robot_dropdown.value,
                                                 self.input_dropdown.value))
 
@@ -98,9 +97,9 @@ class ControlPanel:
             for name, h in self.controls.items():
                 h.on_update(lambda _e, n=name: self._control_changed(n))
             self.settings_path = gui.add_text("Settings file", initial_value=str(settings_path))
-            save = gui.add_button("Save settings")
-            load = gui.add_button("Load settings")
-            reset = gui.add_button("Reset to defaults")
+            save = self.save_button = gui.add_button("Save settings")
+            load = self.load_button = gui.add_button("Load settings")
+            reset = self.defaults_button = gui.add_button("Reset to defaults")
             save.on_click(lambda _e: self._save())
             load.on_click(lambda _e: self._load())
             reset.on_click(lambda _e: self._apply(Params(), "defaults restored"))
@@ -115,9 +114,9 @@ class ControlPanel:
                                                    initial_value=(-0.3, 0.3, -0.6), step=0.01)
             self.keep_out_size = gui.add_vector3("Size (m)", initial_value=(0.2, 0.2, 0.2),
                                                  step=0.01)
-            add = gui.add_button("Add box")
+            add = self.keep_out_add = gui.add_button("Add box")
             self.keep_out_remove = gui.add_dropdown("Added by you", ("(none)",))
-            remove = gui.add_button("Remove selected")
+            remove = self.keep_out_remove_button = gui.add_button("Remove selected")
             self.keep_out_note = gui.add_markdown("")
             add.on_click(lambda _e: self._add_keep_out())
             remove.on_click(lambda _e: self._remove_keep_out())
@@ -149,6 +148,19 @@ class ControlPanel:
         self._hist_q: deque[np.ndarray] = deque(maxlen=n)
         self._next_plot = 0.0
         self._next_figures = 0.0
+
+    def set_in_control(self, in_control: bool) -> None:
+        """Enable the controls for the tab in control; others watch (emergency stop stays
+        live for every signed-in tab)."""
+        handles = [self.start_button, self.pause_button, self.home_button, self.reset_button,
+                   self.robot_dropdown, self.input_dropdown, self.switch_button,
+                   *self.controls.values(), self.settings_path, self.save_button,
+                   self.load_button, self.defaults_button, self.keep_out_name,
+                   self.keep_out_centre, self.keep_out_size, self.keep_out_add,
+                   self.keep_out_remove, self.keep_out_remove_button]
+        for h in handles:
+            if h.disabled == in_control:
+                h.disabled = not in_control
 
     # Tuning -------------------------------------------------------------------------------
 

@@ -52,11 +52,12 @@ def comparison_table(summaries: list[InputSummary]) -> str:
 
 
 class TrialPanel:
-    def __init__(self, server: viser.ViserServer, results: TrialResults, *,
+    def __init__(self, gui: viser.GuiApi, results: TrialResults, *,
                  start: Callable[[str], None], abort: Callable[[], None],
                  available: bool) -> None:
-        gui = server.gui
         self.results = results
+        self._available = available
+        self._in_control = True
         self._start = start
         self._abort = abort
         self.answer_for: str | None = None  # the trial the questionnaire is about
@@ -141,6 +142,16 @@ class TrialPanel:
         if event.client is not None:
             event.client.send_file_download("trials.csv", path.read_bytes(), save_immediately=True)
 
+    def set_in_control(self, in_control: bool) -> None:
+        self._in_control = in_control
+        self.operator.disabled = not in_control
+        if not in_control:
+            self.start_button.disabled = self.abort_button.disabled = True
+            self.save_answers.disabled = True
+        else:
+            self.start_button.disabled = not self._available
+            self.save_answers.disabled = self.answer_for is None
+
     def draw(self, status: TrialStatus | None) -> None:
         if status is None:
             return
@@ -148,6 +159,8 @@ class TrialPanel:
         if self.status.content != text:
             self.status.content = text
         active = not status.ended and status.phase.value != "ready"
+        if not self._in_control:
+            return
         if self.abort_button.disabled == active:
             self.abort_button.disabled = not active
             self.start_button.disabled = active
