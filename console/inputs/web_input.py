@@ -109,6 +109,12 @@ class BrowserHandSource:
             self._loop.call_soon_threadsafe(self._stop.set)
         self._thread.join(timeout=3)
 
+    @property
+    def frames(self) -> int:
+        """Frames made from the pages' messages so far."""
+        with self._lock:
+            return self._frames
+
     def describe(self) -> str:
         with self._lock:
             clients, frames = self._clients, self._frames

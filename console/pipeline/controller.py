@@ -55,6 +55,7 @@ class Command(StrEnum):
     RESET = "reset"
     HOME = "home"
     LOCK = "lock"  # another operator took control
+    HOLD = "hold"  # nobody is in control
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,8 @@ class Controller:
             return sm.reset(now_s)
         if cmd is Command.HOME:
             return sm.home(now_s)
+        if cmd is Command.HOLD:
+            return sm.hold_for_nobody(now_s)
         if cmd is Command.LOCK:
             t = sm.lock(now_s)
             if t is not None:

@@ -93,10 +93,17 @@ class OperatorStateMachine:
         return None
 
     def lock(self, now_s: float, cause: str = "handed_over") -> Transition | None:
-        """Lock a following arm (a new operator took control: they must find the sphere
-        with their own hand before the arm moves again)."""
-        if self.state in FOLLOWING or self.state is State.HOMING:
+        """Lock the arm for a new operator (they took control: they must find the sphere
+        with their own hand before it moves again)."""
+        if self.state in FOLLOWING or self.state in (State.HOMING, State.PAUSED):
             return self._go(State.LOCKED, now_s, cause)
+        return None
+
+    def hold_for_nobody(self, now_s: float) -> Transition | None:
+        """Nobody is in control (released, or the operator's tab went away): pause."""
+        if self.state in FOLLOWING or self.state in (State.HOMING, State.LOCKED):
+            return self._go(State.PAUSED, now_s, "nobody_in_control",
+                            "Paused: nobody is in control. Take control to go on")
         return None
 
     def emergency_stop(self, now_s: float) -> Transition | None:

@@ -244,6 +244,9 @@ class ConsoleApp:
         with self._lock:
             self._prompts.pop(client.client_id, None)
             if self.consoles.pop(client.client_id, None) is not None:
+                if self.lease.is_holder(client.client_id):
+                    # The operator can no longer see the arm or stop it: hold.
+                    self.command(Command.HOLD)
                 self.lease.disconnect(client.client_id, self.loop.elapsed_s())
                 self._show_control()
 
@@ -308,7 +311,7 @@ class ConsoleApp:
         with self._lock:
             handover = self.lease.release(cid, self.loop.elapsed_s())
             if handover is not None:
-                self.command(Command.LOCK)
+                self.command(Command.HOLD)
                 self._handed_over(handover)
             self._show_control()
 

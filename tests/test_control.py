@@ -1,0 +1,237 @@
+"""One operator in control, everyone else watching (issue 8): the lease's rules, and
+several real browser tabs (headless Chromium contexts) against one console."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from websockets.sync.client import connect
+
+from console.bench.browser import launch
+from console.params import Params
+from console.pipeline.controller import Command
+from console.pipeline.states import State
+from console.robots import load_robot
+from console.runtime.control_lease import ControlLease
+from console.ui.app import ConsoleApp, UiOptions
+from console.ui.ports import free_port
+
+playwright = pytest.importorskip("playwright.sync_api")
+VIEW = {"width": 1400, "height": 850}
+
+
+# The rules -----------------------------------------------------------------------------------
+
+def test_the_first_tab_gets_control_and_others_cannot_take_it_while_it_is_there():
+    lease = ControlLease(takeover_after_s=10.0)
+    first = lease.connect(1, 0.0)
+    assert first is not None and first.after == 1 and first.cause == "first"
+    assert lease.connect(2, 1.0) is None and lease.holder == 1
+    assert "ask them to release" in lease.why_not(2, 2.0)
+    assert lease.take(2, 2.0) is None and lease.holder == 1
+    released = lease.release(1, 3.0)
+    assert released.before == 1 and released.after is None
+    taken = lease.take(2, 4.0)
+    assert taken.after == 2 and lease.is_holder(2) and not lease.is_holder(1)
+    assert [e.cause for e in lease.events] == ["first", "released", "taken"]
+
+
+def test_a_gone_holder_can_be_replaced_only_after_the_timeout():
+    lease = ControlLease(takeover_after_s=10.0)
+    lease.connect(1, 0.0)
+    lease.connect(2, 0.0)
+    lease.disconnect(1, 5.0)
+    assert "in 5 s" in lease.why_not(2, 10.0)
+    assert lease.take(2, 10.0) is None
+    lease.connect(1, 12.0)  # back in time: still theirs
+    assert lease.why_not(2, 100.0) is not None
+    lease.disconnect(1, 20.0)
+    ev = lease.take(2, 30.5)
+    assert ev is not None and ev.cause == "taken_after_disconnect" and lease.holder == 2
+    assert lease.why_not(3, 40.0) == "this tab is not signed in"
+
+
+# Several tabs ----------------------------------------------------------------------------------
+
+def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    for _ in range(int(timeout_s / 0.05)):
+        if predicate():
+            return
+        page.wait_for_timeout(50)
+    assert predicate(), "condition not met in time"
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with playwright.sync_playwright() as pw:
+        b = launch(pw)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def make_console(tmp_path) -> Iterator[Callable[..., ConsoleApp]]:
+    apps: list[ConsoleApp] = []
+
+    def make(**kw) -> ConsoleApp:
+        app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+                         UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+                                   settings_path=tmp_path / "s.json", **kw))
+        apps.append(app)
+        return app
+
+    yield make
+    for app in apps:
+        app.close()
+
+
+def open_tab(browser, app: ConsoleApp, signed_in: bool = True):
+    context = browser.new_context(viewport=VIEW)
+    page = context.new_page()
+    before = set(app.server.get_clients())
+    page.goto(app.url)
+    wait_for(page, lambda: len(set(app.server.get_clients()) - before) == 1, 20)
+    (cid,) = set(app.server.get_clients()) - before
+    if signed_in:
+        wait_for(page, lambda: cid in app.consoles, 20)
+        wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+    return context, page, cid
+
+
+def state(app: ConsoleApp) -> State:
+    return app.loop.snapshot().tick.state
+
+
+def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
+    app = make_console()
+    ctx_a, a, cid_a = open_tab(browser, app)
+    ctx_b, b, cid_b = open_tab(browser, app)
+    try:
+        assert app.lease.holder == cid_a
+        wait_for(b, lambda: b.get_by_text("Watching: another tab is in control").count() > 0)
+        assert b.get_by_role("button", name="Start (S)").is_disabled()
+        assert a.get_by_role("button", name="Start (S)").is_enabled()
+        # Even a click that reaches the backend (a stale page, a script) is refused.
+        app._client_command(cid_b, Command.START)
+        b.wait_for_timeout(300)
+        assert state(app) is State.WAITING
+        # The gizmo: a move from the watching tab is put back, not followed.
+        target = app.gizmo_source.target
+        app._gizmo_moved(type("Event", (), {"client_id": cid_b, "phase": "end"})())
+        assert app.ignored_gizmo_moves == 1
+        assert np.allclose(app.gizmo_source.target.translation, target.translation)
+        # Take control is refused while the holder is there.
+        b.get_by_role("button", name="Take control").click()
+        wait_for(b, lambda: b.get_by_text("Cannot take control").count() > 0)
+        assert app.lease.holder == cid_a
+        # Emergency stop works from every signed-in tab.
+        b.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
+        wait_for(b, lambda: state(app) is State.ESTOP)
+    finally:
+        ctx_a.close()
+        ctx_b.close()
+
+
+def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(browser,
+                                                                                make_console):
+    app = make_console(takeover_after_s=1.5)
+    ctx_a, a, cid_a = open_tab(browser, app)
+    ctx_b, b, cid_b = open_tab(browser, app)
+    try:
+        a.get_by_role("button", name="Start (S)").click()
+        wait_for(a, lambda: state(app) is State.RUNNING)
+        # A releases: nobody in control, the arm pauses. The next operator's hand is
+        # elsewhere (the gizmo moved off); B takes control: locked, not running, until B
+        # brings the hand to the sphere.
+        a.get_by_role("button", name="Release control").click()
+        wait_for(a, lambda: app.lease.holder is None)
+        wait_for(a, lambda: state(app) is State.PAUSED)
+        here = app.gizmo_source.target
+        app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
+        b.get_by_role("button", name="Take control").click()
+        wait_for(b, lambda: app.lease.holder == cid_b)
+        wait_for(b, lambda: state(app) is State.LOCKED)
+        b.wait_for_timeout(500)
+        assert state(app) is State.LOCKED
+        app.move_gizmo(here)
+        wait_for(b, lambda: state(app) is State.RUNNING)
+        wait_for(b, lambda: b.get_by_role("button", name="Start (S)").is_enabled())
+        wait_for(a, lambda: a.get_by_role("button", name="Start (S)").is_disabled())
+        # Everyone is told.
+        wait_for(a, lambda: a.get_by_text("control: tab").count() > 0)
+        # B's tab closes: the arm holds; A can take over only once the timeout has passed.
+        ctx_b.close()
+        wait_for(a, lambda: cid_b not in app.consoles)
+        wait_for(a, lambda: state(app) is State.PAUSED)
+        a.get_by_role("button", name="Take control").click()
+        wait_for(a, lambda: a.get_by_text("you can take over in").count() > 0)
+        assert app.lease.holder == cid_b
+        a.wait_for_timeout(1600)
+        a.get_by_role("button", name="Take control").click()
+        wait_for(a, lambda: app.lease.holder == cid_a)
+        assert [e.cause for e in app.lease.events] == ["first", "released", "taken",
+                                                       "taken_after_disconnect"]
+    finally:
+        ctx_a.close()
+
+
+def test_without_the_token_a_tab_sees_no_controls(browser, make_console):
+    app = make_console(token="s3cret-token")
+    ctx, page, cid = open_tab(browser, app, signed_in=False)
+    try:
+        wait_for(page, lambda: page.get_by_role("button", name="Sign in").count() == 1, 20)
+        assert page.get_by_role("button", name="Start (S)").count() == 0
+        assert page.get_by_role("button", name="EMERGENCY STOP (Esc)").count() == 0
+        # (viser's labels name other ids than their inputs: the prompt's only text field.)
+        field = page.locator("input:visible").first.element_handle()
+        field.fill("guess")
+        field.press("Enter")
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Sign in").click()
+        wait_for(page, lambda: page.get_by_text("Wrong token").count() > 0)
+        assert cid not in app.consoles and app.lease.holder is None
+        assert page.get_by_role("button", name="Start (S)").count() == 0
+        field.fill("s3cret-token")
+        field.press("Enter")
+        page.wait_for_timeout(300)
+        page.get_by_role("button", name="Sign in").click()
+        wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 10)
+        assert app.lease.holder == cid
+    finally:
+        ctx.close()
+
+
+def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
+    """The webcam and gamepad pages carry their tab's key; the source takes frames only
+    from the page of the tab in control and counts the others."""
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gamepad",
+                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+                               web_port=free_port(), settings_path=tmp_path / "s.json"))
+    try:
+        ctx_a, a, cid_a = open_tab(browser, app)
+        ctx_b, b, cid_b = open_tab(browser, app)
+        source = app.loop.source
+        key_a, key_b = app.consoles[cid_a].web_key, app.consoles[cid_b].web_key
+        assert source.accept_key == key_a != key_b
+        wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
+        message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
+                              "buttons": [1.0] * 17})
+        for key in (key_a, key_b, "forged"):
+            with connect(f"ws://127.0.0.1:{source.port}/hand?key={key}") as ws:
+                ws.send(message)
+                a.wait_for_timeout(200)
+        assert source.rejections["not_in_control"] == 2
+        assert source.frames == 1  # the holder's page only (the running loop took it)
+        a.get_by_role("button", name="Release control").click()
+        wait_for(a, lambda: app.lease.holder is None)
+        assert source.accept_key == ""  # nobody in control: no page drives the arm
+        b.get_by_role("button", name="Take control").click()
+        wait_for(b, lambda: source.accept_key == key_b)
+        ctx_a.close()
+        ctx_b.close()
+    finally:
+        app.close()
