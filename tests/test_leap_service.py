@@ -171,7 +171,7 @@ def test_no_service_is_said_and_retried_with_backoff():
 def test_a_service_of_another_protocol_is_refused_with_the_reason():
     port = free_port()
     ready = threading.Event()
-    stop: list[asyncio.AbstractEventLoop] = []
+    running: list[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = []
 
     async def old_service(ws) -> None:
         await ws.send('{"serviceVersion":"2.3.1","version":4}')
@@ -179,10 +179,11 @@ def test_a_service_of_another_protocol_is_refused_with_the_reason():
         await ws.wait_closed()
 
     async def main() -> None:
-        stop.append(asyncio.get_running_loop())
+        done = asyncio.Event()
+        running.append((asyncio.get_running_loop(), done))
         async with serve(old_service, "127.0.0.1", port):
             ready.set()
-            await asyncio.Future()
+            await done.wait()
 
     thread = threading.Thread(target=lambda: asyncio.run(main()), daemon=True)
     thread.start()
@@ -193,7 +194,9 @@ def test_a_service_of_another_protocol_is_refused_with_the_reason():
         assert source.status.frames == 0 and source.poll(0.0) == []
     finally:
         source.close()
-        stop[0].call_soon_threadsafe(stop[0].stop)
+        loop, done = running[0]
+        loop.call_soon_threadsafe(done.set)
+        thread.join(5)
 
 
 def test_a_bad_address_is_refused_at_once():
