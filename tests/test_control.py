@@ -4,6 +4,7 @@ several real browser tabs (headless Chromium contexts) against one console."""
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -102,6 +103,36 @@ def open_tab(browser, app: ConsoleApp, signed_in: bool = True):
     return context, page, cid
 
 
+def drag_gizmo(page, app: ConsoleApp, cid: int) -> None:
+    """Pull one of the gizmo's arrows near its tip, as an operator would, in this tab."""
+    cam = app.server.get_clients()[cid].camera
+    w, x, y, z = (float(v) for v in cam.wxyz)
+    r_cam = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+    f = VIEW["height"] / 2 / math.tan(cam.fov / 2)
+
+    def pixel(point: np.ndarray) -> np.ndarray:
+        p = r_cam.T @ (point - np.asarray(cam.position))
+        return np.array([VIEW["width"] / 2 + f * p[0] / p[2],
+                         VIEW["height"] / 2 + f * p[1] / p[2]])
+
+    g = app.scene.gizmo
+    w, x, y, z = (float(v) for v in g.wxyz)
+    r_g = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+    centre = np.asarray(g.position)
+    for axis_index in (1, 2, 0):
+        a = pixel(centre + r_g[:, axis_index] * 0.25 * 0.9)
+        b = pixel(centre + r_g[:, axis_index] * 0.25 * 1.3)
+        page.mouse.move(*a)
+        page.mouse.down()
+        for k in range(1, 11):
+            page.mouse.move(*(a + (b - a) * k / 10))
+            page.wait_for_timeout(30)
+        page.mouse.up()
+        page.wait_for_timeout(300)
+        if app.ignored_gizmo_moves > 0:
+            return
+
+
 def state(app: ConsoleApp) -> State:
     return app.loop.snapshot().tick.state
 
@@ -119,11 +150,13 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         app._client_command(cid_b, Command.START)
         b.wait_for_timeout(300)
         assert state(app) is State.WAITING
-        # The gizmo: a move from the watching tab is put back, not followed.
+        # The gizmo: a real drag in the watching tab is put back, not followed.
         target = app.gizmo_source.target
-        app._gizmo_moved(type("Event", (), {"client_id": cid_b, "phase": "end"})())
-        assert app.ignored_gizmo_moves == 1
+        drag_gizmo(b, app, cid_b)
+        wait_for(b, lambda: app.ignored_gizmo_moves > 0, 5)
+        b.wait_for_timeout(300)
         assert np.allclose(app.gizmo_source.target.translation, target.translation)
+        assert np.allclose(app.scene.gizmo.position, target.translation, atol=1e-6)
         # Take control is refused while the holder is there.
         b.get_by_role("button", name="Take control").click()
         wait_for(b, lambda: b.get_by_text("Cannot take control").count() > 0)
