@@ -251,3 +251,19 @@ def test_distance_mode_prefers_a_solution_that_keeps_clear(hdt):
                                             budget_s=0.2, current=near, clearance=clearance,
                                             clear_levels_m=(STOP_M, SLOW_M))
     assert clear.q is not None and clearance(clear.q) >= STOP_M
+
+
+def test_a_volume_added_around_the_arm_lets_it_move_out(hdt):
+    """A box dropped onto the hand: the arm may only move out of it, and does."""
+    d = Driver(hdt, STEADY).started()
+    d.run(0.5, (0, 200, 0))
+    ee = d.results[-1].ee_pose.translation
+    rock = KeepOutBox("rock", (ee[0], ee[1] - 0.05, ee[2]), (0.3, 0.12, 0.3),
+                      added_by_operator=True)
+    d.c.set_keep_out([*hdt.settings.keep_out, rock])
+    inside = d.tick([])
+    assert inside.clearance.distance_m < 0
+    # The hand asks to go +y, out of the box: allowed, and the gap opens.
+    r = d.run(4.0, (30, 200, 0))
+    assert r.clearance.distance_m > inside.clearance.distance_m + 0.05
+    assert not r.collision_held

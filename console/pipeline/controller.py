@@ -124,6 +124,7 @@ class Controller:
         self.collision: CollisionChecker = robot.collision.with_keep_out(
             robot.collision.keep_out)
         self._clearance: Clearance | None = None  # at the current command
+        self._clearance_by: CollisionChecker = self.collision  # measured with this checker
         self._reset_output_filters()
 
     # Commands from the operator (buttons, keys) are queued and applied at the next tick,
@@ -344,6 +345,9 @@ class Controller:
 
         # 4. Output stabilisation, the velocity limit and the collision guard.
         checker = self.collision  # one checker for the whole tick, even if one is swapped in
+        if checker is not self._clearance_by:
+            # New keep-out volumes: the cached distance was measured without them.
+            self._clearance, self._clearance_by = None, checker
         if p.collision_check and self._clearance is None:
             self._clearance = checker.clearance(self._command_q(), p.collision_slow_distance_m)
         condition = self.kin.condition_number(self.q_arm, p.position_only)
