@@ -318,6 +318,7 @@ class ConsoleApp:
     def _handed_over(self, handover: HandOver) -> None:
         """Tell everyone, record it, and point the webcam stream at the new holder."""
         text = handover.describe()
+        print(f"[{handover.time_s:7.2f} s] {text}", flush=True)  # the console's own log
         for console in self.consoles.values():
             console.client.add_notification("Control", text, auto_close_seconds=6.0)
         if self.loop.recorder is not None:

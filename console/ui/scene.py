@@ -148,8 +148,8 @@ class ConsoleScene:
         translucent faces for small volumes, and for large ones (the vehicle) while a part
         of the arm is near them (a software renderer pays for every translucent pixel)."""
         for edges, faces in self._keep_out.values():
+            faces.remove()  # the child first: removing the edges takes it along
             edges.remove()
-            faces.remove()
         self._keep_out = {}
         self._keep_out_ops = {box.name: box.added_by_operator for box in volumes}
         self._keep_out_large = {box.name for box in volumes if max(box.size_m) > LARGE_VOLUME_M}
