@@ -20,11 +20,12 @@ import asyncio
 import json
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 
 from websockets.asyncio.client import connect
 from websockets.exceptions import InvalidHandshake, InvalidURI, WebSocketException
+
+from console.inputs.base import FrameQueue
 
 DEFAULT_URL = "ws://127.0.0.1:6437/v6.json"
 # The exact strings the Ultraleap bridge matches.
@@ -53,9 +54,8 @@ class LeapServiceSource:
         if not url.startswith(("ws://", "wss://")):
             raise ValueError(f"a Leap service address starts with ws:// or wss://, not {url!r}")
         self.url = url
-        self._queue: deque[str] = deque(maxlen=QUEUE_FRAMES)
+        self.queue = FrameQueue(QUEUE_FRAMES)
         self._lock = threading.Lock()
-        self.dropped = 0  # frames pushed out of a full queue
         self._connected = False
         self._device = "unknown"
         self._frames = 0
@@ -70,10 +70,7 @@ class LeapServiceSource:
     # InputSource -------------------------------------------------------------------------
 
     def poll(self, now_s: float) -> list[str]:
-        with self._lock:
-            out = list(self._queue)
-            self._queue.clear()
-        return out
+        return self.queue.drain()
 
     @property
     def finished(self) -> bool:
@@ -158,10 +155,8 @@ class LeapServiceSource:
             return
         if kind == "greeting":
             return
+        self.queue.push(text)
         with self._lock:
-            if len(self._queue) == self._queue.maxlen:
-                self.dropped += 1
-            self._queue.append(text)
             self._frames += 1
             if self._frames == 1 or not self._message.startswith("receiving"):
                 device = "" if self._device == "unknown" else f", device {self._device}"

@@ -23,7 +23,7 @@ import json
 import math
 import mimetypes
 import threading
-from collections import Counter, deque
+from collections import Counter
 from http import HTTPStatus
 from pathlib import Path
 from typing import Any
@@ -34,6 +34,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
+from console.inputs.base import FrameQueue
 from console.inputs.gamepad import GamepadJog
 from console.inputs.landmarks import CameraModel, landmarks_to_frame
 from console.robots.paths import REPO_ROOT
@@ -75,7 +76,7 @@ class BrowserHandSource:
         # When set, only a page opened with ?key=<accept_key> drives the arm (the browser
         # console sets it to the key of the tab in control; "" takes nobody's).
         self.accept_key: str | None = None
-        self._queue: deque[str] = deque(maxlen=QUEUE_FRAMES)
+        self.queue = FrameQueue(QUEUE_FRAMES)
         self._lock = threading.Lock()
         self._jog = GamepadJog()
         self._frame_id = 1
@@ -95,10 +96,7 @@ class BrowserHandSource:
     # InputSource -------------------------------------------------------------------------
 
     def poll(self, now_s: float) -> list[str]:
-        with self._lock:
-            out = list(self._queue)
-            self._queue.clear()
-        return out
+        return self.queue.drain()
 
     @property
     def finished(self) -> bool:
@@ -204,8 +202,8 @@ class BrowserHandSource:
             return
         if frame is None:
             return
+        self.queue.push(json.dumps(frame))
         with self._lock:
-            self._queue.append(json.dumps(frame))
             self._frames += 1
 
     def _gamepad(self, msg: dict[str, Any], t_s: float) -> dict[str, Any] | None:
