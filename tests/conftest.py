@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,3 +32,16 @@ def hdt() -> Robot:
 @pytest.fixture(scope="session")
 def panda() -> Robot:
     return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    """Headless Debian Chromium through Playwright, one per test module (a module may
+    define its own, with other flags)."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from console.bench.browser import launch
+
+    with sync_api.sync_playwright() as pw:
+        b = launch(pw)
+        yield b
+        b.close()

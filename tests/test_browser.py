@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,7 +19,7 @@ import pytest
 from PIL import Image
 
 from console.app import TrialOptions
-from console.bench.browser import WsRecorder, launch
+from console.bench.browser import WsRecorder
 from console.params import Params
 from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
@@ -27,18 +27,10 @@ from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
 from console.ui.tuning import RANGES
+from tests.browser_tabs import VIEW, drag_gizmo, wait_for
 
-playwright = pytest.importorskip("playwright.sync_api")
-VIEW = {"width": 1400, "height": 850}
+pytest.importorskip("playwright.sync_api")
 PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with playwright.sync_playwright() as pw:
-        b = launch(pw)
-        yield b
-        b.close()
 
 
 @pytest.fixture
@@ -57,14 +49,6 @@ def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]
     finally:
         page.close()
         app.close()
-
-
-def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0) -> None:
-    for _ in range(int(timeout_s / 0.05)):
-        if predicate():
-            return
-        page.wait_for_timeout(50)
-    assert predicate(), "condition not met in time"
 
 
 def state(app: ConsoleApp) -> State:
@@ -160,20 +144,6 @@ def test_switching_robots_reloads_the_scene(console):
     assert page.get_by_role("button", name="Start (S)").count() == 1
 
 
-def _project(app: ConsoleApp, point: np.ndarray) -> np.ndarray:
-    """Pixel of a world point in the client's camera (OpenCV convention: z forward)."""
-    cam = next(iter(app.server.get_clients().values())).camera
-    R = _quat(cam.wxyz)
-    p = R.T @ (point - np.asarray(cam.position))
-    f = VIEW["height"] / 2 / math.tan(cam.fov / 2)
-    return np.array([VIEW["width"] / 2 + f * p[0] / p[2], VIEW["height"] / 2 + f * p[1] / p[2]])
-
-
-def _quat(wxyz) -> np.ndarray:
-    w, x, y, z = (float(v) for v in wxyz)
-    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-
-
 def test_dragging_the_gizmo_moves_the_arm(console):
     app, page, _ = console
     page.get_by_role("button", name="Start (S)").click()
@@ -181,27 +151,9 @@ def test_dragging_the_gizmo_moves_the_arm(console):
     start = app.loop.snapshot().tick.ee_pose.translation.copy()
     g = app.scene.gizmo
     centre = np.asarray(g.position)
-    # Grab one of the gizmo's arrows near its tip and pull along it, as an operator would.
-    R = _quat(g.wxyz)
-    scale = 0.25
-    moved = False
-    for axis_index in (1, 2, 0):
-        axis = R[:, axis_index]
-        for along in (0.9, 0.7, 1.0):
-            a = _project(app, centre + axis * scale * along)
-            b = _project(app, centre + axis * scale * (along + 0.4))
-            page.mouse.move(*a)
-            page.mouse.down()
-            for k in range(1, 11):
-                page.mouse.move(*(a + (b - a) * k / 10))
-                page.wait_for_timeout(30)
-            page.mouse.up()
-            page.wait_for_timeout(300)
-            if np.linalg.norm(np.asarray(g.position) - centre) > 0.02:
-                moved = True
-                break
-        if moved:
-            break
+    (cid,) = app.server.get_clients()
+    moved = drag_gizmo(page, app, cid,
+                       lambda: np.linalg.norm(np.asarray(g.position) - centre) > 0.02)
     assert moved, "the drag did not move the gizmo"
     wait_for(page, lambda: np.linalg.norm(
         app.loop.snapshot().tick.ee_pose.translation - start) > 0.02, 10)

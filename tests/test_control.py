@@ -4,7 +4,6 @@ several real browser tabs (headless Chromium contexts) against one console."""
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -12,7 +11,6 @@ import pinocchio as pin
 import pytest
 from websockets.sync.client import connect
 
-from console.bench.browser import launch
 from console.params import Params
 from console.pipeline.controller import Command
 from console.pipeline.states import State
@@ -20,9 +18,10 @@ from console.robots import load_robot
 from console.runtime.control_lease import ControlLease
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
+from tests.browser_tabs import VIEW, drag_gizmo
+from tests.browser_tabs import wait_for as wait_until
 
-playwright = pytest.importorskip("playwright.sync_api")
-VIEW = {"width": 1400, "height": 850}
+pytest.importorskip("playwright.sync_api")
 
 
 # The rules -----------------------------------------------------------------------------------
@@ -59,19 +58,7 @@ def test_a_gone_holder_can_be_replaced_only_after_the_timeout():
 # Several tabs ----------------------------------------------------------------------------------
 
 def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    for _ in range(int(timeout_s / 0.05)):
-        if predicate():
-            return
-        page.wait_for_timeout(50)
-    assert predicate(), "condition not met in time"
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with playwright.sync_playwright() as pw:
-        b = launch(pw)
-        yield b
-        b.close()
+    wait_until(page, predicate, timeout_s)  # several tabs: a longer default
 
 
 @pytest.fixture
@@ -103,36 +90,6 @@ def open_tab(browser, app: ConsoleApp, signed_in: bool = True):
     return context, page, cid
 
 
-def drag_gizmo(page, app: ConsoleApp, cid: int) -> None:
-    """Pull one of the gizmo's arrows near its tip, as an operator would, in this tab."""
-    cam = app.server.get_clients()[cid].camera
-    w, x, y, z = (float(v) for v in cam.wxyz)
-    r_cam = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-    f = VIEW["height"] / 2 / math.tan(cam.fov / 2)
-
-    def pixel(point: np.ndarray) -> np.ndarray:
-        p = r_cam.T @ (point - np.asarray(cam.position))
-        return np.array([VIEW["width"] / 2 + f * p[0] / p[2],
-                         VIEW["height"] / 2 + f * p[1] / p[2]])
-
-    g = app.scene.gizmo
-    w, x, y, z = (float(v) for v in g.wxyz)
-    r_g = pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
-    centre = np.asarray(g.position)
-    for axis_index in (1, 2, 0):
-        a = pixel(centre + r_g[:, axis_index] * 0.25 * 0.9)
-        b = pixel(centre + r_g[:, axis_index] * 0.25 * 1.3)
-        page.mouse.move(*a)
-        page.mouse.down()
-        for k in range(1, 11):
-            page.mouse.move(*(a + (b - a) * k / 10))
-            page.wait_for_timeout(30)
-        page.mouse.up()
-        page.wait_for_timeout(300)
-        if app.ignored_gizmo_moves > 0:
-            return
-
-
 def state(app: ConsoleApp) -> State:
     return app.loop.snapshot().tick.state
 
@@ -152,7 +109,7 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         assert state(app) is State.WAITING
         # The gizmo: a real drag in the watching tab is put back, not followed.
         target = app.gizmo_source.target
-        drag_gizmo(b, app, cid_b)
+        drag_gizmo(b, app, cid_b, lambda: app.ignored_gizmo_moves > 0)
         wait_for(b, lambda: app.ignored_gizmo_moves > 0, 5)
         b.wait_for_timeout(300)
         assert np.allclose(app.gizmo_source.target.translation, target.translation)

@@ -35,6 +35,12 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
     assert predicate(), "condition not met in time"
 
 
+def wait_following(loop) -> None:
+    """Until the arm follows the served hand (running, or holding an unreachable target)."""
+    wait_until(lambda: loop.snapshot() is not None
+               and loop.snapshot().tick.state in (State.RUNNING, State.UNREACHABLE))
+
+
 class Service:
     """`python -m console leap-service` as its own process, with what clients sent."""
 
@@ -118,8 +124,7 @@ def test_the_gemini_bridge_subset_drives_the_pipeline(service, hdt):
     loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
     loop.start()
     try:
-        wait_until(lambda: loop.snapshot() is not None
-                   and loop.snapshot().tick.state in (State.RUNNING, State.UNREACHABLE))
+        wait_following(loop)
         assert source.status.device == "unknown"  # the bridge sends no device events
         assert "receiving frames" in source.describe()
         assert sum(loop.snapshot().stats.rejections.values()) == 0
@@ -134,8 +139,7 @@ def test_the_service_going_away_holds_the_arm_and_its_return_locks_it(service, h
     loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
     loop.start()
     try:
-        wait_until(lambda: loop.snapshot() is not None
-                   and loop.snapshot().tick.state in (State.RUNNING, State.UNREACHABLE))
+        wait_following(loop)
         svc.kill()
         wait_until(lambda: loop.snapshot().tick.state is State.HAND_LOST, 5)
         wait_until(lambda: not source.status.connected, 5)
