@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from console.inputs.leap_service import LeapServiceSource
 from console.inputs.replay import ReplaySource
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.inputs.web_input import BrowserHandSource
+from console.links.base import HardwareLink
 from console.links.sim import SimulatedArm
 from console.params import Params
 from console.pipeline.controller import Controller
@@ -27,6 +29,9 @@ from console.recording.mcap_recorder import McapRecorder
 from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot
 from console.runtime.loop import ControlLoop, Snapshot
+
+if TYPE_CHECKING:
+    from console.links.zenoh_link import ZenohOptions
 
 # After a finite input ends, keep ticking this long so the hold (hand lost) is recorded.
 DRAIN_S = 0.5
@@ -45,6 +50,24 @@ class RunOptions:
     leap_url: str = LEAP_URL
     web_host: str = "127.0.0.1"
     web_port: int = WEB_PORT
+    zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
+    report: Path | None = None  # on exit, the run's counts as JSON
+
+
+def run_report(loop: ControlLoop) -> dict[str, object]:
+    """What a run did, for whoever drives it from outside (tests, benchmarks, a soak)."""
+    snap = loop.snapshot()
+    link = loop.link
+    return {
+        "ticks": loop.ticks,
+        "late_ticks": snap.stats.late_ticks if snap else 0,
+        "final_state": snap.tick.state.value if snap else None,
+        "commands_sent": loop.commands_sent,
+        "commands_withheld": loop.commands_withheld,
+        "states_received": link.state_count,
+        "states_refused": dict(getattr(link, "rejected", {})),
+        "rejected_frames": dict(snap.stats.rejections) if snap else {},
+    }
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -84,14 +107,31 @@ def simulated_arm(controller: Controller) -> SimulatedArm:
                         np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
 
 
+def make_link(controller: Controller, zenoh: ZenohOptions | None) -> HardwareLink:
+    """The embedded simulated arm, or the arm at the far end of a Zenoh session."""
+    if zenoh is None:
+        return simulated_arm(controller)
+    from console.links.zenoh_link import ZenohLink
+
+    return ZenohLink(controller.robot.joint_names, zenoh)
+
+
+def link_status(link: HardwareLink) -> str:
+    describe = getattr(link, "describe", None)
+    return describe() if callable(describe) else "simulated arm (in this process)"
+
+
 def make_loop(robot: Robot, params: Params, options: RunOptions,
               source: InputSource | None) -> ControlLoop:
     controller = Controller(robot, params)
-    link = simulated_arm(controller)
+    link = make_link(controller, options.zenoh)
     recorder = None
     if options.record is not None:
+        options.record.parent.mkdir(parents=True, exist_ok=True)
         recorder = McapRecorder(options.record, robot.kinematics.base_frame, metadata={
             "robot": robot.name, "input": options.input_spec, "rate_hz": str(options.rate_hz),
+            "link": "zenoh" if options.zenoh else "sim",
+            "params": json.dumps(params.to_dict()),
         })
     return ControlLoop(controller, source, link, rate_hz=options.rate_hz, recorder=recorder,
                        auto_start=options.auto_start)
@@ -137,7 +177,8 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
                          web_host=options.web_host, web_port=options.web_port)
     loop = make_loop(robot, params, options, source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
-    print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz"
+    print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
+          f"link {link_status(loop.link)}"
           + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
     loop.start()
     ended_at: float | None = None
@@ -158,6 +199,8 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
         return 1
+    if options.report is not None:
+        options.report.write_text(json.dumps(run_report(loop)))
     snap = loop.snapshot()
     if snap is not None:
         s = snap.stats

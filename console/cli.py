@@ -12,6 +12,8 @@ from pathlib import Path
 from console.app import TrialOptions
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
+from console.links.zenoh_link import COMMAND_KEY, STATE_KEY, ZenohOptions
+from console.links.zenoh_link import DEFAULT_ENDPOINT as ZENOH_ENDPOINT
 from console.params import Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
@@ -41,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Gesture teleoperation console: a hand over a tracker drives a "
                     "manipulator arm through filters, inverse kinematics and smoothing.",
         epilog="The buoy trial: python -m console trial --help. A recording served as a "
-               "Leap service: python -m console leap-service --help. Benchmarks: "
+               "Leap service: python -m console leap-service --help. The simulated arm as "
+               "its own process: python -m console arm-sim --help. A recording played back "
+               "in the browser: python -m console replay FILE.mcap. Benchmarks: "
                "python -m console bench {ik,pipeline,ui} --help",
     )
     p.add_argument("--robot", default="hdt_adroit",
@@ -72,7 +76,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after S seconds (needed for endless inputs such as demo)")
     p.add_argument("--record", type=Path, metavar="OUT.mcap",
-                   help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler)")
+                   help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler); "
+                        "'auto': a time-stamped file in the --sessions folder")
+    p.add_argument("--link", choices=["sim", "zenoh"], default="sim",
+                   help="the arm: 'sim' (the simulated arm in this process, default) or "
+                        "'zenoh' (commands out on --command-key, measured states in on "
+                        "--state-key, ROS 2 CDR JointState; `python -m console arm-sim` "
+                        "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
+    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh: listen here, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help=f"Zenoh: connect here (repeatable; default {ZENOH_ENDPOINT} when no "
+                        "endpoint is given)")
+    p.add_argument("--zenoh-scouting", action="store_true",
+                   help="Zenoh: also find peers by multicast scouting (off by default)")
+    p.add_argument("--command-key", default=COMMAND_KEY,
+                   help=f"Zenoh key of the joint commands (default {COMMAND_KEY})")
+    p.add_argument("--state-key", default=STATE_KEY,
+                   help=f"Zenoh key of the measured joint states (default {STATE_KEY})")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
     p.add_argument("--params", type=Path, metavar="JSON",
                    help="load pipeline parameters from a settings file")
@@ -94,11 +115,34 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the folder whose trials.json keeps buoy-trial results across runs "
                         "(default ./sessions)")
     p.add_argument("--report", type=Path, metavar="JSON",
-                   help="on exit, write the loop's timing (for `bench ui`)")
+                   help="on exit, write the run's figures as JSON (headless: ticks and "
+                        "link message counts; with the browser: the loop's timing, for "
+                        "`bench ui`)")
     return p
 
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions | None:
+    """The Zenoh session the command line asks for; None with the embedded link."""
+    if args.link != "zenoh":
+        return None
+    listen = tuple(args.zenoh_listen or ())
+    connect = tuple(args.zenoh_connect or ())
+    if not listen and not connect and not args.zenoh_scouting:
+        connect = (ZENOH_ENDPOINT,)
+    return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
+                        command_key=args.command_key, state_key=args.state_key)
+
+
+def record_path(args: argparse.Namespace) -> Path | None:
+    """``--record auto``: sessions/run-YYYYmmdd-HHMMSS.mcap (never over an older file)."""
+    if args.record is None or str(args.record) != "auto":
+        return args.record
+    from console.recording.mcap_recorder import session_recording_path
+
+    return session_recording_path(args.sessions)
 
 
 def _point(text: str) -> tuple[float, float, float]:
@@ -166,13 +210,14 @@ def run_trial_command(argv: list[str]) -> int:
         return 2
     from console.app import RunOptions, run_trial_headless
 
-    options = RunOptions(input_spec=args.input, speed=args.speed, record=args.record,
+    options = RunOptions(input_spec=args.input, speed=args.speed, record=record_path(args),
                          rate_hz=args.rate, quiet=args.quiet or args.json,
-                         leap_url=args.leap_url, web_host=args.host, web_port=args.web_port)
+                         leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
+                         zenoh=zenoh_options(args))
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
@@ -207,7 +252,8 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
         return serve(robot, params, args.input, UiOptions(
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
-            settings_path=args.settings_file, record=args.record,
+            settings_path=args.settings_file, record=record_path(args),
+            zenoh=zenoh_options(args),
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=token), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
@@ -246,6 +292,14 @@ def main(argv: list[str] | None = None) -> int:
         return run_bench(build_bench_parser().parse_args(argv[1:]))
     if argv and argv[0] == "trial":
         return run_trial_command(argv[1:])
+    if argv and argv[0] == "arm-sim":
+        from console.links.arm_sim import main as arm_sim
+
+        return arm_sim(argv[1:])
+    if argv[:1] == ["replay"]:
+        from console.ui.replay_viewer import main as replay_viewer
+
+        return replay_viewer(argv[1:])
     if argv and argv[0] == "leap-service":
         from console.inputs.leap_server import main as leap_service
 
@@ -266,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
 
     options = RunOptions(
         input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
-        duration_s=args.duration, record=args.record, rate_hz=args.rate, quiet=args.quiet,
+        duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
+        quiet=args.quiet, zenoh=zenoh_options(args), report=args.report,
         leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
     )
     if args.input == "demo" and args.duration is None:
@@ -274,6 +329,6 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
     try:
         return run_headless(robot, params, options)
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -61,6 +61,12 @@ class Params:
     min_confidence: float = 0.1
     # Input validation: a palm faster than this between two frames is not a hand.
     max_palm_speed_m_s: float = 5.0
+    # The link: no measured state for this long is a lost link (hold; lock on return).
+    link_timeout_s: float = 0.5
+    # A measured joint further than this from its command for longer than the time after
+    # it is a tracking fault (the arm is stuck or pushed): hold where it is.
+    tracking_tolerance_rad: float = 0.3
+    tracking_fault_s: float = 0.5
 
     def validated(self) -> Params:
         """Return self, or raise ValueError naming the first bad field."""
@@ -72,6 +78,7 @@ class Params:
             "scale_m_per_mm", "ik_budget_s", "ik_tolerance", "sample_time_s",
             "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
             "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
+            "link_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
         ]
         for name in positive:
             if getattr(self, name) <= 0:

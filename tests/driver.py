@@ -20,9 +20,10 @@ class Driver:
         self.t = 0.0
         self.results: list[TickResult] = []
 
-    def tick(self, frames: list | None = None, link: bool = True) -> TickResult:
+    def tick(self, frames: list | None = None, link: bool = True,
+             measured: np.ndarray | None = None) -> TickResult:
         self.t += DT
-        r = self.c.tick(self.t, DT, frames or [], link)
+        r = self.c.tick(self.t, DT, frames or [], link, measured)
         self.results.append(r)
         return r
 

@@ -26,7 +26,12 @@ class HardwareLink(Protocol):
         """The latest measured joint state, or None before the first one."""
 
     @property
+    def state_count(self) -> int:
+        """How many measured states have come so far: the watchdog's heartbeat."""
+
+    @property
     def connected(self) -> bool:
-        """False while the arm is unreachable; the controller holds and re-locks."""
+        """False once the link itself is down (closed); the watchdog on ``state_count``
+        decides whether the arm is there."""
 
     def close(self) -> None: ...

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -32,6 +32,7 @@ from console.pipeline.hand import HandFrame
 from console.pipeline.ik import IKSolver
 from console.pipeline.joint_limits import clamp_to_limits
 from console.pipeline.leap import Rejection, parse_frame
+from console.pipeline.link_health import TrackingMonitor
 from console.pipeline.mapping import Baseline, hand_offset, target_pose
 from console.pipeline.mean_filter import MeanFilter
 from console.pipeline.median_filter import MedianFilter
@@ -125,6 +126,7 @@ class Controller:
             robot.collision.keep_out)
         self._clearance: Clearance | None = None  # at the current command
         self._clearance_by: CollisionChecker = self.collision  # measured with this checker
+        self._tracking = TrackingMonitor(kin.names)
         self._reset_output_filters()
 
     # Commands from the operator (buttons, keys) are queued and applied at the next tick,
@@ -167,6 +169,24 @@ class Controller:
         self._clearance = guarded.clearance
         return guarded
 
+    def _restart_from(self, measured_q: np.ndarray) -> bool:
+        """Make the arm's measured pose the command (after the link was lost, or when the
+        arm stopped following): what is sent next starts where the arm is, so nothing
+        jumps, and the lock sphere is centred there. False if the measurement is unusable."""
+        q = np.asarray(measured_q, dtype=float)
+        if q.shape != (self._n_arm + len(self.q_hand),) or not np.all(np.isfinite(q)):
+            return False
+        self.q_arm = clamp_to_limits(q[: self._n_arm], self.kin.lower, self.kin.upper)
+        self.q_hand = clamp_to_limits(q[self._n_arm:], self.robot.hand_lower,
+                                      self.robot.hand_upper)
+        self._hand_goal = self.q_hand.copy()
+        self._reset_output_filters()
+        self.last_valid_ee_m = self.kin.fk(self.q_arm).translation.copy()
+        self._solved_offset = None
+        self._clearance = None
+        self._tracking.reset()
+        return True
+
     def _reset_output_filters(self) -> None:
         self._alpha_beta.reset(self.q_arm)
         self._median.reset(self.q_arm)
@@ -205,6 +225,25 @@ class Controller:
                 self.last_valid_ee_m = self.kin.fk(self.q_arm).translation.copy()
             return t
         return None
+
+    def _check_tracking(self, now_s: float, link_connected: bool,
+                        measured_q: np.ndarray | None,
+                        note: Callable[[Transition | None], None]) -> None:
+        """Arm joints only: fingers closing on an object stop short of their command by
+        design."""
+        sm = self.states
+        if (measured_q is None or not link_connected
+                or sm.state in (State.LINK_LOST, State.ESTOP, State.TRACKING_FAULT)):
+            self._tracking.reset()
+            return
+        p = self.params
+        fault = self._tracking.update(now_s, self.q_arm, np.asarray(measured_q)[: self._n_arm],
+                                      p.tracking_tolerance_rad, p.tracking_fault_s)
+        if fault is not None:
+            t = sm.tracking_fault(now_s, fault.describe())
+            if t is not None:
+                self._restart_from(measured_q)  # stop pushing: hold where the arm is
+            note(t)
 
     def _hand_fresh(self, now_s: float) -> bool:
         return (self._last_hand_time_s is not None
@@ -266,7 +305,10 @@ class Controller:
         return clamp_to_limits(step.q, self.robot.hand_lower, self.robot.hand_upper)
 
     def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
-             link_connected: bool = True) -> TickResult:
+             link_connected: bool = True, measured_q: np.ndarray | None = None) -> TickResult:
+        """One control step. ``link_connected``: measured states are coming (the loop's
+        watchdog); ``measured_q``: the newest of them, ``Robot.joint_names`` order, or None
+        when there is none to go by."""
         p = self.params
         sm = self.states
         transitions: list[Transition] = []
@@ -290,8 +332,11 @@ class Controller:
         if newest is not None:
             note(sm.hand_back(now_s))
 
-        # 2. Operator commands and the link.
-        note(sm.link_status(now_s, link_connected))
+        # 2. The link, operator commands and the arm's tracking.
+        t_link = sm.link_status(now_s, link_connected)
+        if t_link is not None and t_link.before is State.LINK_LOST and measured_q is not None:
+            self._restart_from(measured_q)
+        note(t_link)
         while self._pending:
             note(self._apply_command(self._pending.pop(0), now_s))
         if self._last_hand_time_s is not None:
@@ -299,6 +344,7 @@ class Controller:
                                      p.hand_lost_timeout_s))
         elif sm.state in FOLLOWING:
             note(sm.hand_missing_for(now_s, math.inf, p.hand_lost_timeout_s))
+        self._check_tracking(now_s, link_connected, measured_q, note)
 
         # 3. Target, lock and IK.
         target: pin.SE3 | None = None

@@ -4,6 +4,7 @@
     RUNNING/UNREACHABLE --pause--> PAUSED --resume--> LOCKED --hand on sphere--> RUNNING
     RUNNING/UNREACHABLE/LOCKED --no hand for the timeout--> HAND_LOST --hand back--> LOCKED
     any --link lost--> LINK_LOST --link back--> LOCKED (or WAITING before any start)
+    any moving or holding --arm not following--> TRACKING_FAULT --resume--> LOCKED (or WAITING)
     any --emergency stop--> ESTOP --reset--> WAITING
     any but ESTOP --home--> HOMING --arrived--> WAITING
 
@@ -25,6 +26,7 @@ class State(StrEnum):
     UNREACHABLE = "unreachable"
     HAND_LOST = "hand_lost"
     LINK_LOST = "link_lost"
+    TRACKING_FAULT = "tracking_fault"
     ESTOP = "estop"
     HOMING = "homing"
 
@@ -37,14 +39,19 @@ MESSAGES: dict[State, str] = {
     State.UNREACHABLE: "Position not reachable",
     State.HAND_LOST: "Hand lost: the arm is holding; bring your right hand back over the sensor",
     State.LINK_LOST: "Link to the arm lost: holding until it returns",
+    State.TRACKING_FAULT: "The arm is not following its command: holding where it is; "
+                          "press space to go on",
     State.ESTOP: "EMERGENCY STOP: the arm is stopped; reset to continue",
     State.HOMING: "Moving to the home pose",
 }
 
 FOLLOWING = frozenset({State.RUNNING, State.UNREACHABLE})
 HOLDING = frozenset(
-    {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP}
+    {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP,
+     State.TRACKING_FAULT}
 )
+NO_LINK_YET = "Waiting for the arm: no joint states from the link yet"
+
 
 
 @dataclass(frozen=True)
@@ -61,6 +68,7 @@ class OperatorStateMachine:
         self.state = State.WAITING
         self.message = MESSAGES[State.WAITING]
         self.started = False  # a baseline exists
+        self.linked = False  # measured states have come at least once
         self.events: list[Transition] = [
             Transition(now_s, State.WAITING, State.WAITING, "init", self.message)
         ]
@@ -90,6 +98,9 @@ class OperatorStateMachine:
             return self._go(State.PAUSED, now_s, "pause")
         if self.state is State.PAUSED:
             return self._go(State.LOCKED, now_s, "resume")
+        if self.state is State.TRACKING_FAULT:
+            return self._go(State.LOCKED if self.started else State.WAITING, now_s,
+                            "fault_acknowledged")
         return None
 
     def lock(self, now_s: float, cause: str = "handed_over") -> Transition | None:
@@ -118,7 +129,7 @@ class OperatorStateMachine:
         return self._go(State.WAITING, now_s, "reset")
 
     def home(self, now_s: float) -> Transition | None:
-        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST):
+        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT):
             return None
         self.started = False
         return self._go(State.HOMING, now_s, "home")
@@ -157,7 +168,19 @@ class OperatorStateMachine:
 
     def link_status(self, now_s: float, connected: bool) -> Transition | None:
         if not connected and self.state not in (State.LINK_LOST, State.ESTOP):
+            if not self.linked:
+                return self._go(State.LINK_LOST, now_s, "no_link_yet", NO_LINK_YET)
             return self._go(State.LINK_LOST, now_s, "link_lost")
-        if connected and self.state is State.LINK_LOST:
-            return self._go(State.LOCKED if self.started else State.WAITING, now_s, "link_back")
+        if connected:
+            self.linked = True
+            if self.state is State.LINK_LOST:
+                return self._go(State.LOCKED if self.started else State.WAITING, now_s,
+                                "link_back")
         return None
+
+    def tracking_fault(self, now_s: float, detail: str) -> Transition | None:
+        if self.state in (State.ESTOP, State.LINK_LOST, State.TRACKING_FAULT):
+            return None
+        return self._go(State.TRACKING_FAULT, now_s, "tracking_fault",
+                        f"The arm is not following its command ({detail}): holding where "
+                        "it is; press space to go on")

@@ -54,6 +54,18 @@ def _pose_msg(pose: pin.SE3, frame_id: str, t_ns: int) -> dict[str, Any]:
     }
 
 
+def session_recording_path(sessions: Path, now: float | None = None) -> Path:
+    """A new, time-stamped recording file in the sessions folder (made if missing)."""
+    sessions.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    path = sessions / f"run-{stamp}.mcap"
+    n = 1
+    while path.exists():  # two runs in one second
+        n += 1
+        path = sessions / f"run-{stamp}-{n}.mcap"
+    return path
+
+
 class McapRecorder:
     def __init__(self, path: Path, base_frame: str, metadata: dict[str, str] | None = None,
                  wall_start_ns: int | None = None) -> None:

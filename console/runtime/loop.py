@@ -24,6 +24,7 @@ from console.inputs.base import InputSource
 from console.links.base import HardwareLink, JointState
 from console.params import Params
 from console.pipeline.controller import Command, Controller, TickResult
+from console.pipeline.link_health import StateWatchdog
 from console.pipeline.states import State
 from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialSpec, TrialStatus
@@ -79,6 +80,17 @@ class LoopStats:
 
 
 @dataclass(frozen=True)
+class LinkStatus:
+    """What the watchdog says of the link this tick."""
+
+    fresh: bool  # measured states are coming
+    state_age_s: float | None  # since the newest one; None before the first
+    states: int  # received so far
+    commands_sent: int
+    commands_withheld: int  # ticks with nothing sent because the link was lost
+
+
+@dataclass(frozen=True)
 class Snapshot:
     """A consistent view of the loop after one tick."""
 
@@ -88,6 +100,7 @@ class Snapshot:
     stats: LoopStats
     joint_names: tuple[str, ...]
     trial: TrialStatus | None = None  # the buoy trial, once one was started
+    link: LinkStatus | None = None
 
 
 class ControlLoop:
@@ -136,6 +149,11 @@ class ControlLoop:
         self._trial: BuoyTrial | None = None
         self._touch: TouchSensor | None = None
         self._was_held = False
+        self._watchdog = StateWatchdog()
+        self._link_fresh: bool | None = None
+        self._states_recorded = -1
+        self.commands_sent = 0
+        self.commands_withheld = 0
 
     # Thread-safe entry points ---------------------------------------------------------
 
@@ -175,15 +193,21 @@ class ControlLoop:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the thread, close the input and finish the recording (the loop owns its
-        source and recorder)."""
+        """Stop the thread, close the input and the link and finish the recording (the
+        loop owns its source, link and recorder)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
         if self.source is not None:
             self.source.close()
+        self.link.close()
         if self.recorder is not None:
             self.recorder.close()
+
+    @property
+    def ticks(self) -> int:
+        """Ticks run so far (exact; the snapshot's stats are refreshed a few times a second)."""
+        return self._ticks
 
     @property
     def running(self) -> bool:
@@ -238,16 +262,30 @@ class ControlLoop:
                 self._trial.abort(now_s)
         frames = self.source.poll(now_s) if self.source is not None else []
         arrival = self._clock()
-        tick = self.controller.tick(now_s, dt_s, frames, self.link.connected)
+        measured = self.link.measured()
+        self._watchdog.observe(self.link.state_count, now_s)
+        fresh = self.link.connected and self._watchdog.fresh(
+            now_s, self.controller.params.link_timeout_s)
+        names = self.controller.robot.joint_names
+        measured_q = measured.position if fresh and measured is not None \
+            and measured.names == names else None
+        tick = self.controller.tick(now_s, dt_s, frames, fresh, measured_q)
         if self.auto_start and not self._auto_started and tick.state is State.WAITING \
                 and tick.hand is not None:
             self._auto_started = True
             self.controller.command(Command.START)
-        names = self.controller.robot.joint_names
         command = JointState(now_s, names, tick.q, tick.velocity)
-        self.link.send(command)
+        # While the link is lost nothing is sent: the first command that reaches an arm
+        # coming back (perhaps restarted, somewhere else) is computed from its measured pose.
+        send = tick.state is not State.LINK_LOST
+        if send:
+            self.link.send(command)
+            self.commands_sent += 1
+        else:
+            self.commands_withheld += 1
         sent = self._clock()
-        measured = self.link.measured()
+        link = LinkStatus(fresh, self._watchdog.age_s(now_s), self.link.state_count,
+                          self.commands_sent, self.commands_withheld)
 
         self._ticks += 1
         self.tick_log.append(now_s)
@@ -270,27 +308,37 @@ class ControlLoop:
                     "left_buoy_s": trial.left_buoy_s, "total_s": trial.total_s,
                     "reason": trial.reason}, now_s)
         if self.recorder is not None:
-            self._record(tick, frames, command, measured)
+            self._record(tick, frames, command if send else None, measured, link)
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
         # figures a few times a second, which is as often as anyone reads them.
         if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
             self._stats_cache = self._stats()
             self._stats_at = now_s
-        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names, trial)
+        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names, trial,
+                        link)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)
         return snap
 
-    def _record(self, tick: TickResult, frames: list[str], command: JointState,
-                measured: JointState | None) -> None:
+    def _record(self, tick: TickResult, frames: list[str], command: JointState | None,
+                measured: JointState | None, link: LinkStatus) -> None:
         rec = self.recorder
         assert rec is not None
         # Every frame as received, good or bad, so a replay meets the same input.
         for raw in frames:
             rec.hand(raw, tick.time_s)
-        rec.joint_command(command)
-        if measured is not None:
+        if command is not None:  # what was sent, and only that
+            rec.joint_command(command)
+        if link.fresh != self._link_fresh:
+            if self._link_fresh is not None or not link.fresh:
+                rec.event("link", {"fresh": link.fresh, "state_age_s": link.state_age_s,
+                                   "states": link.states, "commands_sent": link.commands_sent},
+                          tick.time_s)
+            self._link_fresh = link.fresh
+        if measured is not None and link.states != self._states_recorded:
+            # Each measured state once, stamped when the loop first saw it.
+            self._states_recorded = link.states
             rec.joint_state(JointState(tick.time_s, measured.names, measured.position,
                                        measured.velocity))
         rec.ee_pose(tick.ee_pose, tick.time_s)

@@ -26,6 +26,7 @@ from console.app import (
     RunOptions,
     TrialOptions,
     demo_for_trial,
+    link_status,
     make_loop,
     make_source,
     source_status,
@@ -35,6 +36,7 @@ from console.inputs.gizmo import GizmoOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.inputs.web_input import BrowserHandSource
+from console.links.zenoh_link import ZenohOptions
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
@@ -111,6 +113,7 @@ class UiOptions:
     web_port: int = WEB_PORT
     token: str | None = None  # required to control; None on loopback: no sign-in
     takeover_after_s: float = TAKEOVER_AFTER_S
+    zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
 
 
 @dataclass
@@ -181,7 +184,8 @@ class ConsoleApp:
             source = make_source(input_spec, 1.0, leap_url=self.options.leap_url,
                                  web_host=self.options.host, web_port=self.options.web_port)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
-                         rate_hz=self.options.rate_hz, record=self._record_path)
+                         rate_hz=self.options.rate_hz, record=self._record_path,
+                         zenoh=self.options.zenoh)
         # A recording covers the robot and input it started with; a switch ends it.
         self._record_path = None
         self.loop: ControlLoop = make_loop(robot, self.params, run, source)
@@ -442,8 +446,10 @@ class ConsoleApp:
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
                     said = source_status(self.loop.source)
+                    link_said = link_status(self.loop.link) if self.options.zenoh else ""
                     for console in self.consoles.values():
                         console.panel.input_status = said
+                        console.panel.link_status = link_said
                         console.panel.draw(snap)
                         console.trial_panel.draw(snap.trial)
                     self.scene.draw_trial(snap.trial)

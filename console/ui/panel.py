@@ -17,6 +17,7 @@ from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.runtime.loop import Snapshot
+from console.ui.alerts import alert_html
 from console.ui.tuning import CHOICES, RANGES, SWITCHES
 
 PLOT_SECONDS = 6.0
@@ -49,8 +50,10 @@ class ControlPanel:
         self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
         self.input_status = ""  # what a live input says of itself (connection, device)
+        self.link_status = ""  # what the link says of itself (endpoints, states coming)
         self.joint_names = joint_names
 
+        self.alert = gui.add_html("")  # red while the link is lost, on a fault, on e-stop
         self.status = gui.add_markdown("**Starting...**")
         self.start_button = gui.add_button("Start (S)", icon=viser.Icon.PLAYER_PLAY)
         self.pause_button = gui.add_button("Pause / Resume (space)",
@@ -252,9 +255,14 @@ class ControlPanel:
         lines.append(f"Hand confidence: {confidence}")
         if self.input_status:
             lines.append(f"Input: {self.input_status}")
+        if self.link_status:
+            lines.append(f"Link: {self.link_status}")
         content = "\n\n".join(lines)
         if self.status.content != content:
             self.status.content = content
+        alert = alert_html(tick.state, tick.message)
+        if self.alert.content != alert:
+            self.alert.content = alert
         now = time.monotonic()
         if tick.target_pose is not None:
             target = tick.target_pose.translation

@@ -204,6 +204,11 @@ class ConsoleScene:
                     faces.visible = near or name not in self._keep_out_large
             self._keep_out_close = volumes
 
+    def clear_trail(self) -> None:
+        """Forget the tool's trail (a replay jumped in time)."""
+        self._trail.clear()
+        self.trail.points = np.zeros((1, 3))
+
     def _cfg_of(self, q: np.ndarray) -> np.ndarray:
         for k, i in enumerate(self._index):
             if i >= 0:

@@ -37,6 +37,9 @@ RANGES: dict[str, Range] = {
     "hand_lost_timeout_s": Range("Hand lost after (s)", 0.05, 2.0, 0.05),
     "min_confidence": Range("Minimum confidence", 0.0, 1.0, 0.05),
     "max_palm_speed_m_s": Range("Max palm speed (m/s)", 0.5, 20.0, 0.5),
+    "link_timeout_s": Range("Link lost after (s)", 0.05, 5.0, 0.05),
+    "tracking_tolerance_rad": Range("Tracking fault: error (rad)", 0.02, 1.5, 0.01),
+    "tracking_fault_s": Range("Tracking fault: for (s)", 0.05, 5.0, 0.05),
 }
 
 CHOICES: dict[str, tuple[str, ...]] = {"solve_mode": tuple(m.value for m in SolveMode)}

@@ -1,0 +1,236 @@
+"""``python -m console arm-sim --link zenoh``: the simulated arm as its own process.
+
+It plays the arm computer at the far end of the tether: it takes JointState commands on
+``joint_commands``, runs the same servo model the embedded link uses, and publishes the
+measured JointState on ``joint_states`` at its own rate (as a ROS 2 driver does, whether
+or not commands come). Faults can be injected on the way in and out: latency, jitter,
+loss, and a stall (the driver freezes: no commands applied, no states published).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import signal
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from console.links.base import JointState
+from console.links.faults import DelayLine, Stall
+from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
+from console.links.sim import ArmModel
+from console.links.zenoh_link import (
+    COMMAND_KEY,
+    DEFAULT_ENDPOINT,
+    STATE_KEY,
+    ZenohOptions,
+    open_session,
+)
+
+STATS_EVERY_S = 0.5
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from console.robots.config import available_robots
+
+    p = argparse.ArgumentParser(
+        prog="python -m console arm-sim",
+        description="The simulated arm as its own process at the far end of the link "
+                    "(commands in, measured joint states out), with injectable faults.")
+    p.add_argument("--link", choices=["zenoh"], default="zenoh",
+                   help="the link to serve (zenoh: ROS 2 CDR JointState, as "
+                        "zenoh-bridge-ros2dds carries it)")
+    p.add_argument("--robot", default="hdt_adroit",
+                   help=f"robot by name (known: {', '.join(available_robots())})")
+    p.add_argument("--urdf", type=Path, help="any other arm's URDF (as the console takes it)")
+    p.add_argument("--robot-settings", type=Path, metavar="TOML")
+    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help=f"listen here (repeatable; default {DEFAULT_ENDPOINT} unless "
+                        "--zenoh-connect is given)")
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help="connect to a peer or router here (repeatable)")
+    p.add_argument("--zenoh-scouting", action="store_true",
+                   help="also find peers by multicast scouting (off by default)")
+    p.add_argument("--command-key", default=COMMAND_KEY,
+                   help=f"key the commands come on (default {COMMAND_KEY})")
+    p.add_argument("--state-key", default=STATE_KEY,
+                   help=f"key the measured states go out on (default {STATE_KEY})")
+    p.add_argument("--rate", type=float, default=120.0,
+                   help="joint-state publishing rate, Hz (default 120)")
+    p.add_argument("--response-time", type=float, default=0.08, metavar="S",
+                   help="servo time constant, s (default 0.08)")
+    p.add_argument("--latency-ms", type=float, default=0.0,
+                   help="added one-way delay, each direction, ms")
+    p.add_argument("--jitter-ms", type=float, default=0.0,
+                   help="added random delay on top, uniform in [0, J] ms (order kept)")
+    p.add_argument("--loss", type=float, default=0.0,
+                   help="fraction of messages lost, each direction (0 to <1)")
+    p.add_argument("--stall-after", type=float, metavar="S",
+                   help="freeze the driver S seconds after start ...")
+    p.add_argument("--stall-for", type=float, default=2.0, metavar="S",
+                   help="... for this long (default 2)")
+    p.add_argument("--seed", type=int, help="random seed of the injected faults")
+    p.add_argument("--duration", type=float, metavar="S", help="exit after S seconds")
+    p.add_argument("--stats", type=Path, metavar="JSON",
+                   help="keep the message counts in this file (rewritten twice a second)")
+    return p
+
+
+class ArmSimProcess:
+    def __init__(self, names: tuple[str, ...], initial: np.ndarray, max_velocity: np.ndarray,
+                 options: ZenohOptions, *, rate_hz: float = 120.0,
+                 response_time_s: float = 0.08, latency_s: float = 0.0,
+                 jitter_s: float = 0.0, loss: float = 0.0, stall: Stall | None = None,
+                 seed: int | None = None) -> None:
+        if rate_hz <= 0:
+            raise ValueError("rate must be > 0")
+        rng = random.Random(seed)
+        self.model = ArmModel(names, initial, max_velocity, response_time_s)
+        self.period_s = 1.0 / rate_hz
+        self.stall = stall
+        self._incoming: DelayLine[JointState] = DelayLine(latency_s, jitter_s, loss, rng)
+        self._outgoing: DelayLine[bytes] = DelayLine(latency_s, jitter_s, loss, rng)
+        self.counts: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._t0 = time.monotonic()
+        self.options = options
+        self._session = open_session(options)
+        self._publisher = self._session.declare_publisher(
+            options.state_key, congestion_control=zenoh.CongestionControl.DROP)
+        self._subscriber = self._session.declare_subscriber(options.command_key,
+                                                            self._on_command)
+
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        try:
+            command = decode_joint_state(sample.payload.to_bytes())
+        except BadMessage:
+            with self._lock:
+                self.counts["commands_bad"] += 1
+            return
+        with self._lock:
+            self.counts["commands_received"] += 1
+            if not self._incoming.push(command, self.elapsed_s()):
+                self.counts["commands_lost"] += 1
+
+    def step(self) -> None:
+        now = self.elapsed_s()
+        stalled = self.stall is not None and self.stall.active(now)
+        with self._lock:
+            arrived = self._incoming.due(now)
+            if stalled:
+                # A frozen driver applies nothing; what was in flight is gone.
+                self.counts["commands_stalled"] += len(arrived) + self._incoming.clear()
+                arrived = []
+        for command in arrived:
+            try:
+                self.model.command(command)
+                self.counts["commands_applied"] += 1
+            except ValueError:
+                self.counts["commands_bad"] += 1
+        # The servos hold their last goal even while the driver is frozen.
+        self.model.advance(now)
+        if stalled:
+            self.counts["states_stalled"] += 1
+        elif self._outgoing.push(encode_joint_state(self.model.state()), now):
+            self.counts["states_made"] += 1
+        else:
+            self.counts["states_lost"] += 1
+        due = self._outgoing.due(now)
+        # Counted as published only with a subscriber there to hear it (a console).
+        heard = bool(due) and self._publisher.matching_status.matching
+        for payload in due:
+            self._publisher.put(payload)
+            self.counts["states_published" if heard else "states_unheard"] += 1
+
+    def run(self, duration_s: float | None = None, stats: Path | None = None) -> None:
+        next_t = time.monotonic()
+        next_stats = next_t
+        while not self._stop.is_set():
+            if duration_s is not None and self.elapsed_s() >= duration_s:
+                break
+            self.step()
+            now = time.monotonic()
+            if stats is not None and now >= next_stats:
+                next_stats = now + STATS_EVERY_S
+                self.write_stats(stats)
+            next_t += self.period_s
+            if next_t < now - self.period_s:
+                next_t = now  # after a stall of our own: skip the missed slots
+            self._stop.wait(max(0.0, next_t - time.monotonic()))
+        if stats is not None:
+            self.write_stats(stats)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def write_stats(self, path: Path) -> None:
+        with self._lock:
+            data = dict(self.counts)
+        data["elapsed_s"] = self.elapsed_s()
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(data))
+        tmp.replace(path)
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+        self._publisher.undeclare()
+        self._session.close()
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    from console.robots.config import load_robot
+
+    if not 0.0 <= args.loss < 1.0:
+        print("error: --loss is a fraction in [0, 1)", file=sys.stderr)
+        return 2
+    try:
+        robot = load_robot(args.robot, args.urdf, args.robot_settings)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    listen = tuple(args.zenoh_listen or ([] if args.zenoh_connect else [DEFAULT_ENDPOINT]))
+    options = ZenohOptions(listen=listen, connect=tuple(args.zenoh_connect or ()),
+                           scouting=args.zenoh_scouting, command_key=args.command_key,
+                           state_key=args.state_key)
+    stall = Stall(args.stall_after, args.stall_for) if args.stall_after is not None else None
+    try:
+        sim = ArmSimProcess(
+            robot.joint_names, np.concatenate([robot.initial_joints, robot.hand_initial]),
+            np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]), options,
+            rate_hz=args.rate, response_time_s=args.response_time,
+            latency_s=args.latency_ms / 1e3, jitter_s=args.jitter_ms / 1e3, loss=args.loss,
+            stall=stall, seed=args.seed)
+    except (RuntimeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *_: sim.stop())
+    signal.signal(signal.SIGINT, lambda *_: sim.stop())
+    faults = [f"latency {args.latency_ms:g} ms" if args.latency_ms else "",
+              f"jitter {args.jitter_ms:g} ms" if args.jitter_ms else "",
+              f"loss {args.loss:.1%}" if args.loss else "",
+              f"stall {args.stall_for:g} s after {args.stall_after:g} s" if stall else ""]
+    said = ", ".join(f for f in faults if f) or "no faults"
+    print(f"arm-sim ready: robot {robot.name}, {options.describe()}, commands on "
+          f"{options.command_key!r}, states on {options.state_key!r} at {args.rate:g} Hz; "
+          f"{said}", flush=True)
+    try:
+        sim.run(args.duration, args.stats)
+    finally:
+        sim.close()
+    c = sim.counts
+    print(f"arm-sim done: {c['commands_received']} commands received "
+          f"({c['commands_lost']} lost by injection), {c['states_published']} states "
+          f"published", flush=True)
+    return 0

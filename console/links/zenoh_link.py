@@ -1,0 +1,153 @@
+"""The hardware link over Zenoh: JointState commands out, measured JointStates back.
+
+Commands go out on ``joint_commands`` and measured states come in on ``joint_states``
+(both configurable), as ROS 2 CDR. zenoh-bridge-ros2dds maps those keys to the ROS 2
+topics ``/joint_commands`` and ``/joint_states``, so a ROS 2 arm driver can sit at the far
+end unchanged. The link counts as connected while a subscriber matches the command key;
+whether the arm is really there is the watchdog's call (measured states stop coming), not
+the session's: a session can stay up while the driver is frozen.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from console.links.base import JointState
+from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+COMMAND_KEY = "joint_commands"
+STATE_KEY = "joint_states"
+# How soon a dropped connection is retried (then backing off to the maximum): a restarted
+# arm computer is back within about this much of coming up.
+RETRY_INIT_MS = 250
+RETRY_MAX_MS = 1000
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    scouting: bool = False  # multicast scouting; off: only the endpoints given
+    command_key: str = COMMAND_KEY
+    state_key: str = STATE_KEY
+
+    def config(self) -> zenoh.Config:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", json.dumps("peer"))
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.scouting))
+        if self.listen:
+            cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        if self.connect:
+            cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        cfg.insert_json5("connect/retry", json.dumps({
+            "period_init_ms": RETRY_INIT_MS, "period_max_ms": RETRY_MAX_MS,
+            "period_increase_factor": 2}))
+        return cfg
+
+    def describe(self) -> str:
+        parts = [f"listen {', '.join(self.listen)}" if self.listen else "",
+                 f"connect {', '.join(self.connect)}" if self.connect else "",
+                 "scouting on" if self.scouting else ""]
+        return "; ".join(p for p in parts if p) or "no endpoints"
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    try:
+        return zenoh.open(options.config())
+    except zenoh.ZError as exc:
+        reason = str(exc).split(" at /", 1)[0]  # not the Rust source path it was raised at
+        raise RuntimeError(f"cannot open the Zenoh session ({options.describe()}): "
+                           f"{reason}") from exc
+
+
+class ZenohLink:
+    """A ``HardwareLink`` to an arm at the far end of a Zenoh session."""
+
+    def __init__(self, names: tuple[str, ...], options: ZenohOptions) -> None:
+        self.names = names
+        self.options = options
+        self._index = {n: i for i, n in enumerate(names)}
+        self._lock = threading.Lock()
+        self._latest: JointState | None = None
+        self._received_at: float | None = None  # time.monotonic()
+        self.state_count = 0
+        self.sent = 0
+        self.rejected: Counter[str] = Counter()
+        self._closed = False
+        self._session = open_session(options)
+        # Drop, never block, when the network backs up: the control loop must not wait,
+        # and a newer command follows in one tick. Not express: on this 2-core machine,
+        # loaded, express messages were dropped when the TX queue was busy (4 in 2300);
+        # batched, none were, at the same round trip (0.55 ms median on loopback).
+        self._publisher = self._session.declare_publisher(
+            options.command_key, express=False,
+            congestion_control=zenoh.CongestionControl.DROP)
+        self._subscriber = self._session.declare_subscriber(options.state_key, self._on_state)
+
+    @property
+    def connected(self) -> bool:
+        """Someone listens to the commands (the arm's driver, or the bridge on its behalf);
+        until then nothing sent would reach an arm."""
+        return not self._closed and self._publisher.matching_status.matching
+
+    def send(self, command: JointState) -> None:
+        if self._closed:
+            return
+        try:
+            self._publisher.put(encode_joint_state(command))
+            self.sent += 1
+        except zenoh.ZError:
+            self.rejected["send_failed"] += 1
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        # Zenoh's thread: decode, check, keep the newest. Nothing may raise out of here.
+        try:
+            js = decode_joint_state(sample.payload.to_bytes())
+            if js.names != self.names:
+                js = self._reorder(js)
+        except BadMessage as exc:
+            with self._lock:
+                self.rejected[str(exc)] += 1
+            return
+        with self._lock:
+            self._latest = js
+            self._received_at = time.monotonic()
+            self.state_count += 1
+
+    def _reorder(self, js: JointState) -> JointState:
+        """A driver may list joints in its own order (or carry more): ours, by name."""
+        where = {n: i for i, n in enumerate(js.names)}
+        missing = [n for n in self.names if n not in where]
+        if missing:
+            raise BadMessage(f"joint_states lacks {', '.join(missing)}")
+        pick = np.array([where[n] for n in self.names])
+        return JointState(js.stamp_s, self.names, js.position[pick], js.velocity[pick])
+
+    def measured(self) -> JointState | None:
+        return self._latest
+
+    def describe(self) -> str:
+        with self._lock:
+            age = None if self._received_at is None else time.monotonic() - self._received_at
+            bad = sum(self.rejected.values())
+        said = f"zenoh ({self.options.describe()}): {self.state_count} states"
+        said += ", none yet" if age is None else f", last {age * 1e3:.0f} ms ago"
+        return said + (f", {bad} refused" if bad else "")
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._subscriber.undeclare()
+            self._publisher.undeclare()
+        finally:
+            self._session.close()

@@ -1,0 +1,21 @@
+"""The red banner for states that stop the arm for a fault, shared by the live console and
+the replay viewer."""
+
+from __future__ import annotations
+
+import html
+
+from console.pipeline.states import State
+
+ALERT_STATES = frozenset({State.LINK_LOST, State.TRACKING_FAULT, State.ESTOP})
+_STYLE = ("background:#c62828;color:#ffffff;padding:8px 12px;border-radius:6px;"
+          "font-weight:600;font-family:sans-serif;font-size:0.95em")
+
+
+def alert_html(state: State, message: str) -> str:
+    """A red banner naming the fault, or "" when there is none."""
+    if state not in ALERT_STATES:
+        return ""
+    title = state.value.replace("_", " ").upper()
+    return (f'<div class="console-alert" style="{_STYLE}">{html.escape(title)}: '
+            f"{html.escape(message)}</div>")

@@ -1,0 +1,263 @@
+"""``python -m console replay FILE.mcap``: a recording played back in the browser console.
+
+The scene (the commanded arm, the measured arm as a ghost where they differ, the target,
+the lock sphere), the state text and the plots, as the operator saw them, with play /
+pause / seek and a speed. Nothing here drives an arm: there is no control loop and no link.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+
+from console.params import Params, params_from_dict
+from console.pipeline.controller import TickResult
+from console.pipeline.states import State
+from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
+from console.robots.config import Robot, load_robot
+from console.ui.alerts import alert_html
+from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
+from console.ui.ports import ensure_port_free
+from console.ui.scene import ConsoleScene
+
+UI_RATE_HZ = 30.0
+SPEEDS = ("0.25", "0.5", "1", "2", "4")
+PLOT_POINTS = 1500
+
+
+def _thin(n: int, most: int = PLOT_POINTS) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(n, most)).round().astype(int)) if n else \
+        np.zeros(0, dtype=int)
+
+
+def recorded_params(run: RecordedRun) -> Params:
+    """The parameters the run started with (kept in its metadata), else the defaults."""
+    try:
+        return params_from_dict(json.loads(run.metadata["params"]))
+    except (KeyError, ValueError, TypeError):
+        return Params()
+
+
+def tick_of(moment: RunMoment, robot: Robot) -> TickResult:
+    """What the scene draws, from the recording at one moment."""
+    n = len(robot.joint_names)
+    q = moment.command if moment.command is not None and len(moment.command) == n \
+        else np.concatenate([robot.initial_joints, robot.hand_initial])
+    ee = moment.ee if moment.ee is not None else robot.kinematics.fk(q[: robot.kinematics.n])
+    try:
+        state = State(moment.state)
+    except ValueError:
+        state = State.WAITING
+    return TickResult(
+        time_s=moment.time_s, state=state, message=moment.message, notice="", q=q,
+        velocity=np.zeros(n), target_pose=moment.target, ee_pose=ee,
+        # Locked, the arm holds where it was: the lock sphere is centred on the tool.
+        last_valid_ee_m=ee.translation.copy(), hand=None, hand_confidence=0.0,
+        ik_time_s=None, ik_ok=None, condition_number=float("nan"), transitions=(),
+        accepted_frames=0)
+
+
+class ReplayViewer:
+    def __init__(self, run: RecordedRun, robot: Robot, host: str = "127.0.0.1",
+                 port: int = 8080, speed: float = 1.0) -> None:
+        if run.joint_names and run.joint_names != robot.joint_names:
+            raise ValueError(f"the recording's joints ({', '.join(run.joint_names)}) are not "
+                             f"robot {robot.name}'s: give the robot it was made with")
+        ensure_port_free(host, port)
+        self.run = run
+        self.robot = robot
+        self.params = recorded_params(run)
+        self.server = viser.ViserServer(host=host, port=port, label="Console replay")
+        if self.server.get_port() != port:
+            self.server.stop()
+            raise RuntimeError(f"viser took port {self.server.get_port()} instead of {port}")
+        self.url = f"http://{host}:{port}"
+        self.server.scene.set_up_direction("+z")
+        from console.ui.app import operator_view
+
+        position, look_at = operator_view(robot)
+        self.server.initial_camera.position = position
+        self.server.initial_camera.look_at = look_at
+        self.scene = ConsoleScene(self.server, robot, gizmo_is_input=False)
+        self.clock = PlaybackClock(run.duration_s, speed=speed)
+        self.clock.play(time.monotonic())
+        self._lock = threading.Lock()
+        self._jumped = False
+        self.shown: RunMoment | None = None
+        self._build_gui(speed)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._ui_loop, name="replay-ui", daemon=True)
+        self._thread.start()
+
+    def _build_gui(self, speed: float) -> None:
+        gui = self.server.gui
+        run = self.run
+        gui.add_markdown(f"**Replay** of `{run.path.name}`: robot {self.robot.name}, "
+                         f"input {run.metadata.get('input', '?')}, link "
+                         f"{run.metadata.get('link', 'sim')}, {run.duration_s:.1f} s. "
+                         "Nothing here moves an arm.")
+        self.alert = gui.add_html("")
+        self.status = gui.add_markdown("")
+        self.play_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+        self.play_button.on_click(lambda _e: self.toggle_play())
+        self.time_slider = gui.add_slider("Time (s)", min=0.0, max=max(run.duration_s, 0.01),
+                                          step=0.01, initial_value=0.0)
+        self.time_slider.on_update(self._slider_moved)
+        initial = f"{speed:g}" if f"{speed:g}" in SPEEDS else "1"
+        self.speed_dropdown = gui.add_dropdown("Speed", SPEEDS, initial_value=initial)
+        self.speed_dropdown.on_update(
+            lambda _e: self.set_speed(float(self.speed_dropdown.value)))
+        self.events = gui.add_markdown("")
+        with gui.add_folder("Plots (whole run)"):
+            self._add_plots(gui)
+
+    def _add_plots(self, gui: viser.GuiApi) -> None:
+        run = self.run
+        seconds = {"x": uplot.Scale(time=False)}
+        ees = run.ees
+        if len(ees):
+            i = _thin(len(ees))
+            t = ees.times_s[i]
+            done = np.array([ees.values[k].translation for k in i])
+            asked = np.array([(run.targets.at(float(tk)) or ees.values[k]).translation
+                              for tk, k in zip(t, i, strict=True)])
+            series = [uplot.Series(label="t (s)")]
+            cols: list[np.ndarray] = [t]
+            for a, (axis, colour) in enumerate(zip("xyz", AXIS_COLOURS, strict=True)):
+                series += [uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
+                                        dash=[6, 4]),
+                           uplot.Series(label=f"{axis} done", stroke=colour, width=2)]
+                cols += [asked[:, a], done[:, a]]
+            gui.add_uplot(tuple(cols), tuple(series), title="Tool position (m)", aspect=1.6,
+                          scales=seconds)
+        for track, title in ((run.commands, "Joint commands (rad)"),
+                             (run.measured, "Measured joints (rad)")):
+            if not len(track):
+                continue
+            i = _thin(len(track))
+            q = np.array([track.values[k] for k in i])
+            series = [uplot.Series(label="t (s)")] + [
+                uplot.Series(label=name, stroke=JOINT_COLOURS[j % len(JOINT_COLOURS)],
+                             width=1.5) for j, name in enumerate(run.joint_names)]
+            gui.add_uplot((track.times_s[i], *[q[:, j] for j in range(q.shape[1])]),
+                          tuple(series), title=title, aspect=1.6, scales=seconds)
+
+    # Controls ---------------------------------------------------------------------------
+
+    def toggle_play(self) -> None:
+        with self._lock:
+            now = time.monotonic()
+            if self.clock.playing:
+                self.clock.pause(now)
+            else:
+                self.clock.play(now)
+            playing = self.clock.playing
+        self.play_button.label = "Pause" if playing else "Play"
+        self.play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
+    def seek(self, t_s: float) -> None:
+        with self._lock:
+            self.clock.seek(t_s, time.monotonic())
+            self._jumped = True  # the UI thread clears the trail before it draws
+
+    def set_speed(self, speed: float) -> None:
+        with self._lock:
+            self.clock.set_speed(speed, time.monotonic())
+
+    def _slider_moved(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return  # the UI thread moving it along with playback
+        self.seek(float(self.time_slider.value))
+
+    # Drawing ----------------------------------------------------------------------------
+
+    def position_s(self) -> float:
+        with self._lock:
+            return self.clock.position(time.monotonic())
+
+    def draw(self, t_s: float) -> RunMoment:
+        with self._lock:
+            jumped, self._jumped = self._jumped, False
+        if jumped:
+            self.scene.clear_trail()
+        moment = self.run.at(t_s)
+        tick = tick_of(moment, self.robot)
+        measured = moment.measured if moment.measured is not None \
+            and len(moment.measured) == len(self.robot.joint_names) else None
+        self.scene.draw(tick, measured, self.params.lock_radius_m, dragging=False)
+        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", moment.message or "",
+                 f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
+        content = "\n\n".join(lines)
+        if self.status.content != content:
+            self.status.content = content
+        alert = alert_html(tick.state, moment.message)
+        if self.alert.content != alert:
+            self.alert.content = alert
+        events = "\n".join(f"- {e.get('event', '?')}: " + ", ".join(
+            f"{k} {v}" for k, v in e.items() if k != "event") for e in moment.events)
+        if self.events.content != events:
+            self.events.content = events
+        if abs(float(self.time_slider.value) - t_s) > 0.005:
+            self.time_slider.value = round(t_s, 2)
+        self.shown = moment
+        return moment
+
+    def _ui_loop(self) -> None:
+        period = 1.0 / UI_RATE_HZ
+        while not self._stop.is_set():
+            self.draw(self.position_s())
+            self._stop.wait(period)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.server.stop()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m console replay",
+                                description="Play a console recording back in the browser "
+                                            "(scene, plots, state text; play, pause, seek).")
+    p.add_argument("file", type=Path, metavar="FILE.mcap")
+    p.add_argument("--robot", help="the robot it was recorded with (default: as recorded)")
+    p.add_argument("--urdf", type=Path, help="an arm's URDF, for a recording of another arm")
+    p.add_argument("--robot-settings", type=Path, metavar="TOML")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
+    p.add_argument("--paused", action="store_true", help="open paused at the start")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    from console.ui.ports import PortTaken
+
+    args = build_parser().parse_args(argv)
+    try:
+        run = RecordedRun.load(args.file)
+        robot = load_robot(args.robot or run.metadata.get("robot", "hdt_adroit"), args.urdf,
+                           args.robot_settings)
+        viewer = ReplayViewer(run, robot, args.host, args.port, args.speed)
+    except (ValueError, FileNotFoundError, PortTaken, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.paused:
+        viewer.toggle_play()
+    print(f"replay at {viewer.url}: {args.file} ({run.duration_s:.1f} s, robot {robot.name}); "
+          "Ctrl-C stops", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()
+    return 0

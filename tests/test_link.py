@@ -1,0 +1,284 @@
+"""The link's parts, in process: ROS 2 CDR, injected faults, the watchdog and tracking
+checks, and what the controller and the loop do when the arm goes away or stops
+following."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap_ros2._dynamic import serialize_dynamic
+
+from console.links.base import JointState
+from console.links.faults import DelayLine, Stall
+from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
+from console.links.sim import ArmModel
+from console.params import Params
+from console.pipeline.controller import Command
+from console.pipeline.link_health import StateWatchdog, TrackingMonitor
+from console.pipeline.states import State
+from console.recording import msgdefs
+from console.runtime.loop import ControlLoop
+from tests.driver import DT, Driver
+from tests.frames import frame
+
+NAMES = ("a", "b", "c")
+
+
+def test_cdr_is_byte_for_byte_what_ros2_writes():
+    js = JointState(0.0, NAMES, np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, -3.0]))
+    ours = encode_joint_state(js, stamp_wall_s=1765536000.25)
+    # mcap-ros2-support's encoder, from the message definition ROS 2 ships.
+    encoders = serialize_dynamic("sensor_msgs/msg/JointState", msgdefs.JOINT_STATE)
+    theirs = encoders["sensor_msgs/msg/JointState"]({
+        "header": {"stamp": {"sec": 1765536000, "nanosec": 250_000_000}, "frame_id": ""},
+        "name": list(NAMES), "position": [0.1, -0.2, 0.3], "velocity": [1.0, 2.0, -3.0],
+        "effort": []})
+    assert ours == bytes(theirs)
+    back = decode_joint_state(ours)
+    assert back.names == NAMES and np.array_equal(back.position, js.position)
+    assert back.stamp_s == pytest.approx(1765536000.25)
+
+
+@pytest.mark.parametrize("payload, reason", [
+    (b"", "not a CDR"), (b"\x00\x01\x00\x00garbage", "not a CDR"),
+])
+def test_cdr_garbage_is_refused_with_a_reason(payload, reason):
+    with pytest.raises(BadMessage, match=reason):
+        decode_joint_state(payload)
+
+
+def test_cdr_non_finite_and_mismatched_are_refused():
+    nan = JointState(0.0, NAMES, np.array([0.0, np.nan, 0.0]), np.zeros(3))
+    with pytest.raises(BadMessage, match="non-finite"):
+        decode_joint_state(encode_joint_state(nan))
+    short = JointState(0.0, NAMES, np.zeros(2), np.zeros(3))
+    with pytest.raises(BadMessage, match="3 names but 2 positions"):
+        decode_joint_state(encode_joint_state(short))
+
+
+def test_delay_line_delays_in_order_and_loses_the_fraction_asked():
+    line: DelayLine[int] = DelayLine(0.05, 0.03, 0.0, random.Random(1))
+    for k in range(100):
+        line.push(k, k * 0.001)
+    assert line.due(0.049) == []
+    out = line.due(1.0)
+    assert out == list(range(100))  # jitter delays, never reorders
+    lossy: DelayLine[int] = DelayLine(loss=0.1, rng=random.Random(2))
+    kept = sum(lossy.push(k, 0.0) for k in range(20_000))
+    assert lossy.dropped + kept == 20_000
+    assert abs(lossy.dropped / 20_000 - 0.1) < 0.01
+    assert lossy.clear() == kept and len(lossy) == 0
+    with pytest.raises(ValueError):
+        DelayLine(loss=1.0)
+    assert Stall(2.0, 1.0).active(2.5) and not Stall(2.0, 1.0).active(3.0)
+
+
+def test_arm_model_matches_joints_by_name():
+    arm = ArmModel(NAMES, np.zeros(3), np.full(3, 10.0), response_time_s=0.0)
+    arm.command(JointState(0.0, ("c", "a", "b"), np.array([3.0, 1.0, 2.0]), np.zeros(3)))
+    arm.advance(0.0)
+    arm.advance(1.0)
+    assert np.allclose(arm.state().position, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="lacks"):
+        arm.command(JointState(0.0, ("a", "b"), np.zeros(2), np.zeros(2)))
+
+
+def test_watchdog_counts_states_not_stamps():
+    w = StateWatchdog()
+    w.observe(0, 0.0)
+    assert not w.fresh(0.0, 0.5) and w.age_s(0.0) is None  # nothing yet: not fresh
+    w.observe(1, 0.1)
+    assert w.fresh(0.6, 0.5) and not w.fresh(0.61, 0.5)
+    w.observe(1, 0.5)  # the same state again is not a heartbeat
+    assert w.age_s(0.7) == pytest.approx(0.6)
+    w.observe(2, 0.7)
+    assert w.fresh(0.8, 0.5)
+
+
+def test_tracking_fault_needs_the_error_to_last():
+    m = TrackingMonitor(NAMES)
+    q = np.zeros(3)
+    off = np.array([0.0, 0.4, 0.0])
+    assert m.update(0.0, q, off, 0.3, 0.5) is None
+    assert m.update(0.4, q, off, 0.3, 0.5) is None
+    assert m.update(0.45, q, q, 0.3, 0.5) is None  # back within: the clock restarts
+    assert m.update(0.5, q, off, 0.3, 0.5) is None
+    fault = m.update(1.01, q, off, 0.3, 0.5)
+    assert fault is not None and fault.joint == "b" and fault.error_rad == pytest.approx(0.4)
+    assert "b is 0.40 rad off" in fault.describe()
+
+
+def _following(hdt) -> Driver:
+    d = Driver(hdt).started()
+    d.run(2.0, lambda t: (25.0 * min(t, 1.0), 200, 0))
+    assert d.results[-1].state is State.RUNNING
+    return d
+
+
+def test_link_back_restarts_from_the_measured_pose_and_locks(hdt):
+    d = _following(hdt)
+    moved = d.results[-1].q.copy()
+    assert not np.allclose(moved[:7], hdt.initial_joints, atol=0.05)
+    for _ in range(10):
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], link=False)
+        assert r.state is State.LINK_LOST and np.array_equal(r.q, moved)
+    # The arm comes back somewhere else (a restarted driver at its initial pose).
+    elsewhere = np.concatenate([hdt.initial_joints, hdt.hand_initial])
+    r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=elsewhere)
+    assert r.state is State.LOCKED
+    assert np.allclose(r.q, elsewhere)  # nothing jumps back to where it was
+    assert np.allclose(r.last_valid_ee_m, hdt.initial_pose.translation, atol=1e-6)
+    # Still locked with the hand 0.125 m away; unlocked once it comes to the sphere.
+    for _ in range(20):
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=elsewhere)
+        assert r.state is State.LOCKED and np.allclose(r.q, elsewhere)
+    for _ in range(40):
+        r = d.tick([frame(d.t + DT, (0, 200, 0))], measured=r.q)
+    assert r.state is State.RUNNING
+
+
+def test_tracking_fault_holds_where_the_arm_is_until_acknowledged(hdt):
+    d = _following(hdt)
+    stuck = d.results[-1].q.copy()
+    # The arm stops following (jammed): the command moves on, the measurement does not.
+    palm = 25.0
+    r = d.results[-1]
+    for _ in range(int(3.0 / DT)):
+        palm -= 0.05
+        r = d.tick([frame(d.t + DT, (palm, 200, 0))], measured=stuck)
+        if r.state is State.TRACKING_FAULT:
+            break
+    assert r.state is State.TRACKING_FAULT, r.message
+    assert "not following" in r.message and "rad off" in r.message
+    assert np.allclose(r.q, stuck)  # holding where the arm is, not pushing on
+    for _ in range(20):
+        r = d.tick([frame(d.t + DT, (palm, 200, 0))], measured=stuck)
+        assert r.state is State.TRACKING_FAULT and np.allclose(r.q, stuck)
+    assert d.press(Command.HOME).state is State.TRACKING_FAULT  # no driving a jammed arm
+    d.c.command(Command.TOGGLE_PAUSE)
+    assert d.tick([frame(d.t + DT, (palm, 200, 0))], measured=stuck).state is State.LOCKED
+
+
+def test_fingers_short_of_their_command_are_no_fault(hdt):
+    """Fingers closing on a buoy stop short by design; only arm joints are checked."""
+    d = _following(hdt)
+    p = Params(tracking_fault_s=0.1)
+    d.c.set_params(p)
+    for _ in range(60):
+        q = d.results[-1].q.copy()
+        q[7:] += 1.0  # every finger far from its command
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=q)
+        assert r.state is State.RUNNING
+
+
+class QuietLink:
+    """A link whose arm can fall silent: it counts what is sent while silent."""
+
+    def __init__(self, names, q0):
+        self.names = names
+        self.q = np.array(q0, dtype=float)
+        self.state_count = 0
+        self.silent = False
+        self.connected = True
+        self.sent: list[tuple[bool, JointState]] = []
+
+    def send(self, command: JointState) -> None:
+        self.sent.append((self.silent, command))
+        self.q = command.position.copy()
+
+    def measured(self) -> JointState | None:
+        if not self.silent:
+            self.state_count += 1
+        return JointState(0.0, self.names, self.q.copy(), np.zeros(len(self.q)))
+
+    def close(self) -> None:
+        pass
+
+
+@settings(max_examples=25, deadline=None)
+@given(silent_ticks=st.integers(1, 200), at=st.integers(30, 300))
+def test_loop_sends_nothing_while_lost_and_detects_within_the_timeout(hdt, silent_ticks, at):
+    from console.pipeline.controller import Controller
+
+    c = Controller(hdt)
+    link = QuietLink(hdt.joint_names, np.concatenate([c.q_arm, c.q_hand]))
+    loop = ControlLoop(c, None, link)
+    timeout = c.params.link_timeout_s
+    lost_at = None
+    for k in range(at + silent_ticks + 5):
+        link.silent = at <= k < at + silent_ticks
+        snap = loop.step(k * DT, DT)
+        if snap.tick.state is State.LINK_LOST and lost_at is None and k >= at:
+            lost_at = k
+    if silent_ticks * DT > timeout + DT:
+        assert lost_at is not None
+        # The last state came at tick at-1: lost within the timeout (one tick's grain).
+        assert (lost_at - (at - 1)) * DT <= timeout + DT + 1e-9
+        assert loop.commands_withheld > 0
+    else:
+        assert lost_at is None
+    withheld_sent = [cmd for silent, cmd in link.sent if silent]
+    # Commands sent while silent (before the timeout) hold the pose: none moves the arm.
+    held = link.sent[at - 1][1].position if at - 1 < len(link.sent) else None
+    for cmd in withheld_sent:
+        assert held is not None and np.array_equal(cmd.position, held)
+
+
+@st.composite
+def link_stream(draw):
+    """Ticks of (palm x offset mm, link fresh, how the measurement relates to the command:
+    'same', 'lag' (a little behind) or 'elsewhere' (a restarted or pushed arm))."""
+    n = draw(st.integers(30, 200))
+    ticks = []
+    x = 0.0
+    for _ in range(n):
+        x = min(40.0, max(-40.0, x + draw(st.floats(-2.0, 2.0))))
+        fresh = draw(st.integers(0, 12)) > 0
+        how = draw(st.sampled_from(["same", "same", "lag", "lag", "elsewhere"]))
+        ticks.append((x, fresh, how, draw(st.integers(0, 2**31 - 1))))
+    return ticks
+
+
+@settings(max_examples=40, deadline=None)
+@given(link_stream())
+def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks):
+    from console.pipeline.joint_limits import clamp_to_limits
+
+    kin = hdt.kinematics
+    lower = np.concatenate([kin.lower, hdt.hand_lower])
+    upper = np.concatenate([kin.upper, hdt.hand_upper])
+    d = Driver(hdt, Params(tracking_fault_s=0.05, ik_budget_s=0.002)).started()
+    prev = d.results[-1]
+    for x, fresh, how, seed in ticks:
+        q_cmd = prev.q
+        rng = np.random.default_rng(seed)
+        if how == "same":
+            measured = q_cmd.copy()
+        elif how == "lag":
+            measured = q_cmd + rng.uniform(-0.05, 0.05, len(q_cmd))
+        else:
+            measured = rng.uniform(lower, upper)
+        if rng.integers(0, 4) == 0:
+            d.c.command(Command.TOGGLE_PAUSE)  # the operator acknowledging, now and then
+        r = d.tick([frame(d.t + DT, (x, 200, 0))], link=fresh, measured=measured)
+        assert np.all(r.q >= lower - 1e-12) and np.all(r.q <= upper + 1e-12)
+        causes = {t.cause for t in r.transitions}
+        step = np.abs(r.q[:7] - prev.q[:7])
+        if np.any(step > 0.5 * DT + 1e-9):
+            # The only way past the velocity limit: starting again from where the arm is.
+            # (Locked there, the hand may already be on the sphere: then one ordinary step
+            # on from it, within the velocity limit.)
+            assert causes & {"link_back", "tracking_fault"}, (causes, step.max())
+            restart = np.concatenate([
+                clamp_to_limits(measured[:7], kin.lower, kin.upper),
+                clamp_to_limits(measured[7:], hdt.hand_lower, hdt.hand_upper)])
+            assert np.all(np.abs(r.q[:7] - restart[:7]) <= 0.5 * DT + 1e-9)
+            assert np.all(np.abs(r.q[7:] - restart[7:]) <= hdt.hand_max_velocity * DT + 1e-9)
+        if r.state in (State.LINK_LOST, State.TRACKING_FAULT) and \
+                prev.state is r.state and not causes:
+            assert np.array_equal(r.q, prev.q), f"moved while {r.state.value}"
+        prev = r

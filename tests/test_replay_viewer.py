@@ -1,0 +1,115 @@
+"""`--record auto` and `python -m console replay FILE.mcap`: a run recorded, read back and
+played in a real browser with play / pause / seek."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.recording.recorded_run import PlaybackClock, RecordedRun
+from console.robots.paths import REPO_ROOT
+from console.ui.ports import free_port
+from console.ui.replay_viewer import ReplayViewer, recorded_params
+from tests.browser_tabs import VIEW, wait_for
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> Path:
+    """Six seconds of the demo, recorded with --record auto into a sessions folder."""
+    sessions = tmp_path_factory.mktemp("sessions")
+    out = subprocess.run(
+        [sys.executable, "-m", "console", "--headless", "--input", "demo", "--auto-start",
+         "--duration", "6", "--quiet", "--record", "auto", "--sessions", str(sessions),
+         "--set", "alpha=0.3"],
+        cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    files = sorted(sessions.glob("run-*.mcap"))
+    assert len(files) == 1, list(sessions.iterdir())
+    assert f"recording to {files[0]}" in out.stdout
+    return files[0]
+
+
+def test_a_recording_reads_back_whole(recorded, hdt):
+    run = RecordedRun.load(recorded)
+    assert run.metadata["robot"] == "hdt_adroit" and run.joint_names == hdt.joint_names
+    assert recorded_params(run).alpha == 0.3  # the run's own parameters, not the defaults
+    assert 5.5 < run.duration_s < 7.0
+    assert len(run.commands) > 500 and len(run.measured) > 500 and run.hand_frames > 500
+    first, last = run.at(0.0), run.at(run.duration_s)
+    assert first.state == "waiting" and last.state == "running"
+    # At any time: the latest command at or before it.
+    t = run.commands.times_s[300]
+    assert np.array_equal(run.at(t).command, run.commands.values[300])
+    assert np.array_equal(run.at(t - 1e-6).command, run.commands.values[299])
+    assert run.at(-1.0).command is None
+
+
+def test_what_is_not_a_console_recording_is_refused(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap at all")
+    with pytest.raises(ValueError, match="not a readable MCAP"):
+        RecordedRun.load(junk)
+    with pytest.raises(ValueError, match="no such recording"):
+        RecordedRun.load(tmp_path / "missing.mcap")
+    out = subprocess.run([sys.executable, "-m", "console", "replay", str(junk)],
+                         cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "not a readable MCAP" in out.stderr
+
+
+def test_playback_clock_plays_pauses_seeks_and_stops_at_the_end():
+    c = PlaybackClock(10.0)
+    c.play(100.0)
+    assert c.position(102.0) == pytest.approx(2.0)
+    c.pause(103.0)
+    assert c.position(200.0) == pytest.approx(3.0)
+    c.seek(7.5, 200.0)
+    c.set_speed(2.0, 200.0)
+    c.play(200.0)
+    assert c.position(201.0) == pytest.approx(9.5)
+    assert c.position(300.0) == 10.0  # stops at the end
+    c.play(300.0)  # play at the end starts again
+    assert c.position(300.0) == 0.0
+    c.seek(-5.0, 300.0)
+    assert c.position(300.0) == 0.0
+    with pytest.raises(ValueError):
+        c.set_speed(0.0, 300.0)
+
+
+def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
+    run = RecordedRun.load(recorded)
+    viewer = ReplayViewer(run, hdt, port=free_port(), speed=1.0)
+    try:
+        page = browser.new_page(viewport=VIEW)
+        page.goto(viewer.url)
+        page.get_by_text("Nothing here moves an arm").wait_for(timeout=30_000)
+        # Playing: time goes on and the arm drawn is the one recorded at that time.
+        wait_for(page, lambda: viewer.shown is not None and viewer.shown.time_s > 2.0, 15)
+        shown = viewer.shown
+        assert shown is not None
+        assert np.array_equal(viewer.scene._last_q, run.at(shown.time_s).command)
+        page.get_by_role("button", name="Pause").click()
+        wait_for(page, lambda: not viewer.clock.playing)
+        held = viewer.position_s()
+        page.wait_for_timeout(700)
+        assert viewer.position_s() == held
+        # Seek with the time slider's thumb, as a user would (End: the last moment).
+        thumb = page.locator('[role="slider"]').first
+        thumb.focus()
+        page.keyboard.press("End")
+        wait_for(page, lambda: viewer.position_s() > run.duration_s - 0.02)
+        wait_for(page, lambda: viewer.shown is not None
+                 and viewer.shown.time_s > run.duration_s - 0.02)
+        page.get_by_text("RUNNING", exact=True).wait_for(timeout=5000)
+        assert np.array_equal(viewer.scene._last_q, run.commands.values[-1])
+        page.keyboard.press("Home")
+        wait_for(page, lambda: viewer.position_s() < 0.02)
+        page.get_by_text("WAITING", exact=True).wait_for(timeout=5000)
+        page.get_by_role("button", name="Play").click()
+        wait_for(page, lambda: viewer.position_s() > 0.5)
+        page.close()
+    finally:
+        viewer.close()
