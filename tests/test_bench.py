@@ -41,3 +41,6 @@ def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
     assert out["scene_updates"] > 30  # ~30 Hz of scene updates reached the browser
     assert 0 < out["scene_latency_ms_median"] <= out["scene_latency_ms_p90"]
     assert 60 < out["loop_hz"] < 130
+    alone = out["without_browser"]  # the same console before the browser connected
+    assert 2.5 < alone["seconds"] < 3.5 and 60 < alone["loop_hz"] < 130
+    assert 0 <= alone["late_tick_fraction"] <= 1

@@ -192,7 +192,8 @@ def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
     # Every state the arm published reached the console.
     assert report["states_received"] == counts["states_published"]
     assert report["states_refused"] == {}
-    assert counts["states_made"] == counts["states_published"]
+    # (Made before the console subscribed: published to nobody, counted apart.)
+    assert counts["states_made"] == counts["states_published"] + counts.get("states_unheard", 0)
     # Link lost once, at the end (the stall), never during the soak; never a tracking fault.
     changes = states(recording(tmp_path / "run.mcap"))
     after_start = [s for _, s in changes[[s for _, s in changes].index("running"):]]

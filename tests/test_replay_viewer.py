@@ -88,14 +88,14 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         page.get_by_text("Nothing here moves an arm").wait_for(timeout=30_000)
         # Playing: time goes on and the arm drawn is the one recorded at that time.
         wait_for(page, lambda: viewer.shown is not None and viewer.shown.time_s > 2.0, 15)
-        shown = viewer.shown
-        assert shown is not None
-        assert np.array_equal(viewer.scene._last_q, run.at(shown.time_s).command)
         page.get_by_role("button", name="Pause").click()
         wait_for(page, lambda: not viewer.clock.playing)
         held = viewer.position_s()
         page.wait_for_timeout(700)
         assert viewer.position_s() == held
+        shown = viewer.shown  # paused: the UI thread keeps drawing this same moment
+        assert shown is not None and shown.time_s == held
+        assert np.array_equal(viewer.scene._last_q, run.at(held).command)
         # Seek with the time slider's thumb, as a user would (End: the last moment).
         thumb = page.locator('[role="slider"]').first
         thumb.focus()

@@ -8,8 +8,9 @@ console's UI thread stamps each drawn tick's loop time onto a hidden scene node
 arrival time - that tick's time, both on the machine's monotonic clock. Arrivals come
 through Playwright's relay from the browser, so they are upper bounds. The loop's own
 tick log (written on exit) gives its rate and late ticks over the same window. First, a
-bare Python loop reads the clock for a few seconds to count the machine's own stalls, so
-late ticks can be read against what the machine does to any program.
+bare Python loop reads the clock for a few seconds to count the machine's own stalls, and
+the console runs as long again with no browser connected, so late ticks can be read side
+by side against what the machine does to any program and to the console on its own.
 """
 
 from __future__ import annotations
@@ -74,6 +75,9 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0) ->
     proc = _start_console(robot, port, rate_hz, report)
     probes: list[tuple[float, float]] = []  # (arrival perf time, tick loop time)
     try:
+        time.sleep(2.0)  # the console settles (robot loaded, loop and UI thread running)
+        alone = (time.perf_counter(), time.perf_counter() + seconds)
+        time.sleep(seconds)  # no browser: the console's own late ticks, for comparison
         with sync_playwright() as pw:
             browser = launch(pw)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
@@ -104,11 +108,17 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0) ->
     late = np.array(data["late_tick_times_s"])
     n_ticks = int(np.count_nonzero((ticks >= w0) & (ticks <= w1)))
     n_late = int(np.count_nonzero((late >= w0) & (late <= w1)))
+    a0, a1 = (t - data["t0_perf"] for t in alone)
+    n_alone = int(np.count_nonzero((ticks >= a0) & (ticks <= a1)))
+    late_alone = int(np.count_nonzero((late >= a0) & (late <= a1)))
     lat = np.array([arrival - (data["t0_perf"] + t) for arrival, t in probes]) * 1e3
     return {
         "robot": robot.name, "seconds": round(w1 - w0, 2),
         "loop_hz": round(n_ticks / (w1 - w0), 2),
         "late_tick_fraction": round(n_late / n_ticks, 5) if n_ticks else None,
+        "without_browser": {
+            "seconds": round(a1 - a0, 2), "loop_hz": round(n_alone / (a1 - a0), 2),
+            "late_tick_fraction": round(late_alone / n_alone, 5) if n_alone else None},
         "scene_latency_ms_median": round(float(np.median(lat)), 2),
         "scene_latency_ms_p90": round(float(np.percentile(lat, 90)), 2),
         "scene_updates": int(lat.size),

@@ -86,7 +86,7 @@ class ZenohLink:
         # Drop, never block, when the network backs up: the control loop must not wait,
         # and a newer command follows in one tick. Not express: on this 2-core machine,
         # loaded, express messages were dropped when the TX queue was busy (4 in 2300);
-        # batched, none were, at the same round trip (0.55 ms median on loopback).
+        # batched, none were, and the loopback round trip was no longer.
         self._publisher = self._session.declare_publisher(
             options.command_key, express=False,
             congestion_control=zenoh.CongestionControl.DROP)

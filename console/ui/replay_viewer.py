@@ -91,6 +91,7 @@ class ReplayViewer:
         self.clock.play(time.monotonic())
         self._lock = threading.Lock()
         self._jumped = False
+        self._slider_written = 0.0  # the last value the UI thread put on the time slider
         self.shown: RunMoment | None = None
         self._build_gui(speed)
         self._stop = threading.Event()
@@ -173,9 +174,10 @@ class ReplayViewer:
             self.clock.set_speed(speed, time.monotonic())
 
     def _slider_moved(self, event: viser.GuiEvent) -> None:
-        if event.client is None:
+        value = float(self.time_slider.value)
+        if event.client is None or value == self._slider_written:
             return  # the UI thread moving it along with playback
-        self.seek(float(self.time_slider.value))
+        self.seek(value)
 
     # Drawing ----------------------------------------------------------------------------
 
@@ -205,8 +207,12 @@ class ReplayViewer:
             f"{k} {v}" for k, v in e.items() if k != "event") for e in moment.events)
         if self.events.content != events:
             self.events.content = events
-        if abs(float(self.time_slider.value) - t_s) > 0.005:
-            self.time_slider.value = round(t_s, 2)
+        # The slider follows playback only while playing: viser runs a user's slider
+        # callback on another thread after it has set the value, so a write from here in
+        # between would replace the time the user asked for. Paused, the slider is theirs.
+        if self.clock.playing and abs(float(self.time_slider.value) - t_s) > 0.005:
+            self._slider_written = round(t_s, 2)
+            self.time_slider.value = self._slider_written
         self.shown = moment
         return moment
 
