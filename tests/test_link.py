@@ -282,3 +282,45 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
                 prev.state is r.state and not causes:
             assert np.array_equal(r.q, prev.q), f"moved while {r.state.value}"
         prev = r
+
+
+def test_zenoh_link_takes_a_drivers_own_joint_order_and_refuses_garbage():
+    """A ROS 2 driver behind the bridge may list joints in its own order, with more of them,
+    and the wire may carry anything: over a real Zenoh session on loopback."""
+    import time
+
+    from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
+    from console.ui.ports import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    link = ZenohLink(NAMES, ZenohOptions(listen=(endpoint,)))
+    driver = open_session(ZenohOptions(connect=(endpoint,)))
+    try:
+        commands: list[bytes] = []
+        driver.declare_subscriber("joint_commands",
+                                  lambda s: commands.append(s.payload.to_bytes()))
+        states = driver.declare_publisher("joint_states")
+        deadline = time.monotonic() + 10
+        while not link.connected and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert link.connected  # the driver listens to the commands
+        link.send(JointState(0.0, NAMES, np.array([1.0, 2.0, 3.0]), np.zeros(3)))
+        states.put(b"\x00\x01\x00\x00not a joint state")
+        states.put(encode_joint_state(JointState(
+            0.0, ("c", "extra", "a", "b"), np.array([3.0, 9.0, 1.0, 2.0]), np.zeros(4))))
+        states.put(encode_joint_state(JointState(0.0, ("a", "b"), np.zeros(2), np.zeros(2))))
+        while (link.state_count < 1 or sum(link.rejected.values()) < 2
+               or not commands) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        m = link.measured()
+        assert m is not None and m.names == NAMES
+        assert np.array_equal(m.position, [1.0, 2.0, 3.0]) and link.state_count == 1
+        assert any("not a CDR" in r for r in link.rejected)
+        assert any("lacks c" in r for r in link.rejected)
+        assert decode_joint_state(commands[0]).names == NAMES
+        assert "1 states" in link.describe()
+        assert "2 refused (last: joint_states lacks c)" in link.describe()
+    finally:
+        driver.close()
+        link.close()
+    assert not link.connected

@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="hdt_adroit",
                    help=f"robot by name (known: {', '.join(available_robots())})")
     p.add_argument("--urdf", type=Path, help="any other arm's URDF (as the console takes it)")
-    p.add_argument("--robot-settings", type=Path, metavar="TOML")
+    p.add_argument("--robot-settings", type=Path, metavar="TOML",
+                   help="that arm's settings (see robot_description/*/robot.toml)")
     p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
                    help=f"listen here (repeatable; default {DEFAULT_ENDPOINT} unless "
                         "--zenoh-connect is given)")

@@ -81,6 +81,7 @@ class ZenohLink:
         self.state_count = 0
         self.sent = 0
         self.rejected: Counter[str] = Counter()
+        self._last_refusal = ""
         self._closed = False
         self._session = open_session(options)
         # Drop, never block, when the network backs up: the control loop must not wait,
@@ -116,6 +117,7 @@ class ZenohLink:
         except BadMessage as exc:
             with self._lock:
                 self.rejected[str(exc)] += 1
+                self._last_refusal = str(exc)
             return
         with self._lock:
             self._latest = js
@@ -138,9 +140,11 @@ class ZenohLink:
         with self._lock:
             age = None if self._received_at is None else time.monotonic() - self._received_at
             bad = sum(self.rejected.values())
+            last_refusal = self._last_refusal
         said = f"zenoh ({self.options.describe()}): {self.state_count} states"
         said += ", none yet" if age is None else f", last {age * 1e3:.0f} ms ago"
-        return said + (f", {bad} refused" if bad else "")
+        # The newest reason says why a link stays lost (another arm's joints, say).
+        return said + (f", {bad} refused (last: {last_refusal})" if bad else "")
 
     def close(self) -> None:
         if self._closed:

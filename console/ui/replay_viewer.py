@@ -235,9 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", type=Path, metavar="FILE.mcap")
     p.add_argument("--robot", help="the robot it was recorded with (default: as recorded)")
     p.add_argument("--urdf", type=Path, help="an arm's URDF, for a recording of another arm")
-    p.add_argument("--robot-settings", type=Path, metavar="TOML")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--robot-settings", type=Path, metavar="TOML",
+                   help="that arm's settings (see robot_description/*/robot.toml)")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default "
+                   "127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="port (default 8080); a taken port is an error")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     p.add_argument("--paused", action="store_true", help="open paused at the start")
     return p
