@@ -141,6 +141,18 @@ def test_link_back_restarts_from_the_measured_pose_and_locks(hdt):
     assert r.state is State.RUNNING
 
 
+def test_an_arm_back_during_an_emergency_stop_is_held_where_it_is(hdt):
+    d = _following(hdt)
+    d.press(Command.ESTOP)
+    held = d.results[-1].q.copy()
+    for _ in range(10):
+        r = d.tick(link=False)
+        assert r.state is State.ESTOP and np.array_equal(r.q, held)
+    elsewhere = np.concatenate([hdt.initial_joints, hdt.hand_initial])
+    r = d.tick(measured=elsewhere)
+    assert r.state is State.ESTOP and np.allclose(r.q, elsewhere)  # not back to `held`
+
+
 def test_tracking_fault_holds_where_the_arm_is_until_acknowledged(hdt):
     d = _following(hdt)
     stuck = d.results[-1].q.copy()
@@ -253,6 +265,7 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
     upper = np.concatenate([kin.upper, hdt.hand_upper])
     d = Driver(hdt, Params(tracking_fault_s=0.05, ik_budget_s=0.002)).started()
     prev = d.results[-1]
+    prev_fresh = True
     for x, fresh, how, seed in ticks:
         q_cmd = prev.q
         rng = np.random.default_rng(seed)
@@ -272,7 +285,8 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
             # The only way past the velocity limit: starting again from where the arm is.
             # (Locked there, the hand may already be on the sphere: then one ordinary step
             # on from it, within the velocity limit.)
-            assert causes & {"link_back", "tracking_fault"}, (causes, step.max())
+            came_back = fresh and not prev_fresh
+            assert came_back or "tracking_fault" in causes, (causes, step.max())
             restart = np.concatenate([
                 clamp_to_limits(measured[:7], kin.lower, kin.upper),
                 clamp_to_limits(measured[7:], hdt.hand_lower, hdt.hand_upper)])
@@ -281,7 +295,7 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
         if r.state in (State.LINK_LOST, State.TRACKING_FAULT) and \
                 prev.state is r.state and not causes:
             assert np.array_equal(r.q, prev.q), f"moved while {r.state.value}"
-        prev = r
+        prev, prev_fresh = r, fresh
 
 
 def test_zenoh_link_takes_a_drivers_own_joint_order_and_refuses_garbage():

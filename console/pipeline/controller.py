@@ -127,6 +127,7 @@ class Controller:
         self._clearance: Clearance | None = None  # at the current command
         self._clearance_by: CollisionChecker = self.collision  # measured with this checker
         self._tracking = TrackingMonitor(kin.names)
+        self._link_up = False  # measured states were coming at the last tick
         self._reset_output_filters()
 
     # Commands from the operator (buttons, keys) are queued and applied at the next tick,
@@ -333,8 +334,12 @@ class Controller:
             note(sm.hand_back(now_s))
 
         # 2. The link, operator commands and the arm's tracking.
+        # States back after none (at the first, or after a loss, in whatever state, e-stop
+        # included): the command starts again from where the arm now is.
+        came_back = link_connected and not self._link_up
+        self._link_up = link_connected
         t_link = sm.link_status(now_s, link_connected)
-        if t_link is not None and t_link.before is State.LINK_LOST and measured_q is not None:
+        if came_back and measured_q is not None:
             self._restart_from(measured_q)
         note(t_link)
         while self._pending:

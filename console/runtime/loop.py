@@ -275,9 +275,10 @@ class ControlLoop:
             self._auto_started = True
             self.controller.command(Command.START)
         command = JointState(now_s, names, tick.q, tick.velocity)
-        # While the link is lost nothing is sent: the first command that reaches an arm
-        # coming back (perhaps restarted, somewhere else) is computed from its measured pose.
-        send = tick.state is not State.LINK_LOST
+        # While the link is lost nothing is sent (whatever the state, e-stop included): the
+        # first command that reaches an arm coming back (perhaps restarted, somewhere else)
+        # is computed from its measured pose.
+        send = fresh and tick.state is not State.LINK_LOST
         if send:
             self.link.send(command)
             self.commands_sent += 1
