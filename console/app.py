@@ -116,11 +116,6 @@ def make_link(controller: Controller, zenoh: ZenohOptions | None) -> HardwareLin
     return ZenohLink(controller.robot.joint_names, zenoh)
 
 
-def link_status(link: HardwareLink) -> str:
-    describe = getattr(link, "describe", None)
-    return describe() if callable(describe) else "simulated arm (in this process)"
-
-
 def make_loop(robot: Robot, params: Params, options: RunOptions,
               source: InputSource | None) -> ControlLoop:
     controller = Controller(robot, params)
@@ -178,7 +173,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     loop = make_loop(robot, params, options, source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
-          f"link {link_status(loop.link)}"
+          f"link {loop.link.describe()}"
           + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
     loop.start()
     ended_at: float | None = None

@@ -12,8 +12,7 @@ from pathlib import Path
 from console.app import TrialOptions
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
-from console.links.zenoh_link import COMMAND_KEY, STATE_KEY, ZenohOptions
-from console.links.zenoh_link import DEFAULT_ENDPOINT as ZENOH_ENDPOINT
+from console.links.zenoh_link import ZenohOptions, add_zenoh_arguments, zenoh_options_from
 from console.params import Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
@@ -83,17 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "'zenoh' (commands out on --command-key, measured states in on "
                         "--state-key, ROS 2 CDR JointState; `python -m console arm-sim` "
                         "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
-    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
-                   help="Zenoh: listen here, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help=f"Zenoh: connect here (repeatable; default {ZENOH_ENDPOINT} when no "
-                        "endpoint is given)")
-    p.add_argument("--zenoh-scouting", action="store_true",
-                   help="Zenoh: also find peers by multicast scouting (off by default)")
-    p.add_argument("--command-key", default=COMMAND_KEY,
-                   help=f"Zenoh key of the joint commands (default {COMMAND_KEY})")
-    p.add_argument("--state-key", default=STATE_KEY,
-                   help=f"Zenoh key of the measured joint states (default {STATE_KEY})")
+    add_zenoh_arguments(p, "connect")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
     p.add_argument("--params", type=Path, metavar="JSON",
                    help="load pipeline parameters from a settings file")
@@ -126,14 +115,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions | None:
     """The Zenoh session the command line asks for; None with the embedded link."""
-    if args.link != "zenoh":
-        return None
-    listen = tuple(args.zenoh_listen or ())
-    connect = tuple(args.zenoh_connect or ())
-    if not listen and not connect and not args.zenoh_scouting:
-        connect = (ZENOH_ENDPOINT,)
-    return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
-                        command_key=args.command_key, state_key=args.state_key)
+    return zenoh_options_from(args, "connect") if args.link == "zenoh" else None
 
 
 def record_path(args: argparse.Namespace) -> Path | None:

@@ -207,6 +207,9 @@ class QuietLink:
             self.state_count += 1
         return JointState(0.0, self.names, self.q.copy(), np.zeros(len(self.q)))
 
+    def describe(self) -> str:
+        return "silent" if self.silent else "talking"
+
     def close(self) -> None:
         pass
 

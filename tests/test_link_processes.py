@@ -16,11 +16,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from mcap_ros2.reader import read_ros2_messages
 
 from console.links.zenoh_link import ZenohOptions
 from console.params import Params
 from console.pipeline.states import State
+from console.recording.recorded_run import RecordedRun, Track
 from console.robots.paths import REPO_ROOT
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
@@ -85,17 +85,14 @@ def console(port: int, tmp: Path, duration_s: float, *extra: str) -> Proc:
                  "--report", str(tmp / "report.json"), *extra])
 
 
-def recording(path: Path) -> dict[str, list[tuple[float, object]]]:
-    """Each topic's (log time, s, message); all topics share the one clock."""
-    topics: dict[str, list[tuple[float, object]]] = {}
-    for m in read_ros2_messages(str(path)):
-        topics.setdefault(m.channel.topic, []).append((m.log_time_ns * 1e-9, m.ros_msg))
-    return topics
+def states(run: RecordedRun) -> list[tuple[float, str]]:
+    """(time, state name) for each state change."""
+    return [(float(t), state) for t, (state, _) in zip(run.states.times_s, run.states.values,
+                                                      strict=True)]
 
 
-def states(topics) -> list[tuple[float, str]]:
-    """(log time, state name) for each state change."""
-    return [(t, json.loads(msg.data)["state"]) for t, msg in topics["/console/state"]]
+def track(t: Track) -> list[tuple[float, np.ndarray]]:
+    return list(zip(t.times_s.tolist(), t.values, strict=True))
 
 
 def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lock(
@@ -116,8 +113,8 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
         sim.kill()
         run.kill()
 
-    topics = recording(tmp_path / "run.mcap")
-    changes = states(topics)
+    run_back = RecordedRun.load(tmp_path / "run.mcap")
+    changes = states(run_back)
     names = [s for _, s in changes]
     lost_i = names.index("link_lost", names.index("running"))
     t_lost = changes[lost_i][0]
@@ -126,14 +123,14 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
     t_back = back[0]
     assert any(s == "running" and t > t_back for t, s in changes[lost_i + 2:]), changes
 
-    measured = topics["/joint_states"]
+    measured = track(run_back.measured)
     last_before = max(t for t, _ in measured if t < t_lost)
     assert t_lost - last_before <= LINK_TIMEOUT_S + 2 * TICK_S  # detected within the timeout
 
-    commands = topics["/joint_commands"]
+    commands = track(run_back.commands)
     assert not [t for t, _ in commands if t_lost < t < t_back]  # nothing sent while lost
-    before = [np.array(m.position) for t, m in commands if t < t_lost][-1]
-    after = [np.array(m.position) for t, m in commands if t >= t_back]
+    before = [q for t, q in commands if t < t_lost][-1]
+    after = [q for t, q in commands if t >= t_back]
     arm_back = np.concatenate([hdt.initial_joints, hdt.hand_initial])
     # The first command to the restarted arm is where it is, though the arm had been
     # elsewhere (at the left buoy) before: nothing jumps.
@@ -142,7 +139,7 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
     steps = np.abs(np.diff(np.array(after), axis=0))
     assert np.max(steps[:, :7]) <= 0.5 * 2 * TICK_S + 1e-9  # within the velocity limit
 
-    events = [json.loads(m.data) for _, m in topics.get("/console/events", [])]
+    events = run_back.events.values
     link_events = [e for e in events if e["event"] == "link"]
     fresh = [e["fresh"] for e in link_events]
     # No states before the arm answered, then states, lost at the kill, back.
@@ -195,7 +192,7 @@ def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
     # (Made before the console subscribed: published to nobody, counted apart.)
     assert counts["states_made"] == counts["states_published"] + counts.get("states_unheard", 0)
     # Link lost once, at the end (the stall), never during the soak; never a tracking fault.
-    changes = states(recording(tmp_path / "run.mcap"))
+    changes = states(RecordedRun.load(tmp_path / "run.mcap"))
     after_start = [s for _, s in changes[[s for _, s in changes].index("running"):]]
     assert "tracking_fault" not in after_start, changes
     assert after_start.count("link_lost") == 1 and after_start[-1] == "link_lost", changes

@@ -27,11 +27,10 @@ from console.links.faults import DelayLine, Stall
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
-    COMMAND_KEY,
-    DEFAULT_ENDPOINT,
-    STATE_KEY,
     ZenohOptions,
+    add_zenoh_arguments,
     open_session,
+    zenoh_options_from,
 )
 
 STATS_EVERY_S = 0.5
@@ -52,17 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--urdf", type=Path, help="any other arm's URDF (as the console takes it)")
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="that arm's settings (see robot_description/*/robot.toml)")
-    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
-                   help=f"listen here (repeatable; default {DEFAULT_ENDPOINT} unless "
-                        "--zenoh-connect is given)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="connect to a peer or router here (repeatable)")
-    p.add_argument("--zenoh-scouting", action="store_true",
-                   help="also find peers by multicast scouting (off by default)")
-    p.add_argument("--command-key", default=COMMAND_KEY,
-                   help=f"key the commands come on (default {COMMAND_KEY})")
-    p.add_argument("--state-key", default=STATE_KEY,
-                   help=f"key the measured states go out on (default {STATE_KEY})")
+    add_zenoh_arguments(p, "listen")
     p.add_argument("--rate", type=float, default=120.0,
                    help="joint-state publishing rate, Hz (default 120)")
     p.add_argument("--response-time", type=float, default=0.08, metavar="S",
@@ -201,10 +190,7 @@ def main(argv: list[str]) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    listen = tuple(args.zenoh_listen or ([] if args.zenoh_connect else [DEFAULT_ENDPOINT]))
-    options = ZenohOptions(listen=listen, connect=tuple(args.zenoh_connect or ()),
-                           scouting=args.zenoh_scouting, command_key=args.command_key,
-                           state_key=args.state_key)
+    options = zenoh_options_from(args, "listen")
     stall = Stall(args.stall_after, args.stall_for) if args.stall_after is not None else None
     try:
         sim = ArmSimProcess(

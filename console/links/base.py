@@ -18,6 +18,20 @@ class JointState:
     velocity: np.ndarray
 
 
+def in_joint_order(js: JointState, names: tuple[str, ...]) -> JointState:
+    """``js`` with the joints ``names`` picked by name, in that order: a driver may list
+    joints in its own order, or carry more. ValueError naming the joints it lacks."""
+    if js.names == names:
+        return js
+    where = {n: i for i, n in enumerate(js.names)}
+    missing = [n for n in names if n not in where]
+    if missing:
+        raise ValueError(f"lacks {', '.join(missing)}")
+    pick = np.array([where[n] for n in names], dtype=int)
+    return JointState(js.stamp_s, names, np.asarray(js.position)[pick],
+                      np.asarray(js.velocity)[pick])
+
+
 class HardwareLink(Protocol):
     def send(self, command: JointState) -> None:
         """Hand one command to the arm; must not block the control loop."""
@@ -33,5 +47,8 @@ class HardwareLink(Protocol):
     def connected(self) -> bool:
         """False once the link itself is down (closed); the watchdog on ``state_count``
         decides whether the arm is there."""
+
+    def describe(self) -> str:
+        """What the link says of itself, for the operator (where the arm is, states seen)."""
 
     def close(self) -> None: ...

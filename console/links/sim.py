@@ -18,7 +18,7 @@ import threading
 
 import numpy as np
 
-from console.links.base import JointState
+from console.links.base import JointState, in_joint_order
 
 
 class ArmModel:
@@ -40,14 +40,11 @@ class ArmModel:
 
     def command(self, command: JointState) -> None:
         """Take a new goal; joints are matched by name (a driver's order may differ)."""
-        if command.names == self.names:
-            goal = np.asarray(command.position, dtype=float)
-        else:
-            index = {n: i for i, n in enumerate(command.names)}
-            missing = [n for n in self.names if n not in index]
-            if missing:
-                raise ValueError(f"command lacks joints {missing}")
-            goal = np.array([command.position[index[n]] for n in self.names], dtype=float)
+        try:
+            ordered = in_joint_order(command, self.names)
+        except ValueError as exc:
+            raise ValueError(f"command {exc}") from exc
+        goal = np.asarray(ordered.position, dtype=float)
         if goal.shape != self.q.shape or not np.all(np.isfinite(goal)):
             raise ValueError("command positions must be finite, one per joint")
         self.goal = goal
@@ -95,6 +92,9 @@ class SimulatedArm:
 
     def measured(self) -> JointState | None:
         return self._latest
+
+    def describe(self) -> str:
+        return "simulated arm (in this process)"
 
     def close(self) -> None:
         pass

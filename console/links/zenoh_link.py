@@ -10,16 +10,17 @@ the session's: a session can stay up while the driver is frozen.
 
 from __future__ import annotations
 
+import argparse
 import json
 import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import Literal
 
-import numpy as np
 import zenoh
 
-from console.links.base import JointState
+from console.links.base import JointState, in_joint_order
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -29,6 +30,7 @@ STATE_KEY = "joint_states"
 # arm computer is back within about this much of coming up.
 RETRY_INIT_MS = 250
 RETRY_MAX_MS = 1000
+Role = Literal["connect", "listen"]  # which end uses DEFAULT_ENDPOINT when none is given
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,40 @@ class ZenohOptions:
         return "; ".join(p for p in parts if p) or "no endpoints"
 
 
+def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
+    """The session's options, the same for the console and the arm-sim. ``default_role``
+    ("connect" for the console, "listen" for the arm) is what ``DEFAULT_ENDPOINT`` is
+    used for when no endpoint is given."""
+    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh: listen here, e.g. tcp/127.0.0.1:7447 (repeatable"
+                        + (")" if default_role != "listen" else
+                           f"; default {DEFAULT_ENDPOINT} unless --zenoh-connect is given)"))
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh: connect to a peer or router here (repeatable"
+                        + (")" if default_role != "connect" else
+                           f"; default {DEFAULT_ENDPOINT} when no endpoint is given)"))
+    p.add_argument("--zenoh-scouting", action="store_true",
+                   help="Zenoh: also find peers by multicast scouting (off by default)")
+    p.add_argument("--command-key", default=COMMAND_KEY,
+                   help=f"Zenoh key of the joint commands (default {COMMAND_KEY})")
+    p.add_argument("--state-key", default=STATE_KEY,
+                   help=f"Zenoh key of the measured joint states (default {STATE_KEY})")
+
+
+def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOptions:
+    """The options ``add_zenoh_arguments`` parsed. With no endpoint at all the console
+    connects to ``DEFAULT_ENDPOINT`` (unless it scouts); the arm listens there unless it
+    connects somewhere itself."""
+    listen = tuple(args.zenoh_listen or ())
+    connect = tuple(args.zenoh_connect or ())
+    if default_role == "connect" and not listen and not connect and not args.zenoh_scouting:
+        connect = (DEFAULT_ENDPOINT,)
+    elif default_role == "listen" and not listen and not connect:
+        listen = (DEFAULT_ENDPOINT,)
+    return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
+                        command_key=args.command_key, state_key=args.state_key)
+
+
 def open_session(options: ZenohOptions) -> zenoh.Session:
     try:
         return zenoh.open(options.config())
@@ -74,7 +110,6 @@ class ZenohLink:
     def __init__(self, names: tuple[str, ...], options: ZenohOptions) -> None:
         self.names = names
         self.options = options
-        self._index = {n: i for i, n in enumerate(names)}
         self._lock = threading.Lock()
         self._latest: JointState | None = None
         self._received_at: float | None = None  # time.monotonic()
@@ -112,26 +147,17 @@ class ZenohLink:
         # Zenoh's thread: decode, check, keep the newest. Nothing may raise out of here.
         try:
             js = decode_joint_state(sample.payload.to_bytes())
-            if js.names != self.names:
-                js = self._reorder(js)
-        except BadMessage as exc:
+            js = in_joint_order(js, self.names)
+        except ValueError as exc:  # BadMessage, or joints missing
+            reason = str(exc) if isinstance(exc, BadMessage) else f"joint_states {exc}"
             with self._lock:
-                self.rejected[str(exc)] += 1
-                self._last_refusal = str(exc)
+                self.rejected[reason] += 1
+                self._last_refusal = reason
             return
         with self._lock:
             self._latest = js
             self._received_at = time.monotonic()
             self.state_count += 1
-
-    def _reorder(self, js: JointState) -> JointState:
-        """A driver may list joints in its own order (or carry more): ours, by name."""
-        where = {n: i for i, n in enumerate(js.names)}
-        missing = [n for n in self.names if n not in where]
-        if missing:
-            raise BadMessage(f"joint_states lacks {', '.join(missing)}")
-        pick = np.array([where[n] for n in self.names])
-        return JointState(js.stamp_s, self.names, js.position[pick], js.velocity[pick])
 
     def measured(self) -> JointState | None:
         return self._latest

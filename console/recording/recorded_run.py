@@ -89,8 +89,6 @@ class RecordedRun:
                 for record in reader.iter_metadata():
                     if record.name == "console":
                         metadata = dict(record.metadata)
-                fh.seek(0)
-                reader = make_reader(fh, decoder_factories=[DecoderFactory()])
                 for _, channel, message, decoded in reader.iter_decoded_messages(
                         log_time_order=True):
                     raw.setdefault(channel.topic, []).append((message.log_time, decoded))

@@ -1,9 +1,10 @@
-"""The red banner for states that stop the arm for a fault, shared by the live console and
-the replay viewer."""
+"""What the live console and the replay viewer show alike: the red banner for states that
+stop the arm for a fault, and text that is sent to the browser only when it changes."""
 
 from __future__ import annotations
 
 import html
+from typing import Any
 
 from console.pipeline.states import State
 
@@ -19,3 +20,10 @@ def alert_html(state: State, message: str) -> str:
     title = state.value.replace("_", " ").upper()
     return (f'<div class="console-alert" style="{_STYLE}">{html.escape(title)}: '
             f"{html.escape(message)}</div>")
+
+
+def set_content(handle: Any, content: str) -> None:
+    """Set a markdown or HTML handle's content; viser sends every assignment to every tab,
+    so an unchanged text (most UI frames) is not assigned."""
+    if handle.content != content:
+        handle.content = content

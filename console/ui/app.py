@@ -26,7 +26,6 @@ from console.app import (
     RunOptions,
     TrialOptions,
     demo_for_trial,
-    link_status,
     make_loop,
     make_source,
     source_status,
@@ -446,7 +445,7 @@ class ConsoleApp:
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
                     said = source_status(self.loop.source)
-                    link_said = link_status(self.loop.link) if self.options.zenoh else ""
+                    link_said = self.loop.link.describe() if self.options.zenoh else ""
                     for console in self.consoles.values():
                         console.panel.input_status = said
                         console.panel.link_status = link_said

@@ -17,7 +17,7 @@ from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.runtime.loop import Snapshot
-from console.ui.alerts import alert_html
+from console.ui.alerts import alert_html, set_content
 from console.ui.tuning import CHOICES, RANGES, SWITCHES
 
 PLOT_SECONDS = 6.0
@@ -257,12 +257,8 @@ class ControlPanel:
             lines.append(f"Input: {self.input_status}")
         if self.link_status:
             lines.append(f"Link: {self.link_status}")
-        content = "\n\n".join(lines)
-        if self.status.content != content:
-            self.status.content = content
-        alert = alert_html(tick.state, tick.message)
-        if self.alert.content != alert:
-            self.alert.content = alert
+        set_content(self.status, "\n\n".join(lines))
+        set_content(self.alert, alert_html(tick.state, tick.message))
         now = time.monotonic()
         if tick.target_pose is not None:
             target = tick.target_pose.translation

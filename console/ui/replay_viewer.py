@@ -23,7 +23,7 @@ from console.pipeline.controller import TickResult
 from console.pipeline.states import State
 from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
 from console.robots.config import Robot, load_robot
-from console.ui.alerts import alert_html
+from console.ui.alerts import alert_html, set_content
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
@@ -197,16 +197,10 @@ class ReplayViewer:
         self.scene.draw(tick, measured, self.params.lock_radius_m, dragging=False)
         lines = [f"### {tick.state.value.replace('_', ' ').upper()}", moment.message or "",
                  f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
-        content = "\n\n".join(lines)
-        if self.status.content != content:
-            self.status.content = content
-        alert = alert_html(tick.state, moment.message)
-        if self.alert.content != alert:
-            self.alert.content = alert
-        events = "\n".join(f"- {e.get('event', '?')}: " + ", ".join(
-            f"{k} {v}" for k, v in e.items() if k != "event") for e in moment.events)
-        if self.events.content != events:
-            self.events.content = events
+        set_content(self.status, "\n\n".join(lines))
+        set_content(self.alert, alert_html(tick.state, moment.message))
+        set_content(self.events, "\n".join(f"- {e.get('event', '?')}: " + ", ".join(
+            f"{k} {v}" for k, v in e.items() if k != "event") for e in moment.events))
         # The slider follows playback only while playing: viser runs a user's slider
         # callback on another thread after it has set the value, so a write from here in
         # between would replace the time the user asked for. Paused, the slider is theirs.
