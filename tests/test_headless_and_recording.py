@@ -51,6 +51,8 @@ def test_recording_has_every_topic_with_ros2_types(grab_run):
         "/ee_pose": "geometry_msgs/msg/PoseStamped",
         "/console/state": "std_msgs/msg/String",
         "/hand": "std_msgs/msg/String",
+        # JSON events; every run has at least one: the link's status at the first tick.
+        "/console/events": "std_msgs/msg/String",
     }
     for c in summary.channels.values():
         assert c.message_encoding == "cdr"

@@ -142,8 +142,9 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
     events = run_back.events.values
     link_events = [e for e in events if e["event"] == "link"]
     fresh = [e["fresh"] for e in link_events]
-    # No states before the arm answered, then states, lost at the kill, back.
-    assert fresh[fresh.index(True):][:3] == [True, False, True], link_events
+    # The first tick's status (no states yet, or already states: a race), then states,
+    # lost at the kill, back.
+    assert fresh in ([False, True, False, True], [True, False, True]), link_events
 
 
 def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):

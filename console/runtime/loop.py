@@ -331,11 +331,10 @@ class ControlLoop:
             rec.hand(raw, tick.time_s)
         if command is not None:  # what was sent, and only that
             rec.joint_command(command)
-        if link.fresh != self._link_fresh:
-            if self._link_fresh is not None or not link.fresh:
-                rec.event("link", {"fresh": link.fresh, "state_age_s": link.state_age_s,
-                                   "states": link.states, "commands_sent": link.commands_sent},
-                          tick.time_s)
+        if link.fresh != self._link_fresh:  # the first tick's status, then each change
+            rec.event("link", {"fresh": link.fresh, "state_age_s": link.state_age_s,
+                               "states": link.states, "commands_sent": link.commands_sent},
+                      tick.time_s)
             self._link_fresh = link.fresh
         if measured is not None and link.states != self._states_recorded:
             # Each measured state once, stamped when the loop first saw it.
