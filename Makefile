@@ -5,10 +5,11 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
 VENDOR := web_assets/vendor/.built
+IK_COMPILED := $(VENV)/.ik_compiled
 
 .PHONY: setup browser run headless test lint bench clean
 
-setup: $(STAMP) $(VENDOR)
+setup: $(STAMP) $(VENDOR) $(IK_COMPILED)
 
 # Reinstall only when the project's dependency list changes.
 $(STAMP): pyproject.toml
@@ -17,6 +18,12 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+# The IK's compiled descent (numba), built into its cache beside the source now, so that
+# the first console does not spend seconds compiling it.
+$(IK_COMPILED): $(STAMP) console/pipeline/ik_kernel.py
+	$(PY) -c "from console.robots import load_robot; load_robot()"
+	touch $(IK_COMPILED)
 
 # The web pages' third-party files (MediaPipe's wasm from npm, the hand model from the
 # mediapipe wheel), fetched at set-up so that nothing downloads at run time. Needs npm

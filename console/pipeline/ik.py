@@ -1,15 +1,16 @@
-"""Inverse kinematics on Pinocchio: damped least squares with random restarts.
+"""Inverse kinematics on Pinocchio's model: damped least squares with random restarts.
 
-Each attempt iterates a Levenberg-Marquardt step on the pose error in the tip frame,
+Each attempt iterates a Levenberg-Marquardt step on the pose error in the tip frame
+(position R^T (p* - p) and rotation log3(R^T R*), or the position alone),
 
-    e  = log6(M(q)^-1 M*)                  (6-vector, or the 3-vector R^T (p* - p))
-    A  = Jlog6(M(q)^-1 M*) J(q)            (the error's exact Jacobian)
     dq = A^T (A A^T + lambda I)^-1 e,      lambda = lambda_0 + e^T e / 2   (Sugihara 2011)
     q <- clamp(q + dq, lower, upper)
 
-and stops when max |e_i| <= tolerance. An attempt that stalls (a local minimum, usually
-against a joint limit) restarts from a random configuration within the limits, as
-TRAC-IK's KDL thread does, until a time budget runs out.
+with A the error's exact Jacobian, and stops when max |e_i| <= tolerance; the descent is
+compiled (``ik_kernel``, which gives the maths) and each solution's error is checked
+with Pinocchio's log6 before it is accepted. An attempt that stalls (a local minimum,
+usually against a joint limit) restarts from a random configuration within the limits,
+as TRAC-IK's KDL thread does, until a time budget runs out.
 
 Solve modes keep TRAC-IK's meanings: ``speed`` returns the first solution; ``distance``,
 ``manipulability1`` and ``manipulability2`` keep solving from fresh restarts for the whole
@@ -30,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dposv
 
 from console.params import SolveMode
+from console.pipeline.ik_kernel import lm_search, serial_chain
 from console.pipeline.kinematics import ArmKinematics
 
 TWO_PI = 2 * math.pi
@@ -44,15 +45,10 @@ MAX_ITERS_PER_ATTEMPT = 60
 # restarts within the budget.)
 STALL_RATIO = 0.7
 STALL_WINDOW = 4
-
-
-def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve a x = b for symmetric positive-definite a (LAPACK dposv: a fraction of the
-    overhead of numpy.linalg.solve at this size, which matters at ~50 solves per IK)."""
-    _, x, info = dposv(a, b)
-    if info != 0:
-        return np.linalg.lstsq(a, b, rcond=None)[0]
-    return x
+# Random restarts drawn at once (one generator call) and handed to the compiled loop.
+RESTART_BLOCK = 32
+# Iterations the compiled loop may spend before the solver looks at the clock again.
+MAX_ALLOWANCE = 200
 
 
 @dataclass(frozen=True)
@@ -85,76 +81,42 @@ class IKSolver:
         self._data = kinematics.data
         self._fid = kinematics.tip_frame_id
         self._root_M_base = kinematics.root_M_base
-        self._eye6 = np.eye(6)
-        self._eye3 = np.eye(3)
-        wraps = kinematics.upper - kinematics.lower >= TWO_PI - 1e-6
-        self._wraps: np.ndarray | None = wraps if wraps.any() else None
+        self._chain = serial_chain(kinematics.model, kinematics.tip_frame_id)
+        # Joints with a full turn of range or more wrap round rather than stop at a limit.
+        # (Not those a hair short of one, as URDFs write +-3.14159: for a joint with real
+        # end stops a wrapped solution is a full turn away for the arm.)
+        self._wraps = kinematics.upper - kinematics.lower >= TWO_PI - 1e-6
+        # Seconds per descent iteration, as measured: turns the time left into an allowance.
+        self._s_per_iteration = 2e-6
+        # Compile, or load the cached machine code, now rather than in the first tick.
+        middle = kinematics.middle()
+        self._search(kinematics.fk(middle), middle[None, :], 1e-5, False, 1)
 
     def _root_target(self, target_base: pin.SE3) -> pin.SE3:
         return self._root_M_base * target_base
 
-    def _attempt(
-        self, target: pin.SE3, q0: np.ndarray, tol: float, position_only: bool, deadline: float
-    ) -> tuple[np.ndarray, float, int]:
-        """One LM descent from q0. Returns (q, max|e|, iterations)."""
-        kin = self.kin
-        model, data, fid = self._model, self._data, self._fid
-        lower, upper = kin.lower, kin.upper
-        wraps = self._wraps
-        eye = self._eye3 if position_only else self._eye6
-        n_err = 3 if position_only else 6
-        stall_sq = STALL_RATIO * STALL_RATIO
-        q = q0.copy()
-        history: list[float] = []
-        e = np.full(n_err, math.inf)
-        it = 0
-        for it in range(1, MAX_ITERS_PER_ATTEMPT + 1):
-            # computeJointJacobians also runs the forward kinematics (computeFrameJacobian
-            # does not leave the placements in data).
-            pin.computeJointJacobians(model, data, kin.to_config(q))
-            pin.updateFramePlacement(model, data, fid)
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-            M = data.oMf[fid]
-            if position_only:
-                e = M.rotation.T @ (target.translation - M.translation)
-                A = J[:3]
-            else:
-                M_err = M.actInv(target)
-                e = pin.log6(M_err).vector
-                A = pin.Jlog6(M_err) @ J
-            ee = float(e @ e)
-            # max|e_i| <= tol needs |e|_2 <= sqrt(n) tol: the exact test only near the end.
-            if ee <= n_err * tol * tol:
-                err_inf = float(np.abs(e).max())
-                if err_inf <= tol:
-                    return q, err_inf, it - 1
-            if not math.isfinite(ee):
-                break
-            history.append(ee)
-            if len(history) > STALL_WINDOW and ee > stall_sq * history[-STALL_WINDOW - 1]:
-                break
-            if time.perf_counter() > deadline:
-                break
-            lam = LAMBDA_0 + 0.5 * ee
-            H = A @ A.T
-            H.flat[:: n_err + 1] += lam
-            q_new = q + A.T @ _spd_solve(H, e)
-            out = (q_new > upper) | (q_new < lower)
-            if out.any():  # rare: most steps stay inside the limits
-                if wraps is not None and (wraps & out).any():
-                    # A revolute joint with 2 pi of range or more reaches the same place
-                    # one turn round: wrap rather than stall at the limit.
-                    turn = wraps & out
-                    q_new = np.where(turn, q_new - np.sign(q_new) * TWO_PI, q_new)
-                    out = (q_new > upper) | (q_new < lower)
-                if out.any():
-                    # Bounded step: drop the joints that would cross a limit and let the
-                    # others take up their share of the motion.
-                    A_free = A * ~out
-                    q_new = q + A_free.T @ _spd_solve(A_free @ A_free.T + lam * eye, e)
-                q_new = np.minimum(np.maximum(q_new, lower), upper)
-            q = q_new
-        return q, float(np.abs(e).max()), it
+    def _search(
+        self, target: pin.SE3, starts: np.ndarray, tol: float, position_only: bool,
+        allowance: int,
+    ) -> tuple[int, np.ndarray, float, int, int]:
+        """Descents from the rows of ``starts`` (compiled, see ik_kernel.lm_search) until
+        one converges or ``allowance`` iterations are spent. Returns (index of the
+        converged start or -1, q, max|e|, iterations, descents run)."""
+        c = self._chain
+        idx, q, err, its, tried = lm_search(
+            starts, self.kin.lower, self.kin.upper, self._wraps, c.kinds, c.axes, c.place_R,
+            c.place_p, c.tip_R, c.tip_p, np.ascontiguousarray(target.rotation),
+            np.ascontiguousarray(target.translation), position_only, tol,
+            MAX_ITERS_PER_ATTEMPT, STALL_RATIO, STALL_WINDOW, LAMBDA_0, allowance)
+        if idx >= 0:
+            # Pinocchio has the last word (log6's linear part and e_p agree to 2nd order).
+            pin.forwardKinematics(self._model, self._data, self.kin.to_config(q))
+            pin.updateFramePlacement(self._model, self._data, self._fid)
+            err = float(np.abs(pose_error(self._data.oMf[self._fid], target,
+                                          position_only)).max())
+            if err > tol:
+                idx = -1
+        return int(idx), q, float(err), int(its), int(tried)
 
     def _score(self, q: np.ndarray, mode: SolveMode, current: np.ndarray) -> float:
         """Higher is better."""
@@ -169,7 +131,12 @@ class IKSolver:
         return float(s[-1] / s[0]) if s[0] > 0 else 0.0
 
     def random_configuration(self) -> np.ndarray:
-        return self._rng.uniform(self.kin.lower, self.kin.upper)
+        return self.random_configurations(1)[0]
+
+    def random_configurations(self, count: int) -> np.ndarray:
+        """``count`` joint vectors uniformly within the limits, one per row."""
+        kin = self.kin
+        return kin.lower + (kin.upper - kin.lower) * self._rng.random((count, kin.n))
 
     def solve(
         self,
@@ -202,12 +169,22 @@ class IKSolver:
         chosen_err = math.inf  # the error of the solution picked
         iterations = 0
         attempts = 0
+        starts = q0[None, :]
         while True:
-            attempts += 1
-            q, err, its = self._attempt(target, q0, tolerance, position_only, deadline)
+            # No new descent once the time is up (the compiled loop cannot see the clock),
+            # and a look at the clock at least every MAX_ALLOWANCE iterations.
+            allowance = max(1, min(MAX_ALLOWANCE, int(
+                (deadline - time.perf_counter()) / self._s_per_iteration)))
+            t_call = time.perf_counter()
+            idx, q, err, its, tried = self._search(target, starts, tolerance, position_only,
+                                                   allowance)
+            if its >= 50:
+                self._s_per_iteration = 0.5 * self._s_per_iteration + 0.5 * (
+                    (time.perf_counter() - t_call) / its)
+            attempts += tried
             iterations += its
             best_err = min(best_err, err)
-            if err <= tolerance:
+            if idx >= 0:
                 if mode is SolveMode.SPEED:
                     return IKResult(q, err, iterations, attempts, time.perf_counter() - t0)
                 score = self._score(q, mode, current)
@@ -221,6 +198,8 @@ class IKSolver:
                         best_q, best_score, best_tier, chosen_err = q, score, tier, err
             if time.perf_counter() > deadline:
                 break
-            q0 = self.random_configuration()
+            starts = starts[tried:]
+            if len(starts) == 0:
+                starts = self.random_configurations(RESTART_BLOCK)
         return IKResult(best_q, best_err if best_q is None else chosen_err, iterations,
                         attempts, time.perf_counter() - t0)
