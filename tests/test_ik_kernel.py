@@ -51,16 +51,19 @@ def _pinocchio_fk_jacobian(kin, q):
     return kin.data.oMf[kin.tip_frame_id], jac
 
 
-def test_forward_kinematics_and_jacobian_are_pinocchios(kin):
-    chain = _chain(kin)
-    rng = np.random.default_rng(4)
-    for _ in range(40):
+def _assert_kinematics_are_pinocchios(kin, chain, seed, count):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
         q = rng.uniform(kin.lower, kin.upper)
         rot, pos, jac = _fk_jacobian(chain, q)
         M, J = _pinocchio_fk_jacobian(kin, q)
         np.testing.assert_allclose(rot, M.rotation, atol=1e-12)
         np.testing.assert_allclose(pos, M.translation, atol=1e-12)
         np.testing.assert_allclose(jac, J, atol=1e-12)
+
+
+def test_forward_kinematics_and_jacobian_are_pinocchios(kin):
+    _assert_kinematics_are_pinocchios(kin, _chain(kin), seed=4, count=40)
 
 
 @pytest.mark.parametrize("position_only", [False, True])
@@ -119,14 +122,7 @@ def test_a_prismatic_joint_is_read_and_moved_as_pinocchio_does():
     kin = ArmKinematics(model, ["yaw", "slide", "wrist"], "tip")
     chain = _chain(kin)
     assert list(chain.kinds) == [kernel.REVOLUTE, kernel.PRISMATIC, kernel.REVOLUTE]
-    rng = np.random.default_rng(6)
-    for _ in range(20):
-        q = rng.uniform(kin.lower, kin.upper)
-        rot, pos, jac = _fk_jacobian(chain, q)
-        M, J = _pinocchio_fk_jacobian(kin, q)
-        np.testing.assert_allclose(rot, M.rotation, atol=1e-12)
-        np.testing.assert_allclose(pos, M.translation, atol=1e-12)
-        np.testing.assert_allclose(jac, J, atol=1e-12)
+    _assert_kinematics_are_pinocchios(kin, chain, seed=6, count=20)
     target = kin.fk(np.array([0.4, 0.25, -0.7]))
     result = IKSolver(kin, 2).solve(target, kin.middle(), position_only=True, budget_s=0.05)
     assert result.success
