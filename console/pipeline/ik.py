@@ -90,7 +90,7 @@ class IKSolver:
         self._s_per_iteration = 2e-6
         # Compile, or load the cached machine code, now rather than in the first tick.
         middle = kinematics.middle()
-        self._search(kinematics.fk(middle), middle[None, :], 1e-5, False, 1)
+        self._search(self._root_target(kinematics.fk(middle)), middle[None, :], 1e-5, False, 1)
 
     def _root_target(self, target_base: pin.SE3) -> pin.SE3:
         return self._root_M_base * target_base
