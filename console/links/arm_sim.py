@@ -137,14 +137,15 @@ class ArmSimProcess:
         else:
             self.counts["states_lost"] += 1
         due = self._outgoing.due(now)
-        # Put only while a subscriber (a console) matches: Zenoh would route nothing
-        # otherwise, and a put just before the match is seen here can still be delivered,
-        # which would make "published" and "received" differ by a state or two.
-        heard = bool(due) and self._publisher.matching_status.matching
-        for payload in due:
+        if due:
+            # Put only while a subscriber (a console) matches: Zenoh would route nothing
+            # otherwise, and a put just before the match is seen here can still be
+            # delivered, which would make "published" and "received" differ by a state.
+            heard = self._publisher.matching_status.matching
             if heard:
-                self._publisher.put(payload)
-            self.counts["states_published" if heard else "states_unheard"] += 1
+                for payload in due:
+                    self._publisher.put(payload)
+            self.counts["states_published" if heard else "states_unheard"] += len(due)
 
     def run(self, duration_s: float | None = None, stats: Path | None = None) -> None:
         next_t = time.monotonic()
