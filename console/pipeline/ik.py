@@ -110,10 +110,8 @@ class IKSolver:
             MAX_ITERS_PER_ATTEMPT, STALL_RATIO, STALL_WINDOW, LAMBDA_0, allowance)
         if idx >= 0:
             # Pinocchio has the last word (log6's linear part and e_p agree to 2nd order).
-            pin.forwardKinematics(self._model, self._data, self.kin.to_config(q))
-            pin.updateFramePlacement(self._model, self._data, self._fid)
-            err = float(np.abs(pose_error(self._data.oMf[self._fid], target,
-                                          position_only)).max())
+            reached = self._root_M_base * self.kin.fk(q)
+            err = float(np.abs(pose_error(reached, target, position_only)).max())
             if err > tol:
                 idx = -1
         return int(idx), q, float(err), int(its), int(tried)

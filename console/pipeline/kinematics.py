@@ -115,7 +115,9 @@ class ArmKinematics:
 
     def fk(self, theta: np.ndarray) -> pin.SE3:
         """Tip pose in the base frame."""
-        pin.framesForwardKinematics(self.model, self.data, self.to_config(theta))
+        # The joints, then the tip frame alone (the IK checks every solution through here).
+        pin.forwardKinematics(self.model, self.data, self.to_config(theta))
+        pin.updateFramePlacement(self.model, self.data, self.tip_frame_id)
         return self._base_M_root * self.data.oMf[self.tip_frame_id]
 
     def fk_and_jacobian(self, theta: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
