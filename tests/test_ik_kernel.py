@@ -45,10 +45,9 @@ def _root_pose(kin, q):
 
 
 def _pinocchio_fk_jacobian(kin, q):
-    pin.computeJointJacobians(kin.model, kin.data, kin.to_config(q))
-    pin.updateFramePlacement(kin.model, kin.data, kin.tip_frame_id)
-    jac = pin.getFrameJacobian(kin.model, kin.data, kin.tip_frame_id, pin.LOCAL)
-    return kin.data.oMf[kin.tip_frame_id], jac
+    """Pinocchio's tip pose (root frame) and tip-frame Jacobian."""
+    base_M_tip, jac = kin.fk_and_jacobian(q)
+    return kin.root_M_base * base_M_tip, jac
 
 
 def _assert_kinematics_are_pinocchios(kin, chain, seed, count):
