@@ -29,6 +29,7 @@ from console.recording.mcap_recorder import McapRecorder
 from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot
 from console.runtime.loop import ControlLoop, Snapshot
+from console.web.origin import is_loopback
 
 if TYPE_CHECKING:
     from console.links.zenoh_link import ZenohOptions
@@ -50,6 +51,10 @@ class RunOptions:
     leap_url: str = LEAP_URL
     web_host: str = "127.0.0.1"
     web_port: int = WEB_PORT
+    # The key a webcam or gamepad page must carry (a headless console's access token);
+    # None: on loopback any page of the console's own origin drives the arm, elsewhere none.
+    web_key: str | None = None
+    allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     report: Path | None = None  # on exit, the run's counts as JSON
 
@@ -82,16 +87,19 @@ def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> Scr
 
 def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
                 leap_url: str = LEAP_URL, web_host: str = "127.0.0.1",
-                web_port: int = WEB_PORT) -> InputSource:
+                web_port: int = WEB_PORT, web_key: str | None = None,
+                web_open: bool = False, allow_origins: tuple[str, ...] = ()) -> InputSource:
     """``demo``, ``leap`` (the Leap service at leap_url), ``webcam`` or ``gamepad`` (the
-    console's web pages, served on web_host:web_port) or ``replay:FILE`` (a Leap .json.gz
-    recording or a console .mcap)."""
+    console's web pages, served on web_host:web_port: only a page with ``web_key`` drives
+    the arm, or any page of their origin when ``web_open``) or ``replay:FILE`` (a Leap
+    .json.gz recording or a console .mcap)."""
     if spec == "demo":
         return demo or ScriptedOperator()
     if spec == "leap":
         return LeapServiceSource(leap_url)
     if spec in ("webcam", "gamepad"):
-        return BrowserHandSource(spec, web_host, web_port)
+        return BrowserHandSource(spec, web_host, web_port, accept_key=web_key,
+                                 open_access=web_open, allow_origins=allow_origins)
     if spec.startswith("replay:"):
         path = Path(spec[len("replay:"):])
         if not path.is_file():
@@ -166,10 +174,23 @@ class StatusPrinter:
                   f"{sum(s.rejections.values())}", file=self.out, flush=True)
 
 
+def headless_source(options: RunOptions, demo: ScriptedOperator | None = None,
+                    out: TextIO = sys.stdout) -> InputSource:
+    """The input of a console without a browser UI (no tab to be in control): a web page
+    needs the access token as its key, except on loopback without one."""
+    source = make_source(options.input_spec, options.speed, demo, options.leap_url,
+                         options.web_host, options.web_port, web_key=options.web_key,
+                         web_open=options.web_key is None and is_loopback(options.web_host),
+                         allow_origins=options.allow_origins)
+    if isinstance(source, BrowserHandSource):
+        key = f"?key={options.web_key}" if options.web_key else ""
+        print(f"{source.kind} page: {source.page_url}{key}", file=out, flush=True)
+    return source
+
+
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
-    source = make_source(options.input_spec, options.speed, leap_url=options.leap_url,
-                         web_host=options.web_host, web_port=options.web_port)
+    source = headless_source(options, out=out)
     loop = make_loop(robot, params, options, source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
@@ -232,8 +253,7 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
     demo = demo_for_trial(robot, trial.spec, params.scale_m_per_mm)
-    source = make_source(options.input_spec, options.speed, demo, options.leap_url,
-                         options.web_host, options.web_port)
+    source = headless_source(options, demo, out)
     loop = make_loop(robot, params, replace(options, auto_start=True), source)
     loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
     loop.start()

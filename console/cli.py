@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import secrets
 import sys
@@ -93,13 +94,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="browser console address (default "
                    "127.0.0.1)")
     p.add_argument("--token", metavar="TOKEN",
-                   help="access token a browser tab must give before any control appears "
-                        "(a wrong one sees the scene only); generated and printed when "
-                        "--host is not a loopback address and none is given")
+                   help="access token (at least 12 characters) a browser tab must give "
+                        "before any control appears (a wrong one sees the scene only), and "
+                        "the key of the webcam and gamepad pages of a headless console; "
+                        "generated and printed when --host is not a loopback address and "
+                        "none is given")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="HOST",
+                   help="another name this console is reached by (a DNS name of this "
+                        "machine, say): pages from http(s)://HOST:PORT may connect "
+                        "(repeatable; the address it listens on, and for a loopback address "
+                        "localhost, are always accepted)")
     p.add_argument("--port", type=int, default=8080,
                    help="browser console port (default 8080); a taken port is an error")
-    p.add_argument("--settings-file", type=Path, default=Path("console_settings.json"),
-                   help="where the console's Save / Load settings buttons write and read")
+    p.add_argument("--settings-name", default="console_settings", metavar="NAME",
+                   help="the name the panel's Save / Load settings use at first; settings "
+                        "are kept in the --sessions folder's settings/ (NAME.json)")
     p.add_argument("--sessions", type=Path, default=Path("sessions"),
                    help="the folder whose trials.json keeps buoy-trial results across runs "
                         "(default ./sessions)")
@@ -110,7 +119,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
+def access_token(args: argparse.Namespace) -> str | None:
+    """The token the command line gives, or one generated when the console listens on
+    another address than loopback; None on loopback without one. ValueError when short."""
+    from console.ui.app import MIN_TOKEN_CHARS
+    from console.web.origin import is_loopback
+
+    token = args.token
+    if token is not None and len(token) < MIN_TOKEN_CHARS:
+        raise ValueError(f"--token must be at least {MIN_TOKEN_CHARS} characters (an empty "
+                         "or short token is easily guessed)")
+    if token is None and not is_loopback(args.host):
+        token = secrets.token_urlsafe(12)
+    return token
 
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions | None:
@@ -178,6 +199,7 @@ def run_trial_command(argv: list[str]) -> int:
     try:
         params, robot = _params_and_robot(args)
         spec = trial_spec(robot.settings.trial, args)
+        web_key = access_token(args)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -195,7 +217,8 @@ def run_trial_command(argv: list[str]) -> int:
     options = RunOptions(input_spec=args.input, speed=args.speed, record=record_path(args),
                          rate_hz=args.rate, quiet=args.quiet or args.json,
                          leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
-                         zenoh=zenoh_options(args))
+                         web_key=web_key, zenoh=zenoh_options(args),
+                         allow_origins=tuple(args.allow_origin))
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
@@ -227,17 +250,15 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
     from console.ui.app import UiOptions, serve
     from console.ui.ports import PortTaken
 
-    token = args.token
-    if token is None and args.host not in LOOPBACK:
-        token = secrets.token_urlsafe(9)
     try:
         return serve(robot, params, args.input, UiOptions(
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
-            settings_path=args.settings_file, record=record_path(args),
+            settings_name=args.settings_name, record=record_path(args),
             zenoh=zenoh_options(args),
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
-            web_port=args.web_port, token=token), report=args.report)
+            web_port=args.web_port, token=access_token(args),
+            allow_origins=tuple(args.allow_origin)), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -267,7 +288,16 @@ def build_bench_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    from console.runtime.signals import stop_on_terminate
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s",
+                        datefmt="%H:%M:%S")
+    logging.getLogger("websockets").setLevel(logging.WARNING)  # not every open and close
+    with stop_on_terminate():
+        return _main(sys.argv[1:] if argv is None else argv)
+
+
+def _main(argv: list[str]) -> int:
     if argv and argv[0] == "bench":
         from console.bench.cli import run_bench
 
@@ -300,12 +330,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from console.app import RunOptions, run_headless
 
-    options = RunOptions(
-        input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
-        duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
-        quiet=args.quiet, zenoh=zenoh_options(args), report=args.report,
-        leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
-    )
+    try:
+        options = RunOptions(
+            input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
+            duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
+            quiet=args.quiet, zenoh=zenoh_options(args), report=args.report,
+            leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
+            web_key=access_token(args), allow_origins=tuple(args.allow_origin),
+        )
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.input == "demo" and args.duration is None:
         print("note: the demo operator never ends; stop with Ctrl-C or give --duration",
               file=sys.stderr)

@@ -37,7 +37,7 @@ PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
 def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
     app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
                      UiOptions(port=free_port(), auto_start=False,
-                               settings_path=tmp_path / "settings.json"))
+                               sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     page.goto(app.url)
@@ -117,7 +117,7 @@ def test_settings_save_reset_and_load_from_the_panel(console):
     page.keyboard.press("ArrowRight")
     wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
     page.get_by_role("button", name="Save settings").click()
-    path = app.options.settings_path
+    path = app.options.sessions / "settings" / f"{app.options.settings_name}.json"
     wait_for(page, path.exists)
     assert '"alpha": 0.45' in path.read_text()
     page.get_by_role("button", name="Reset to defaults").click()

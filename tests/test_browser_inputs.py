@@ -187,7 +187,7 @@ def test_only_the_pages_assets_are_served(tmp_path):
 
 
 def send(port: int, messages: list[dict | str]) -> None:
-    with connect(f"ws://127.0.0.1:{port}/hand") as ws:
+    with connect(f"ws://127.0.0.1:{port}/hand", origin=f"http://127.0.0.1:{port}") as ws:
         for m in messages:
             ws.send(m if isinstance(m, str) else json.dumps(m))
         time.sleep(0.2)
@@ -195,7 +195,7 @@ def send(port: int, messages: list[dict | str]) -> None:
 
 def test_page_messages_become_frames_and_bad_ones_are_counted():
     port = free_port()
-    source = BrowserHandSource("gamepad", port=port)
+    source = BrowserHandSource("gamepad", port=port, open_access=True)
     try:
         axes, buttons = pad(x=1.0)
         send(port, [{"kind": "gamepad", "t": 1000.0 + 10 * k, "axes": axes, "buttons": buttons}
@@ -236,7 +236,7 @@ def browser():
 
 def test_the_webcam_page_loads_the_hand_model_offline_and_streams(browser):
     port = free_port()
-    source = BrowserHandSource("webcam", port=port)
+    source = BrowserHandSource("webcam", port=port, open_access=True)
     page = browser.new_page()
     outside: list[str] = []
     page.on("request", lambda r: outside.append(r.url)
@@ -259,7 +259,7 @@ def test_the_webcam_page_loads_the_hand_model_offline_and_streams(browser):
 
 def test_a_gamepad_in_the_page_jogs_the_arm(browser, hdt):
     port = free_port()
-    source = BrowserHandSource("gamepad", port=port)
+    source = BrowserHandSource("gamepad", port=port, open_access=True)  # as headless
     loop = make_loop(hdt, Params(), RunOptions(input_spec="gamepad", auto_start=True), source)
     page = browser.new_page()
     # Headless Chromium has no gamepad: the page meets a scripted one, LB held, the stick

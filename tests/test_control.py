@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 from websockets.sync.client import connect
 
+from console.bench.viser_wire import ViserWire
 from console.params import Params
-from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.runtime.control_lease import ControlLease
@@ -67,8 +67,7 @@ def make_console(tmp_path) -> Iterator[Callable[..., ConsoleApp]]:
 
     def make(**kw) -> ConsoleApp:
         app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                         UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
-                                   settings_path=tmp_path / "s.json", **kw))
+                         UiOptions(port=free_port(), auto_start=False, sessions=tmp_path, **kw))
         apps.append(app)
         return app
 
@@ -103,10 +102,15 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         wait_for(b, lambda: b.get_by_text("Watching: another tab is in control").count() > 0)
         assert b.get_by_role("button", name="Start (S)").is_disabled()
         assert a.get_by_role("button", name="Start (S)").is_enabled()
-        # Even a click that reaches the backend (a stale page, a script) is refused.
-        app._client_command(cid_b, Command.START)
-        b.wait_for_timeout(300)
-        assert state(app) is State.WAITING
+        # Even a click that reaches the backend is refused: a script speaking viser's
+        # protocol as a third, watching tab presses Start.
+        script = ViserWire(app.url)
+        try:
+            assert script.click("Start (S)")
+            wait_for(b, lambda: any("Not in control" in t for t in script.texts()))
+            assert state(app) is State.WAITING
+        finally:
+            script.close()
         # The gizmo: a real drag in the watching tab is put back, not followed.
         target = app.gizmo_source.target
         drag_gizmo(b, app, cid_b, lambda: app.ignored_gizmo_moves > 0)
@@ -200,7 +204,7 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
     from the page of the tab in control and counts the others."""
     app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gamepad",
                      UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
-                               web_port=free_port(), settings_path=tmp_path / "s.json"))
+                               web_port=free_port()))
     try:
         ctx_a, a, cid_a = open_tab(browser, app)
         ctx_b, b, cid_b = open_tab(browser, app)
@@ -211,14 +215,15 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
         message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
                               "buttons": [1.0] * 17})
         for key in (key_a, key_b, "forged"):
-            with connect(f"ws://127.0.0.1:{source.port}/hand?key={key}") as ws:
+            with connect(f"ws://127.0.0.1:{source.port}/hand?key={key}",
+                         origin=f"http://127.0.0.1:{source.port}") as ws:
                 ws.send(message)
                 a.wait_for_timeout(200)
         assert source.rejections["not_in_control"] == 2
         assert source.frames == 1  # the holder's page only (the running loop took it)
         a.get_by_role("button", name="Release control").click()
         wait_for(a, lambda: app.lease.holder is None)
-        assert source.accept_key == ""  # nobody in control: no page drives the arm
+        assert source.accept_key is None  # nobody in control: no page drives the arm
         b.get_by_role("button", name="Take control").click()
         wait_for(b, lambda: source.accept_key == key_b)
         ctx_a.close()

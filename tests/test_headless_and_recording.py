@@ -120,7 +120,7 @@ def test_help_documents_every_option():
     assert proc.returncode == 0
     for opt in ["--robot", "--urdf", "--robot-settings", "--input", "--speed", "--headless",
                 "--auto-start", "--duration", "--record", "--rate", "--params", "--set",
-                "--quiet", "--host", "--port", "--settings-file", "--report"]:
+                "--quiet", "--host", "--port", "--settings-name", "--report"]:
         assert opt in proc.stdout
     proc = run_console("bench", "ik", "--help")
     assert proc.returncode == 0 and "--n" in proc.stdout

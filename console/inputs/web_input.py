@@ -13,6 +13,12 @@ the pages' messages on ``/hand``:
 and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``). Only the
 kind the console was started with drives the arm; the other kind, and anything malformed,
 is dropped and counted by reason. A page that stops sending, or closes, is a hand lost.
+
+Who may drive the arm: only pages of this server's own origin (``console.web.origin``:
+a page on any other site is refused at the handshake), and, unless the source is open
+(a headless console on loopback), only a page opened with the key in force
+(``accept_key``: the browser console sets it to the key of the tab in control, None while
+nobody is; a headless console on another address, to its access token).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from console.inputs.base import FrameQueue
 from console.inputs.gamepad import GamepadJog
 from console.inputs.landmarks import CameraModel, landmarks_to_frame
 from console.robots.paths import REPO_ROOT
+from console.web.origin import OriginPolicy
 
 WEB_ASSETS = REPO_ROOT / "web_assets"
 DEFAULT_PORT = 8090
@@ -64,7 +71,9 @@ class BrowserHandSource:
     """An input source fed by one of the console's web pages."""
 
     def __init__(self, kind: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 assets: Path = WEB_ASSETS, camera: CameraModel | None = None) -> None:
+                 assets: Path = WEB_ASSETS, camera: CameraModel | None = None, *,
+                 accept_key: str | None = None, open_access: bool = False,
+                 allow_origins: tuple[str, ...] = ()) -> None:
         if kind not in PAGES:
             raise ValueError(f"unknown browser input {kind!r}: {', '.join(PAGES)}")
         self.kind = kind
@@ -72,10 +81,12 @@ class BrowserHandSource:
         self.assets = assets
         self.camera = camera
         self.page_url = f"http://{host}:{port}/{PAGES[kind]}"
+        self.policy = OriginPolicy.for_server(host, port, allow_origins)
         self.rejections: Counter[str] = Counter()
-        # When set, only a page opened with ?key=<accept_key> drives the arm (the browser
-        # console sets it to the key of the tab in control; "" takes nobody's).
-        self.accept_key: str | None = None
+        # Only a page opened with ?key=<accept_key> drives the arm; None: no page does.
+        # open_access (a headless console on loopback): any page of this origin does.
+        self.accept_key = accept_key
+        self.open_access = open_access
         self.queue = FrameQueue(QUEUE_FRAMES)
         self._lock = threading.Lock()
         self._jog = GamepadJog()
@@ -143,8 +154,17 @@ class BrowserHandSource:
             await self._stop.wait()
 
     def _http(self, connection: ServerConnection, request: Request) -> Response | None:
-        if request.path.split("?", 1)[0] == "/hand":
-            return None  # the WebSocket
+        websocket = request.path.split("?", 1)[0] == "/hand"
+        try:
+            refused = self.policy.refuse(request.headers, websocket)
+        except LookupError:  # the header given twice
+            refused = "repeated Host or Origin headers"
+        if refused is not None:
+            with self._lock:
+                self.rejections["refused_origin" if websocket else "refused_host"] += 1
+            return connection.respond(HTTPStatus.FORBIDDEN, f"refused: {refused}\n")
+        if websocket:
+            return None
         path = static_file(self.assets, request.path)
         if path is None:
             return connection.respond(HTTPStatus.NOT_FOUND, "not found\n")
@@ -161,7 +181,11 @@ class BrowserHandSource:
             self._clients += 1
         try:
             async for message in ws:
-                self.receive(message if isinstance(message, str) else message.decode(), key)
+                try:
+                    self.receive(message, key)
+                except Exception as exc:  # a page must never take the server down
+                    self.rejections["internal_error"] += 1
+                    self.last_error = f"internal error on a message: {exc!r}"[:200]
         except ConnectionClosed:
             pass
         finally:
@@ -170,15 +194,30 @@ class BrowserHandSource:
 
     # Messages -------------------------------------------------------------------------------
 
-    def receive(self, text: str, key: str = "") -> None:
+    def key_accepted(self, key: str) -> bool:
+        """Whether a page opened with this key may drive the arm now."""
+        if self.open_access:
+            return True
+        accept = self.accept_key
+        return accept is not None and bool(key) and hmac.compare_digest(key.encode(),
+                                                                         accept.encode())
+
+    def receive(self, message: str | bytes, key: str = "") -> None:
         """Turn one page message into frames, or count why not (also called by tests)."""
-        if self.accept_key is not None and not hmac.compare_digest(key, self.accept_key):
+        if not self.key_accepted(key):
             self.rejections["not_in_control"] += 1
-            self.last_error = "a page opened by a tab that is not in control"
+            self.last_error = ("no tab is in control" if self.accept_key is None
+                               and not self.open_access else
+                               "a page without the key of the tab in control")
             return
         try:
+            text = message if isinstance(message, str) else message.decode("utf-8")
             msg = json.loads(text)
-        except ValueError:
+        except UnicodeDecodeError:
+            self.rejections["not_utf8"] += 1
+            self.last_error = "a message that is not UTF-8 text"
+            return
+        except (ValueError, RecursionError):  # RecursionError: nested too deep
             self.rejections["malformed_json"] += 1
             self.last_error = "a message that is not JSON"
             return
@@ -196,7 +235,8 @@ class BrowserHandSource:
         try:
             frame = self._gamepad(msg, t_s) if self.kind == "gamepad" else self._webcam(msg,
                                                                                      t_s)
-        except (ValueError, TypeError, KeyError, IndexError) as exc:
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError,
+                RecursionError) as exc:
             self.rejections[f"bad_{self.kind}"] += 1
             self.last_error = str(exc)
             return

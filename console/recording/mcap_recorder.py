@@ -5,27 +5,42 @@ Topics: /joint_commands and /joint_states (sensor_msgs/msg/JointState), /target_
 state name and message on each change) and /hand (std_msgs/msg/String, the raw frame
 JSON, so that a recording can be replayed). ``record`` only enqueues: a writer thread
 encodes and writes, so a slow disk never delays the control loop.
+
+Nothing lost when the console is stopped: ``close`` writes MCAP's summary (readers want
+it); and a console killed outright (SIGKILL, power loss) leaves a file that reads up to
+its last chunk, because the writer ends a chunk and syncs it to disk every
+``FLUSH_EVERY_S`` (so at most that much of a run is lost). ``read_messages`` reads such a
+cut file and says it was cut.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import queue
+import struct
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from mcap_ros2.reader import read_ros2_messages
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
 from console.links.base import JointState
 from console.recording import msgdefs
 
 _STOP = object()
+FLUSH_EVERY_S = 1.0
 
 
 def _stamp(t_ns: int) -> dict[str, int]:
@@ -126,11 +141,28 @@ class McapRecorder:
             return _pose_msg(payload, self._base_frame, t_ns)
         return {"data": payload}
 
+    def _flush(self) -> None:
+        """End the chunk in progress and put it on the disk (a kill loses no more)."""
+        self._writer._writer.flush()  # mcap's Writer; mcap_ros2's has no flush of its own
+        os.fsync(self._fh.fileno())
+
     def _run(self) -> None:
+        next_flush = time.monotonic() + FLUSH_EVERY_S
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=FLUSH_EVERY_S)
+            except queue.Empty:
+                item = None
             if item is _STOP:
                 return
+            if time.monotonic() >= next_flush and self.error is None:
+                next_flush = time.monotonic() + FLUSH_EVERY_S
+                try:
+                    self._flush()
+                except Exception as exc:  # a full or gone disk: report at close
+                    self.error = exc
+            if item is None:
+                continue
             topic, kind, payload, t_s = item
             if self.error is not None:
                 self.dropped += 1
@@ -157,18 +189,75 @@ class McapRecorder:
                 from self.error
 
 
+@dataclass(frozen=True)
+class ReadMessages:
+    """A recording's messages: (topic, log time ns, decoded message), in log-time order."""
+
+    messages: list[tuple[str, int, Any]]
+    metadata: dict[str, dict[str, str]]
+    cut: bool  # no summary: the recorder was killed; read up to its last whole chunk
+
+
+def read_messages(path: Path, topics: list[str] | None = None) -> ReadMessages:
+    """Every message of a console recording, or of one cut short (read on from the start
+    until the file ends). McapError when it is not an MCAP file at all."""
+    wanted = None if topics is None else set(topics)
+    out: list[tuple[str, int, Any]] = []
+    metadata: dict[str, dict[str, str]] = {}
+    with path.open("rb") as fh:
+        try:
+            reader = SeekingReader(fh, decoder_factories=[DecoderFactory()])
+            summary = reader.get_summary()
+        except (McapError, ValueError, OSError, EOFError):
+            summary = None
+        if summary is not None:
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            for _, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=topics, log_time_order=True):
+                out.append((channel.topic, message.log_time, decoded))
+            return ReadMessages(out, metadata, cut=False)
+        # No summary: read the records from the start for as long as they are whole.
+        fh.seek(0)
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        decoders: dict[int, Any] = {}
+        factory = DecoderFactory()
+        try:
+            for record in StreamReader(fh).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = dict(record.metadata)
+                elif isinstance(record, McapMessage):
+                    channel = channels[record.channel_id]
+                    if wanted is not None and channel.topic not in wanted:
+                        continue
+                    decode = decoders.get(channel.id)
+                    if decode is None:
+                        decode = decoders[channel.id] = factory.decoder_for(
+                            channel.message_encoding, schemas.get(channel.schema_id))
+                    out.append((channel.topic, record.log_time, decode(record.data)))
+        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
+            if not out and not schemas:
+                raise McapError(f"{path}: not an MCAP recording ({exc})") from exc
+    out.sort(key=lambda m: m[1])
+    return ReadMessages(out, metadata, cut=True)
+
+
 def read_hand_frames(path: Path) -> Iterator[tuple[float, str]]:
-    """(seconds from the first /hand message, raw frame JSON) of a recording."""
+    """(seconds from the first /hand message, raw frame JSON) of a recording (one cut
+    short too)."""
     t0: int | None = None
-    for msg in read_ros2_messages(str(path), topics=["/hand"]):
-        t = msg.log_time_ns
+    for _, t, msg in read_messages(path, ["/hand"]).messages:
         t0 = t if t0 is None else t0
-        yield (t - t0) * 1e-9, msg.ros_msg.data
+        yield (t - t0) * 1e-9, msg.data
 
 
 def read_topic(path: Path, topic: str) -> list[tuple[int, Any]]:
     """(log time ns, decoded message) of every message on one topic."""
-    return [(m.log_time_ns, m.ros_msg) for m in read_ros2_messages(str(path), topics=[topic])]
+    return [(t, m) for _, t, m in read_messages(path, [topic]).messages]
 
 
 def joint_positions(messages: list[tuple[int, Any]]) -> np.ndarray:

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
+
+from console.recording.mcap_recorder import read_messages
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,7 @@ class RecordedRun:
     hand_frames: int
     wall_start_ns: int = 0
     topics: dict[str, int] = field(default_factory=dict)  # message counts
+    cut: bool = False  # the console was killed while recording: read up to its last chunk
 
     @classmethod
     def load(cls, path: Path) -> RecordedRun:
@@ -82,18 +83,13 @@ class RecordedRun:
         if not path.is_file():
             raise ValueError(f"no such recording: {path}")
         raw: dict[str, list[tuple[int, Any]]] = {}
-        metadata: dict[str, str] = {}
         try:
-            with path.open("rb") as fh:
-                reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-                for record in reader.iter_metadata():
-                    if record.name == "console":
-                        metadata = dict(record.metadata)
-                for _, channel, message, decoded in reader.iter_decoded_messages(
-                        log_time_order=True):
-                    raw.setdefault(channel.topic, []).append((message.log_time, decoded))
+            read = read_messages(path)
         except Exception as exc:  # the mcap readers raise many types on foreign files
             raise ValueError(f"{path}: not a readable MCAP recording ({exc})") from exc
+        metadata = read.metadata.get("console", {})
+        for topic, t, decoded in read.messages:
+            raw.setdefault(topic, []).append((t, decoded))
         if "/joint_commands" not in raw and "/console/state" not in raw:
             raise ValueError(f"{path}: no /joint_commands or /console/state: not a console "
                              "recording")
@@ -134,7 +130,7 @@ class RecordedRun:
             ees=_track([(s(t), _pose(m)) for t, m in raw.get("/ee_pose", [])]),
             states=_track(states), events=_track(events),
             hand_frames=len(raw.get("/hand", [])), wall_start_ns=t0,
-            topics={k: len(v) for k, v in raw.items()},
+            topics={k: len(v) for k, v in raw.items()}, cut=read.cut,
         )
 
     def at(self, t_s: float, n_events: int = 4) -> RunMoment:

@@ -132,6 +132,14 @@ class TrialResults:
                 return self._records[i]
         raise ValueError(f"no trial {trial_id!r}")
 
+    @staticmethod
+    def _cell(value: Any) -> Any:
+        """A cell a spreadsheet shows as text: one starting with = + - @ (a formula to
+        Excel or LibreOffice) gets a leading apostrophe; numbers stay numbers."""
+        if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+            return "'" + value
+        return value
+
     def csv_text(self) -> str:
         out = io.StringIO()
         columns = ["id", "started_at", "operator", "input", "robot", "preset", "outcome",
@@ -142,7 +150,7 @@ class TrialResults:
         for r in self._records:
             d = asdict(r)
             answers = r.questionnaire or {}
-            w.writerow([("" if d[c] is None else d[c]) for c in columns[:12]]
+            w.writerow([("" if d[c] is None else self._cell(d[c])) for c in columns[:12]]
                        + [answers.get(q, "") for q in QUESTIONS])
         return out.getvalue()
 

@@ -3,18 +3,25 @@
 The control thread runs the pipeline at its own rate; a UI thread reads the latest
 snapshot at 30 Hz and draws it, so drawing never delays a tick. Operator actions go into
 the loop's command queue; tuning goes in as a whole new ``Params``.
+
+Who may do what: viser's server is guarded (``console.web.viser_guard``: the console's own
+origins only, messages rate-limited, no share tunnel), and this class is its gate: a tab
+that has not given the token may send only its camera and its sign-in form; sign-in tries
+are rate-limited (``console.web.limits``); each panel acts only for the tab in control,
+except the emergency stop, which any signed-in tab may press.
 """
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 import json
+import logging
 import os
 import secrets
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,12 +53,22 @@ from console.robots.config import Robot, available_robots, load_robot
 from console.robots.paths import REPO_ROOT
 from console.runtime.control_lease import TAKEOVER_AFTER_S, ControlLease, HandOver
 from console.runtime.loop import ControlLoop, Snapshot
+from console.ui.alerts import set_content
 from console.ui.panel import ControlPanel
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
 from console.ui.trial_panel import TrialPanel
+from console.web import viser_guard
+from console.web.escape import md
+from console.web.limits import SignInLimiter
 
+log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
+MIN_TOKEN_CHARS = 12
+OPERATOR_NAME_CHARS = 60
+# What a tab that has not signed in may send: its camera (viser counts a tab as connected
+# from its first camera message) and the sign-in form's updates.
+SIGNED_OUT_MESSAGES = frozenset({"ViewerCameraMessage", "GuiUpdateMessage"})
 CONSOLE_NICE = -5
 LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
 
@@ -104,7 +121,7 @@ class UiOptions:
     rate_hz: float = 120.0
     ui_rate_hz: float = UI_RATE_HZ
     auto_start: bool = True
-    settings_path: Path = Path("console_settings.json")
+    settings_name: str = "console_settings"  # the panel's Save / Load, in <sessions>/settings
     record: Path | None = None
     sessions: Path = Path("sessions")  # where trial results are kept
     trial: TrialOptions | None = None  # start this trial once the arm runs
@@ -113,6 +130,25 @@ class UiOptions:
     token: str | None = None  # required to control; None on loopback: no sign-in
     takeover_after_s: float = TAKEOVER_AFTER_S
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
+    allow_origins: tuple[str, ...] = ()  # more names the console is reached by
+
+    def __post_init__(self) -> None:
+        if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
+            raise ValueError(f"the access token must be at least {MIN_TOKEN_CHARS} "
+                             "characters (an empty or short one is guessed)")
+
+
+@dataclass
+class SignInPrompt:
+    """A signed-out tab's sign-in form."""
+
+    note: Any
+    field: Any
+    button: Any
+
+    @property
+    def uuids(self) -> frozenset[str]:
+        return frozenset(h._impl.uuid for h in (self.note, self.field, self.button))
 
 
 @dataclass
@@ -127,6 +163,7 @@ class ClientConsole:
     release: Any
     web_link: Any
     web_key: str  # ties a webcam or gamepad page to this tab
+    signed_in_at: float = field(default_factory=time.monotonic)
 
 
 class ConsoleApp:
@@ -134,6 +171,7 @@ class ConsoleApp:
         ensure_port_free(options.host, options.port)
         self.priority = raise_process_priority()
         self.options = options
+        self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
         self.server = viser.ViserServer(host=options.host, port=options.port,
                                         label="Gesture teleoperation console")
         if self.server.get_port() != options.port:
@@ -141,6 +179,8 @@ class ConsoleApp:
             raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
                                f"{options.port}")
         self.url = f"http://{options.host}:{options.port}"
+        # The console never publishes itself (the guard refuses the request as well).
+        self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -155,9 +195,13 @@ class ConsoleApp:
         self.token = options.token
         self.lease = ControlLease(options.takeover_after_s)
         self.consoles: dict[int, ClientConsole] = {}
-        self._prompts: dict[int, list[Any]] = {}
+        self._prompts: dict[int, SignInPrompt] = {}
+        self._signed: set[int] = set()  # tabs that gave the token (or needed none)
+        self.sign_in_limits = SignInLimiter()
+        self.sign_in_failures = 0
         self.ignored_gizmo_moves = 0
         self._build(robot, input_spec)
+        self.guard.attach(self.server, self)
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
@@ -180,8 +224,10 @@ class ConsoleApp:
         elif input_spec == "demo" and self.trial_spec is not None:
             source = demo_for_trial(robot, self.trial_spec, self.params.scale_m_per_mm)
         else:
+            # A web page drives the arm only with the key of the tab in control.
             source = make_source(input_spec, 1.0, leap_url=self.options.leap_url,
-                                 web_host=self.options.host, web_port=self.options.web_port)
+                                 web_host=self.options.host, web_port=self.options.web_port,
+                                 allow_origins=self.options.allow_origins)
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path,
                          zenoh=self.options.zenoh)
@@ -213,26 +259,65 @@ class ConsoleApp:
 
     # Tabs: sign-in, one in control -----------------------------------------------------
 
+    # The gate viser's guard asks about every message (on viser's event loop) ------------
+
+    def allow(self, client_id: int, message: Any) -> bool:
+        if self.token is None or client_id in self._signed:
+            return True
+        if type(message).__name__ not in SIGNED_OUT_MESSAGES:
+            return False
+        prompt = self._prompts.get(client_id)
+        uuid = getattr(message, "uuid", None)
+        return uuid is None or (prompt is not None and uuid in prompt.uuids)
+
     def _client_connected(self, client: viser.ClientHandle) -> None:
         with self._lock:
             if self.token is None:
+                self._signed.add(client.client_id)
                 self._signed_in(client)
                 return
             gui = client.gui
             note = gui.add_markdown("**Access token** (printed where the console started): "
                                     "until then you see the scene only.")
-            field = gui.add_text("Access token", initial_value="")
+            token_field = gui.add_text("Access token", initial_value="")
             enter = gui.add_button("Sign in")
-            self._prompts[client.client_id] = [note, field, enter]
-            enter.on_click(lambda _e: self._try_token(client, field.value, note))
+            self._prompts[client.client_id] = SignInPrompt(note, token_field, enter)
+            enter.on_click(self._sign_in_clicked)
 
-    def _try_token(self, client: viser.ClientHandle, given: str, note: Any) -> None:
+    async def _sign_in_clicked(self, event: viser.GuiEvent) -> None:
+        """Judge a sign-in try, on viser's event loop: a flood of tries costs a look-up
+        each and queues no work; only a right token starts building the tab's panel."""
+        cid = event.client_id
+        prompt = self._prompts.get(cid)
+        if cid in self._signed or prompt is None or self.token is None:
+            return
+        address = self.guard.address_of(cid)
+        wait = self.sign_in_limits.wait_s(cid, address)
+        if wait > 0:
+            set_content(prompt.note, f"**Too many wrong tokens:** try again in {wait:.0f} s.")
+            return
+        if not hmac.compare_digest(str(prompt.field.value).strip().encode(),
+                                   self.token.encode()):
+            lockout = self.sign_in_limits.failed(cid, address)
+            self.sign_in_failures += 1
+            log.warning("wrong access token from %s (tab %d)%s", address, cid,
+                        f"; locked out for {lockout:.0f} s" if lockout else "")
+            set_content(prompt.note, "**Wrong token.** The scene stays read-only."
+                     + (f" Next try in {lockout:.0f} s." if lockout else ""))
+            return
+        self.sign_in_limits.succeeded(cid)
+        self._signed.add(cid)
+        log.info("tab %d signed in from %s", cid, address)
+        # Building a panel takes a while: not on the event loop (the e-stop runs there).
+        await asyncio.get_running_loop().run_in_executor(None, self._finish_sign_in,
+                                                         event.client)
+
+    def _finish_sign_in(self, client: viser.ClientHandle) -> None:
         with self._lock:
-            assert self.token is not None
-            if not hmac.compare_digest(given.strip().encode(), self.token.encode()):
-                note.content = "**Wrong token.** The scene stays read-only."
-                return
-            for handle in self._prompts.pop(client.client_id, []):
+            prompt = self._prompts.pop(client.client_id, None)
+            if prompt is None:
+                return  # the tab went away meanwhile
+            for handle in (prompt.note, prompt.field, prompt.button):
                 handle.remove()
             self._signed_in(client)
 
@@ -246,6 +331,8 @@ class ConsoleApp:
     def _client_disconnected(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self._prompts.pop(client.client_id, None)
+            self._signed.discard(client.client_id)
+            self.sign_in_limits.forget(client.client_id)
             if self.consoles.pop(client.client_id, None) is not None:
                 if self.lease.is_holder(client.client_id):
                     # The operator can no longer see the arm or stop it: hold.
@@ -264,36 +351,26 @@ class ConsoleApp:
             web_link = gui.add_markdown("")
         take.on_click(lambda _e: self.take_control(cid))
         release.on_click(lambda _e: self.release_control(cid))
-        holder_only = self._holder_only
+
+        def in_control() -> bool:
+            return self.lease.is_holder(cid)
+
         panel = ControlPanel(
-            gui, send=lambda c: self._client_command(cid, c),
-            set_params=lambda p: holder_only(cid, self.set_params, p),
+            gui, send=self.command, estop=self.emergency_stop, may_act=in_control,
+            set_params=self.set_params,
             get_params=lambda: self.params, robots=available_robots(), robot=self.robot.name,
             inputs=input_choices(self.input_spec), input_spec=self.input_spec,
-            on_switch=lambda r, i: holder_only(cid, self.switch, r, i),
-            joint_names=self.robot.joint_names, settings_path=self.options.settings_path,
+            on_switch=self.switch, joint_names=self.robot.joint_names,
+            settings_dir=self.options.sessions / "settings",
+            settings_name=self.options.settings_name,
             get_keep_out=lambda: self.loop.controller.keep_out,
-            set_keep_out=lambda v: holder_only(cid, self.set_keep_out, v))
-        trial_panel = TrialPanel(gui, self.results,
-                                 start=lambda op: holder_only(cid, self.start_trial, op),
-                                 abort=lambda: holder_only(cid, self.abort_trial),
+            set_keep_out=self.set_keep_out)
+        trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
+                                 abort=self.abort_trial, may_act=in_control,
                                  available=self.trial_spec is not None)
         self.consoles[cid] = ClientConsole(client, panel, trial_panel, note, take, release,
                                            web_link, key)
         self._show_control()
-
-    def _holder_only(self, cid: int, action: Callable[..., None], *args: Any) -> None:
-        if self.lease.is_holder(cid):
-            action(*args)
-        elif cid in self.consoles:
-            self.consoles[cid].note.content = "**Not in control:** take control first."
-
-    def _client_command(self, cid: int, cmd: Command) -> None:
-        # Emergency stop works from every signed-in tab, always.
-        if cmd is Command.ESTOP or self.lease.is_holder(cid):
-            self.command(cmd)
-        elif cid in self.consoles:
-            self.consoles[cid].note.content = "**Not in control:** take control first."
 
     def take_control(self, cid: int) -> None:
         with self._lock:
@@ -335,8 +412,8 @@ class ConsoleApp:
         if isinstance(source, BrowserHandSource):
             holder = self.consoles.get(self.lease.holder) if self.lease.holder is not None \
                 else None
-            # Only the page opened from the tab in control drives the arm.
-            source.accept_key = holder.web_key if holder is not None else ""
+            # Only the page opened from the tab in control drives the arm; nobody's: none.
+            source.accept_key = holder.web_key if holder is not None else None
 
     def _show_control(self) -> None:
         holder = self.lease.holder
@@ -361,10 +438,14 @@ class ConsoleApp:
     def command(self, cmd: Command) -> None:
         self.loop.command(cmd)
 
+    def emergency_stop(self) -> None:
+        """From any signed-in tab, on viser's event loop: straight into the loop's inbox."""
+        self.loop.command(Command.ESTOP)
+
     def start_trial(self, operator: str) -> None:
         if self.trial_spec is None:
             return
-        self._trial_operator = operator.strip() or "anonymous"
+        self._trial_operator = operator.strip()[:OPERATOR_NAME_CHARS] or "anonymous"
         self.loop.start_trial(self.trial_spec)
 
     def abort_trial(self) -> None:
@@ -384,7 +465,7 @@ class ConsoleApp:
             self.results.add(record)
         except OSError as exc:
             for console in self.consoles.values():
-                console.trial_panel.note.content = f"**Result not kept:** {exc}"
+                console.trial_panel.note.content = f"**Result not kept:** {md(exc)}"
             return
         for cid, console in self.consoles.items():
             console.trial_panel.recorded(record)
@@ -444,7 +525,7 @@ class ConsoleApp:
                         p.collision_slow_distance_m - p.collision_stop_distance_m)
                     self.scene.draw(snap.tick, measured, p.lock_radius_m, self._dragging,
                                     too_close_m)
-                    said = source_status(self.loop.source)
+                    said = source_status(self.loop.source)  # escaped by the panel
                     link_said = self.loop.link.describe() if self.options.zenoh else ""
                     for console in self.consoles.values():
                         console.panel.input_status = said

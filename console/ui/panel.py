@@ -1,7 +1,14 @@
-"""The control panel: operator controls, live tuning, plots and figures."""
+"""The control panel: operator controls, live tuning, plots and figures.
+
+Every control acts only for the tab in control (``may_act``; viser sends a disabled
+control's updates all the same, so disabling is for the eye only), except the emergency
+stop, which any signed-in tab may press and which runs on viser's event loop itself, never
+queued behind other work. Text the console did not write is escaped (``console.web.escape``).
+"""
 
 from __future__ import annotations
 
+import re
 import time
 from collections import deque
 from collections.abc import Callable
@@ -19,12 +26,26 @@ from console.pipeline.states import State
 from console.runtime.loop import Snapshot
 from console.ui.alerts import alert_html, set_content
 from console.ui.tuning import CHOICES, RANGES, SWITCHES
+from console.web.escape import md
 
 PLOT_SECONDS = 6.0
 PLOT_RATE_HZ = 10.0
 AXIS_COLOURS = ("#e8474b", "#3aa657", "#3b6fd9")
 JOINT_COLOURS = ("#e8474b", "#f08c2e", "#d1b000", "#3aa657", "#1aa3a3", "#3b6fd9", "#8e4fd1",
                  "#c4489b", "#7a7a7a", "#444444", "#a0522d")
+NOT_IN_CONTROL = "**Not in control:** take control first."
+SETTINGS_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+KEEP_OUT_NAME_CHARS = 64
+
+
+def settings_file(folder: Path, name: str) -> Path:
+    """The settings file a name stands for, always inside ``folder``: a plain name
+    (letters, digits, ``_ . -``; ``.json`` added), never a path. ValueError otherwise."""
+    name = name.strip().removesuffix(".json")
+    if not SETTINGS_NAME.fullmatch(name) or ".." in name:
+        raise ValueError("a settings name is letters, digits, '_', '.' and '-' (up to 64), "
+                         "not a path")
+    return folder / f"{name}.json"
 
 
 class ControlPanel:
@@ -33,6 +54,8 @@ class ControlPanel:
         gui: viser.GuiApi,
         *,
         send: Callable[[Command], None],
+        estop: Callable[[], None],
+        may_act: Callable[[], bool],
         set_params: Callable[[Params], None],
         get_params: Callable[[], Params],
         robots: list[str],
@@ -41,12 +64,15 @@ class ControlPanel:
         input_spec: str,
         on_switch: Callable[[str, str], None],
         joint_names: tuple[str, ...],
-        settings_path: Path,
+        settings_dir: Path,
+        settings_name: str,
         get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
     ) -> None:
         self._send = send
+        self._may_act = may_act
         self._set_params = set_params
+        self.settings_dir = settings_dir
         self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
         self.input_status = ""  # what a live input says of itself (connection, device)
@@ -62,24 +88,32 @@ class ControlPanel:
         self.reset_button = gui.add_button("Reset after emergency stop")
         self.estop_button = gui.add_button("EMERGENCY STOP (Esc)", color="red",
                                            icon=viser.Icon.HAND_STOP)
+        self.action_note = gui.add_markdown("")  # why a control did nothing
         for handle, cmd in ((self.start_button, Command.START),
                             (self.pause_button, Command.TOGGLE_PAUSE),
                             (self.home_button, Command.HOME),
-                            (self.reset_button, Command.RESET),
-                            (self.estop_button, Command.ESTOP)):
-            handle.on_click(lambda _e, c=cmd: self._send(c))
+                            (self.reset_button, Command.RESET)):
+            handle.on_click(self._acting(lambda c=cmd: self._send(c)))
+
+        # The emergency stop: a coroutine, so viser runs it on its event loop at once
+        # (a plain callback waits its turn in viser's thread pool behind everything else).
+        async def emergency_stop(_event: Any) -> None:
+            estop()
+
+        self.estop_button.on_click(emergency_stop)
         # viser delivers key-down only: each key is one command, never a hold.
         for label, key, cmd in (("Start", "S", Command.START),
-                                ("Pause / resume", "space", Command.TOGGLE_PAUSE),
-                                ("Emergency stop", "escape", Command.ESTOP)):
-            gui.add_command(label, hotkey=key).on_trigger(lambda _e, c=cmd: self._send(c))
+                                ("Pause / resume", "space", Command.TOGGLE_PAUSE)):
+            gui.add_command(label, hotkey=key).on_trigger(
+                self._acting(lambda c=cmd: self._send(c)))
+        gui.add_command("Emergency stop", hotkey="escape").on_trigger(emergency_stop)
 
         with gui.add_folder("Robot and input"):
             self.robot_dropdown = gui.add_dropdown("Robot", robots, initial_value=robot)
             self.input_dropdown = gui.add_dropdown("Input", inputs, initial_value=input_spec)
             apply = self.switch_button = gui.add_button("Switch")
-            apply.on_click(lambda _e: on_switch(self.robot_dropdown.value,
-                                                self.input_dropdown.value))
+            apply.on_click(self._acting(lambda: on_switch(self.robot_dropdown.value,
+                                                          self.input_dropdown.value)))
 
         self.controls: dict[str, Any] = {}
         with gui.add_folder("Tuning"):
@@ -98,15 +132,17 @@ class ControlPanel:
                 self.controls[name] = gui.add_dropdown(
                     "IK solve mode", options, initial_value=getattr(p, name).value)
             for name, h in self.controls.items():
-                h.on_update(lambda _e, n=name: self._control_changed(n))
-            self.settings_path = gui.add_text("Settings file", initial_value=str(settings_path))
+                h.on_update(self._acting(lambda n=name: self._control_changed(n),
+                                         refused=lambda: self.show_params(get_params())))
+            self.settings_path = gui.add_text("Settings name", initial_value=settings_name)
             save = self.save_button = gui.add_button("Save settings")
             load = self.load_button = gui.add_button("Load settings")
             reset = self.defaults_button = gui.add_button("Reset to defaults")
-            save.on_click(lambda _e: self._save())
-            load.on_click(lambda _e: self._load())
-            reset.on_click(lambda _e: self._apply(Params(), "defaults restored"))
-            self.tuning_note = gui.add_markdown("")
+            save.on_click(self._acting(self._save))
+            load.on_click(self._acting(self._load))
+            reset.on_click(self._acting(lambda: self._apply(Params(), "defaults restored")))
+            self.tuning_note = gui.add_markdown(
+                f"Settings are kept in {md(settings_dir)}")
 
         self._get_keep_out = get_keep_out
         self._set_keep_out = set_keep_out
@@ -121,8 +157,8 @@ class ControlPanel:
             self.keep_out_remove = gui.add_dropdown("Added by you", ("(none)",))
             remove = self.keep_out_remove_button = gui.add_button("Remove selected")
             self.keep_out_note = gui.add_markdown("")
-            add.on_click(lambda _e: self._add_keep_out())
-            remove.on_click(lambda _e: self._remove_keep_out())
+            add.on_click(self._acting(self._add_keep_out))
+            remove.on_click(self._acting(self._remove_keep_out))
         self.show_keep_out(get_keep_out())
 
         with gui.add_folder("Plots"):
@@ -152,6 +188,20 @@ class ControlPanel:
         self._next_plot = 0.0
         self._next_figures = 0.0
 
+    def _acting(self, action: Callable[[], None],
+                refused: Callable[[], None] | None = None) -> Callable[[Any], None]:
+        """A handler that runs ``action`` only while this tab is in control."""
+
+        def handler(_event: Any) -> None:
+            if not self._may_act():
+                set_content(self.action_note, NOT_IN_CONTROL)
+                if refused is not None:
+                    refused()  # put the control back as it is in force
+                return
+            action()
+
+        return handler
+
     def set_in_control(self, in_control: bool) -> None:
         """Enable the controls for the tab in control; others watch (emergency stop stays
         live for every signed-in tab)."""
@@ -164,6 +214,8 @@ class ControlPanel:
         for h in handles:
             if h.disabled == in_control:
                 h.disabled = not in_control
+        if in_control:
+            set_content(self.action_note, "")
 
     # Tuning -------------------------------------------------------------------------------
 
@@ -174,10 +226,11 @@ class ControlPanel:
         try:
             params = self._get_params().replace(**{name: value})
         except ValueError as exc:
-            self.tuning_note.content = f"**Not applied:** {exc}"
+            self.tuning_note.content = f"**Not applied:** {md(exc)}"
             return
         self._set_params(params)
-        self.tuning_note.content = f"{RANGES[name].label if name in RANGES else name} = {value}"
+        self.tuning_note.content = (f"{RANGES[name].label if name in RANGES else name} = "
+                                    f"{md(value)}")
 
     def _apply(self, params: Params, note: str) -> None:
         self._set_params(params)
@@ -194,24 +247,25 @@ class ControlPanel:
             self._updating = False
 
     def _save(self) -> None:
-        path = Path(self.settings_path.value)
         try:
+            path = settings_file(self.settings_dir, self.settings_path.value)
+            path.parent.mkdir(parents=True, exist_ok=True)
             save_params(self._get_params(), path)
-            self.tuning_note.content = f"saved to `{path}`"
-        except OSError as exc:
-            self.tuning_note.content = f"**Not saved:** {exc}"
+            self.tuning_note.content = f"saved to {md(path)}"
+        except (OSError, ValueError) as exc:
+            self.tuning_note.content = f"**Not saved:** {md(exc)}"
 
     def _load(self) -> None:
-        path = Path(self.settings_path.value)
         try:
-            self._apply(load_params(path), f"loaded `{path}`")
+            path = settings_file(self.settings_dir, self.settings_path.value)
+            self._apply(load_params(path), f"loaded {md(path)}")
         except (OSError, ValueError) as exc:
-            self.tuning_note.content = f"**Not loaded:** {exc}"
+            self.tuning_note.content = f"**Not loaded:** {md(exc)}"
 
     # Keep-out volumes ---------------------------------------------------------------------
 
     def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
-        lines = [f"- **{b.name}**{' (yours)' if b.added_by_operator else ''}: centre "
+        lines = [f"- **{md(b.name)}**{' (yours)' if b.added_by_operator else ''}: centre "
                  f"{', '.join(f'{v:.2f}' for v in b.centre_m)} m, size "
                  f"{', '.join(f'{v:.2f}' for v in b.size_m)} m" for b in volumes]
         self.keep_out_list.content = "\n".join(lines) or "none"
@@ -222,15 +276,17 @@ class ControlPanel:
         volumes = self._get_keep_out()
         name = self.keep_out_name.value.strip()
         try:
+            if not name or len(name) > KEEP_OUT_NAME_CHARS:
+                raise ValueError(f"a name of 1 to {KEEP_OUT_NAME_CHARS} characters, please")
             if any(b.name == name for b in volumes):
                 raise ValueError(f"there is already a volume called {name!r}")
             box = KeepOutBox(name, tuple(self.keep_out_centre.value),
                              tuple(self.keep_out_size.value), added_by_operator=True)
         except ValueError as exc:
-            self.keep_out_note.content = f"**Not added:** {exc}"
+            self.keep_out_note.content = f"**Not added:** {md(exc)}"
             return
         self._set_keep_out((*volumes, box))
-        self.keep_out_note.content = f"added **{name}**"
+        self.keep_out_note.content = f"added **{md(name)}**"
 
     def _remove_keep_out(self) -> None:
         name = self.keep_out_remove.value
@@ -239,7 +295,7 @@ class ControlPanel:
             self.keep_out_note.content = "**Nothing removed:** only volumes you added can go"
             return
         self._set_keep_out(tuple(b for b in volumes if b.name != name))
-        self.keep_out_note.content = f"removed **{name}**"
+        self.keep_out_note.content = f"removed **{md(name)}**"
 
     # Each UI frame ------------------------------------------------------------------------
 
@@ -247,16 +303,17 @@ class ControlPanel:
         tick = snap.tick
         seen = tick.state is not State.HAND_LOST and tick.hand_confidence > 0
         confidence = f"{tick.hand_confidence:.2f}" if seen else "no hand"
-        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", tick.message]
+        # Messages name keep-out volumes and joints, which operators and files name.
+        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", md(tick.message)]
         if tick.state is State.UNREACHABLE and "not reachable" not in tick.message:
             lines.append("**Position not reachable**")
         if tick.notice:
-            lines.append(f"*{tick.notice}*")
+            lines.append(f"*{md(tick.notice)}*")
         lines.append(f"Hand confidence: {confidence}")
         if self.input_status:
-            lines.append(f"Input: {self.input_status}")
+            lines.append(f"Input: {md(self.input_status)}")
         if self.link_status:
-            lines.append(f"Link: {self.link_status}")
+            lines.append(f"Link: {md(self.link_status)}")
         set_content(self.status, "\n\n".join(lines))
         set_content(self.alert, alert_html(tick.state, tick.message))
         now = time.monotonic()
@@ -282,8 +339,9 @@ class ControlPanel:
         if now >= self._next_figures:
             self._next_figures = now + 0.5
             s = snap.stats
-            rejected = ", ".join(f"{k}: {v}" for k, v in sorted(s.rejections.items())) or "none"
-            clearance = tick.clearance.describe() if tick.clearance is not None \
+            rejected = md(", ".join(f"{k}: {v}" for k, v in sorted(s.rejections.items()))
+                          or "none")
+            clearance = md(tick.clearance.describe()) if tick.clearance is not None \
                 else "collision check off"
             self.figures.content = "\n".join([
                 "| figure | value |", "|---|---|",

@@ -1,9 +1,11 @@
 """The buoy trial in the panel: start / abort, the results table, the questionnaire, CSV
-export and the comparison of inputs."""
+export and the comparison of inputs. Only the tab in control acts (``may_act``); operator
+names and inputs come from users and files, so they are escaped."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import viser
@@ -17,6 +19,7 @@ from console.recording.trial_results import (
     TrialResults,
     compare_inputs,
 )
+from console.web.escape import md
 
 RECENT_ROWS = 8
 
@@ -30,7 +33,8 @@ def results_table(records: tuple[TrialRecord, ...]) -> str:
             "| outcome | answers |", "|---|---|---|---|---|---|---|---|---|"]
     for r in records[-RECENT_ROWS:][::-1]:
         answers = "yes" if r.questionnaire else "-"
-        rows.append(f"| {r.operator} | {r.input} | {r.robot} | {r.preset} | "
+        rows.append(f"| {md(r.operator, 60)} | {md(r.input, 80)} | {md(r.robot, 40)} | "
+                    f"{md(r.preset, 40)} | "
                     f"{_s(r.left_buoy_s)} | {_s(r.right_buoy_s)} | {_s(r.total_s)} | "
                     f"{r.outcome} | {answers} |")
     if not records:
@@ -46,7 +50,7 @@ def comparison_table(summaries: list[InputSummary]) -> str:
         spread = "-" if s.total_mean_s is None else f"{s.total_mean_s:.1f} ± {s.total_sd_s:.1f}"
         answers = " | ".join(f"{s.questionnaire_means[q]:.1f}" if q in s.questionnaire_means
                              else "-" for q in QUESTIONS)
-        rows.append(f"| {s.input} | {s.trials} | {s.completion_rate:.0%} | {spread} | "
+        rows.append(f"| {md(s.input, 80)} | {s.trials} | {s.completion_rate:.0%} | {spread} | "
                     f"{_s(s.left_mean_s)} | {answers} |")
     return "\n".join(rows)
 
@@ -54,8 +58,9 @@ def comparison_table(summaries: list[InputSummary]) -> str:
 class TrialPanel:
     def __init__(self, gui: viser.GuiApi, results: TrialResults, *,
                  start: Callable[[str], None], abort: Callable[[], None],
-                 available: bool) -> None:
+                 may_act: Callable[[], bool], available: bool) -> None:
         self.results = results
+        self._may_act = may_act
         self._available = available
         self._in_control = True
         self._start = start
@@ -67,18 +72,18 @@ class TrialPanel:
             self.operator = gui.add_text("Operator", initial_value="anonymous")
             self.start_button = gui.add_button("Start trial", disabled=not available)
             self.abort_button = gui.add_button("Abort trial", disabled=True)
-            self.start_button.on_click(lambda _e: self._start(self.operator.value))
-            self.abort_button.on_click(lambda _e: self._abort())
+            self.start_button.on_click(self._acting(lambda _e: self._start(self.operator.value)))
+            self.abort_button.on_click(self._acting(lambda _e: self._abort()))
             self.table = gui.add_markdown(results_table(results.records))
             export = gui.add_button("Export CSV")
-            export.on_click(self._export)
-            self.note = gui.add_markdown(results.note)
+            export.on_click(self._acting(self._export))
+            self.note = gui.add_markdown(md(results.note))
         with gui.add_folder("Questionnaire", expand_by_default=False):
             self.question_note = gui.add_markdown("Finish a trial, then rate it here.")
             self.ratings = {name: gui.add_slider(text, min=1, max=5, step=1, initial_value=3)
                             for name, text in QUESTIONS.items()}
             self.save_answers = gui.add_button("Save answers", disabled=True)
-            self.save_answers.on_click(lambda _e: self._save_answers())
+            self.save_answers.on_click(self._acting(lambda _e: self._save_answers()))
         with gui.add_folder("Compare inputs", expand_by_default=False):
             series = (uplot.Series(label="input #"),
                       uplot.Series(label="total mean (s)", stroke="#3b6fd9", width=0,
@@ -95,12 +100,23 @@ class TrialPanel:
             self.compare = gui.add_markdown("")
         self.show_results()
 
+    def _acting(self, action: Callable[[Any], None]) -> Callable[[Any], None]:
+        """A handler that runs ``action`` only while this tab is in control."""
+
+        def handler(event: Any) -> None:
+            if self._may_act():
+                action(event)
+            else:
+                self.note.content = "**Not in control:** take control first."
+
+        return handler
+
     def show_results(self) -> None:
         records = self.results.records
         self.table.content = results_table(records)
         summaries = compare_inputs(records)
         self.compare.content = comparison_table(summaries) + "\n\n" + "  \n".join(
-            f"input #{i + 1}: {s.input}" for i, s in enumerate(summaries))
+            f"input #{i + 1}: {md(s.input, 80)}" for i, s in enumerate(summaries))
         if summaries:
             x = np.arange(1, len(summaries) + 1, dtype=float)
             mean = np.array([np.nan if s.total_mean_s is None else s.total_mean_s
@@ -115,8 +131,9 @@ class TrialPanel:
         self.show_results()
         self.answer_for = record.id
         self.save_answers.disabled = False
-        self.question_note.content = (f"Rate the trial of **{record.operator}** "
-                                      f"({record.input}, {record.outcome}), 1 low to 5 high:")
+        self.question_note.content = (f"Rate the trial of **{md(record.operator, 60)}** "
+                                      f"({md(record.input, 80)}, {record.outcome}), "
+                                      "1 low to 5 high:")
 
     def _save_answers(self) -> None:
         if self.answer_for is None:
@@ -125,7 +142,7 @@ class TrialPanel:
         try:
             self.results.set_questionnaire(self.answer_for, answers)
         except (ValueError, OSError) as exc:
-            self.question_note.content = f"**Not saved:** {exc}"
+            self.question_note.content = f"**Not saved:** {md(exc)}"
             return
         self.question_note.content = "Answers saved with the trial."
         self.save_answers.disabled = True
@@ -136,9 +153,9 @@ class TrialPanel:
         try:
             path = self.results.export_csv()
         except OSError as exc:
-            self.note.content = f"**Not exported:** {exc}"
+            self.note.content = f"**Not exported:** {md(exc)}"
             return
-        self.note.content = f"exported to `{path}`"
+        self.note.content = f"exported to {md(path)}"
         if event.client is not None:
             event.client.send_file_download("trials.csv", path.read_bytes(), save_immediately=True)
 
@@ -155,7 +172,7 @@ class TrialPanel:
     def draw(self, status: TrialStatus | None) -> None:
         if status is None:
             return
-        text = status.describe()
+        text = md(status.describe())
         if self.status.content != text:
             self.status.content = text
         active = not status.ended and status.phase.value != "ready"

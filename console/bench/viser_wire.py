@@ -1,0 +1,148 @@
+"""A viser tab spoken from Python, without a browser: for benchmarks and for the tests
+that try what a script (or an attacker) could send a console.
+
+It speaks viser's wire format: msgpack messages to the server, zstd-compressed msgpack
+frames back (``browser.decode_frame``). It keeps the GUI elements and commands the server
+announces, by label, so ``click("Sign in")`` sends what a click in a real tab sends.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+from urllib.parse import urlsplit
+
+import msgspec
+import viser
+import viser._messages as vm
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import ClientConnection, connect
+from websockets.typing import Subprotocol
+
+from console.bench.browser import decode_frame
+
+
+def encode(message: vm.Message) -> bytes:
+    return msgspec.msgpack.encode(message.as_serializable_dict())
+
+
+class ViserWire:
+    """One connection to a viser server. ``origin``: the page it claims to be from
+    ("auto": the server's own; None: none at all)."""
+
+    def __init__(self, url: str, origin: str | None = "auto", timeout_s: float = 10.0,
+                 hello: bool = True) -> None:
+        parts = urlsplit(url)
+        if origin == "auto":
+            origin = f"http://{parts.netloc}"
+        ws_url = f"ws://{parts.netloc}/"
+        self.ws: ClientConnection = connect(
+            ws_url, origin=origin,  # type: ignore[arg-type]
+            subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
+            open_timeout=timeout_s, max_size=None, compression=None)
+        self.timeout_s = timeout_s
+        self._lock = threading.Lock()
+        self.gui: dict[str, dict[str, Any]] = {}  # uuid -> {"type", "props"}
+        self.commands: dict[str, dict[str, Any]] = {}  # uuid -> props
+        self.received = 0
+        self.closed = threading.Event()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if hello:
+            self.hello()
+
+    def _read(self) -> None:
+        try:
+            for data in self.ws:
+                if not isinstance(data, bytes):
+                    continue
+                try:
+                    messages = decode_frame(data)
+                except Exception:
+                    continue
+                with self._lock:
+                    self.received += 1
+                    for m in messages:
+                        self._note(m)
+        except ConnectionClosed:
+            pass
+        finally:
+            self.closed.set()
+
+    def _note(self, m: dict[str, Any]) -> None:
+        kind = m.get("type", "")
+        if kind == "GuiRemoveMessage":
+            self.gui.pop(m.get("uuid", ""), None)
+        elif kind == "GuiUpdateMessage" and m.get("uuid") in self.gui:
+            props = self.gui[m["uuid"]]["props"]
+            props.update(m.get("updates", {}))
+        elif kind == "RegisterCommandMessage":
+            self.commands[m["uuid"]] = dict(m.get("props") or {})
+        elif kind == "RemoveCommandMessage":
+            self.commands.pop(m.get("uuid", ""), None)
+        elif kind == "ResetGuiMessage":
+            self.gui.clear()
+        elif kind.startswith("Gui") and "uuid" in m and isinstance(m.get("props"), dict):
+            self.gui[m["uuid"]] = {"type": kind, "props": dict(m["props"]),
+                                   "value": m.get("value")}
+
+    # Sending -------------------------------------------------------------------------------
+
+    def send(self, message: vm.Message) -> None:
+        self.ws.send(encode(message))
+
+    def send_raw(self, data: bytes | str) -> None:
+        self.ws.send(data)
+
+    def hello(self) -> None:
+        """The first camera message: viser counts the tab as connected from it."""
+        self.send(vm.ViewerCameraMessage(
+            wxyz=(1.0, 0.0, 0.0, 0.0), position=(1.0, 1.0, 1.0), fov=1.0, near=0.01,
+            far=100.0, image_height=720, image_width=1280, look_at=(0.0, 0.0, 0.0),
+            up_direction=(0.0, 0.0, 1.0)))
+
+    def find(self, label: str, timeout_s: float | None = None) -> str | None:
+        """The uuid of the GUI element (or command) with this label, waiting for it."""
+        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
+        while True:
+            with self._lock:
+                for uuid, el in self.gui.items():
+                    if el["props"].get("label") == label:
+                        return uuid
+                for uuid, props in self.commands.items():
+                    if props.get("name") == label or props.get("label") == label:
+                        return uuid
+            if time.monotonic() >= deadline or self.closed.is_set():
+                return None
+            time.sleep(0.02)
+
+    def labels(self) -> dict[str, str]:
+        """label -> uuid of every GUI element this tab has been sent."""
+        with self._lock:
+            return {str(el["props"].get("label")): uuid for uuid, el in self.gui.items()
+                    if el["props"].get("label")}
+
+    def texts(self) -> list[str]:
+        """The content of every markdown element this tab shows."""
+        with self._lock:
+            return [str(el["props"].get("_markdown", "")) for el in self.gui.values()
+                    if el["type"] == "GuiMarkdownMessage"]
+
+    def click(self, label: str) -> bool:
+        uuid = self.find(label)
+        if uuid is None:
+            return False
+        self.send(vm.GuiUpdateMessage(uuid, {"value": True}))
+        return True
+
+    def set(self, label: str, value: Any) -> bool:
+        uuid = self.find(label)
+        if uuid is None:
+            return False
+        self.send(vm.GuiUpdateMessage(uuid, {"value": value}))
+        return True
+
+    def close(self) -> None:
+        self.ws.close()
+        self._reader.join(timeout=2)
