@@ -35,11 +35,14 @@ $(VENDOR): $(STAMP) web_assets/build_vendor.py web_assets/package.json web_asset
 	touch $(VENDOR)
 
 # Debian's Chromium drives the browser tests (Playwright with executable_path; no browser
-# downloads). Installed here when missing; needs root, as on the project's machines.
+# downloads); openssl makes the certificates of the Zenoh TLS test. Installed here when
+# missing; needs root, as on the project's machines.
 browser:
-	@command -v chromium >/dev/null 2>&1 || { apt-get update -qq && \
-		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+	@command -v chromium >/dev/null 2>&1 && command -v openssl >/dev/null 2>&1 || { \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+		chromium openssl >/dev/null; }
 	@command -v chromium >/dev/null 2>&1 || { echo "error: chromium not installed" >&2; exit 1; }
+	@command -v openssl >/dev/null 2>&1 || { echo "error: openssl not installed" >&2; exit 1; }
 
 run: setup
 	$(PY) -m console

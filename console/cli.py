@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                "Leap service: python -m console leap-service --help. The simulated arm as "
                "its own process: python -m console arm-sim --help. A recording played back "
                "in the browser: python -m console replay FILE.mcap. Benchmarks: "
-               "python -m console bench {ik,pipeline,ui} --help",
+               "python -m console bench {ik,pipeline,ui,estop} --help",
     )
     p.add_argument("--robot", default="hdt_adroit",
                    help="robot by name (default hdt_adroit; known: "
@@ -200,6 +200,7 @@ def run_trial_command(argv: list[str]) -> int:
         params, robot = _params_and_robot(args)
         spec = trial_spec(robot.settings.trial, args)
         web_key = access_token(args)
+        zenoh = zenoh_options(args)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -217,7 +218,7 @@ def run_trial_command(argv: list[str]) -> int:
     options = RunOptions(input_spec=args.input, speed=args.speed, record=record_path(args),
                          rate_hz=args.rate, quiet=args.quiet or args.json,
                          leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
-                         web_key=web_key, zenoh=zenoh_options(args),
+                         web_key=web_key, zenoh=zenoh,
                          allow_origins=tuple(args.allow_origin))
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
@@ -284,6 +285,12 @@ def build_bench_parser() -> argparse.ArgumentParser:
     ui.add_argument("--robot", default="hdt_adroit")
     ui.add_argument("--seconds", type=float, default=20.0, help="measuring time (default 20)")
     ui.add_argument("--json", action="store_true", help="print one JSON object")
+    es = sub.add_parser("estop", help="the e-stop's way to the loop, quiet and while "
+                                      "signed-out clients flood the sign-in")
+    es.add_argument("--robot", default="hdt_adroit")
+    es.add_argument("--presses", type=int, default=20, help="e-stop presses per phase")
+    es.add_argument("--sockets", type=int, default=4, help="flooding sockets")
+    es.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
 

@@ -67,6 +67,11 @@ class Params:
     # it is a tracking fault (the arm is stuck or pushed): hold where it is.
     tracking_tolerance_rad: float = 0.3
     tracking_fault_s: float = 0.5
+    # A measured pose further than this from the command (the arm back after a lost link,
+    # or a tracking fault this large) is never adopted silently: nothing is sent until the
+    # operator has checked the arm. An arm stopped short by an obstacle is a few tenths
+    # of a radian off when the fault fires; another arm, or a forged state, is not.
+    pose_mismatch_rad: float = 0.8
 
     def validated(self) -> Params:
         """Return self, or raise ValueError naming the first bad field."""
@@ -79,6 +84,7 @@ class Params:
             "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
             "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
             "link_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
+            "pose_mismatch_rad",
         ]
         for name in positive:
             if getattr(self, name) <= 0:

@@ -175,6 +175,78 @@ def test_tracking_fault_holds_where_the_arm_is_until_acknowledged(hdt):
     assert d.tick([frame(d.t + DT, (palm, 200, 0))], measured=stuck).state is State.LOCKED
 
 
+def far_from(q: np.ndarray, hdt, by_rad: float = 2.0) -> np.ndarray:
+    """q with joint 1 moved by_rad (towards whichever limit has room)."""
+    out = q.copy()
+    k = hdt.kinematics
+    out[0] = max(k.lower[0], q[0] - by_rad) if q[0] - k.lower[0] > k.upper[0] - q[0] \
+        else min(k.upper[0], q[0] + by_rad)
+    return out
+
+
+def test_an_arm_back_far_from_its_command_is_refused_until_the_operator_accepts(hdt):
+    """GELLO and LeRobot refuse to start when leader and follower disagree; here an arm
+    that comes back far from where it was (another arm, a forged state) is not adopted."""
+    d = _following(hdt)
+    held = d.results[-1].q.copy()
+    for _ in range(10):
+        d.tick(link=False)
+    far = far_from(held, hdt)
+    r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=far)
+    assert r.state is State.POSE_MISMATCH and r.withhold
+    assert "joint1 2.00 rad away" in r.message and "press space" in r.message
+    assert np.array_equal(r.q, held)  # neither adopted nor pushed back
+    for _ in range(20):
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=far)
+        assert r.state is State.POSE_MISMATCH and r.withhold and np.array_equal(r.q, held)
+    assert d.press(Command.HOME).state is State.POSE_MISMATCH
+    assert d.press(Command.START).state is State.POSE_MISMATCH
+    d.c.command(Command.TOGGLE_PAUSE)  # checked: go on from where the arm is
+    r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=far)
+    assert r.state is State.LOCKED and not r.withhold and np.allclose(r.q[:7], far[:7])
+
+
+def test_a_small_difference_on_return_is_taken_as_before(hdt):
+    d = _following(hdt)
+    held = d.results[-1].q.copy()
+    d.tick(link=False)
+    for _ in range(70):
+        d.tick(link=False)
+    near = far_from(held, hdt, 0.5)
+    r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=near)
+    assert r.state is State.LOCKED and np.allclose(r.q[:7], near[:7]) and not r.withhold
+
+
+def test_a_forged_state_far_from_the_command_never_becomes_the_command(hdt):
+    """States from someone else on the link: a tracking error far past what an arm stopped
+    short shows is a mismatch, not a fault whose pose is then adopted."""
+    d = _following(hdt)
+    held = d.results[-1].q.copy()
+    forged = far_from(held, hdt, 2.8)
+    r = d.results[-1]
+    for _ in range(int(1.0 / DT)):
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=forged)
+        if r.state is State.POSE_MISMATCH:
+            break
+    assert r.state is State.POSE_MISMATCH and r.withhold
+    assert np.max(np.abs(r.q[:7] - held[:7])) < 0.5 * 1.0 + 1e-9  # only its own motion
+
+
+def test_a_far_arm_back_during_an_emergency_stop_stays_stopped_and_is_not_sent(hdt):
+    d = _following(hdt)
+    d.press(Command.ESTOP)
+    held = d.results[-1].q.copy()
+    for _ in range(10):
+        d.tick(link=False)
+    far = far_from(held, hdt)
+    r = d.tick(measured=far)
+    assert r.state is State.ESTOP and r.withhold and np.array_equal(r.q, held)
+    assert "reset to go on" in r.message
+    d.c.command(Command.RESET)
+    r = d.tick(measured=far)
+    assert r.state is State.WAITING and not r.withhold and np.allclose(r.q[:7], far[:7])
+
+
 def test_fingers_short_of_their_command_are_no_fault(hdt):
     """Fingers closing on a buoy stop short by design; only arm joints are checked."""
     d = _following(hdt)
@@ -234,8 +306,9 @@ def test_loop_sends_nothing_while_lost_and_detects_within_the_timeout(hdt, silen
         # The last state came at tick at-1: lost within the timeout (one tick's grain).
         assert (lost_at - (at - 1)) * DT <= timeout + DT + 1e-9
         assert loop.commands_withheld > 0
-    else:
+    elif silent_ticks * DT < timeout - 1e-9:
         assert lost_at is None
+    # (Silent for the timeout to within a tick: either, by the clock's rounding.)
     withheld_sent = [cmd for silent, cmd in link.sent if silent]
     # Commands sent while silent (before the timeout) hold the pose: none moves the arm.
     held = link.sent[at - 1][1].position if at - 1 < len(link.sent) else None
@@ -287,17 +360,25 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
         if np.any(step > 0.5 * DT + 1e-9):
             # The only way past the velocity limit: starting again from where the arm is.
             # (Locked there, the hand may already be on the sphere: then one ordinary step
-            # on from it, within the velocity limit.)
+            # on from it, within the velocity limit.) Further than pose_mismatch_rad only
+            # once the operator has accepted that pose.
             came_back = fresh and not prev_fresh
-            assert came_back or "tracking_fault" in causes, (causes, step.max())
+            accepted = bool(causes & {"pose_accepted", "reset"})
+            assert came_back or accepted or "tracking_fault" in causes, (causes, step.max())
+            if not accepted:
+                assert step.max() <= d.c.params.pose_mismatch_rad + 0.5 * DT + 1e-9
             restart = np.concatenate([
                 clamp_to_limits(measured[:7], kin.lower, kin.upper),
                 clamp_to_limits(measured[7:], hdt.hand_lower, hdt.hand_upper)])
             assert np.all(np.abs(r.q[:7] - restart[:7]) <= 0.5 * DT + 1e-9)
             assert np.all(np.abs(r.q[7:] - restart[7:]) <= hdt.hand_max_velocity * DT + 1e-9)
-        if r.state in (State.LINK_LOST, State.TRACKING_FAULT) and \
+        if r.state in (State.LINK_LOST, State.TRACKING_FAULT, State.POSE_MISMATCH) and \
                 prev.state is r.state and not causes:
             assert np.array_equal(r.q, prev.q), f"moved while {r.state.value}"
+        # A far-off pose waiting to be accepted: nothing is sent.
+        assert r.withhold or r.state is not State.POSE_MISMATCH
+        assert not r.withhold or r.state in (State.POSE_MISMATCH, State.ESTOP,
+                                             State.LINK_LOST), r.state
         prev, prev_fresh = r, fresh
 
 

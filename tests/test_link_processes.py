@@ -11,7 +11,6 @@ import json
 import math
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -25,51 +24,10 @@ from console.robots.paths import REPO_ROOT
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
 from tests.browser_tabs import VIEW, wait_for
+from tests.processes import Proc
 
 LINK_TIMEOUT_S = 0.5
 TICK_S = 1 / 120
-
-
-class Proc:
-    """A child process whose output lines are collected as they come."""
-
-    def __init__(self, args: list[str]) -> None:
-        self.p = subprocess.Popen([sys.executable, "-m", "console", *args], cwd=REPO_ROOT,
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            self.lines.append(line.rstrip())
-
-    def wait_for(self, text: str, timeout_s: float) -> float:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if any(text in line for line in self.lines):
-                return time.monotonic()
-            if self.p.poll() is not None:
-                break
-            time.sleep(0.02)
-        raise AssertionError(f"no {text!r} within {timeout_s} s:\n" + "\n".join(self.lines))
-
-    def finish(self, timeout_s: float) -> int:
-        code = self.p.wait(timeout=timeout_s)
-        self._reader.join(timeout=2)
-        return code
-
-    def kill(self) -> None:
-        if self.p.poll() is None:
-            self.p.kill()
-            self.p.wait(timeout=5)
-
-    def rss_kib(self) -> int:
-        for line in Path(f"/proc/{self.p.pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-        raise AssertionError("no VmRSS")
 
 
 def arm_sim(port: int, *extra: str) -> Proc:

@@ -1,4 +1,4 @@
-"""``python -m console bench {ik,pipeline}``."""
+"""``python -m console bench {ik,pipeline,ui,estop}``."""
 
 from __future__ import annotations
 
@@ -33,6 +33,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from console.bench.ui_bench import run_ui_bench
 
         result = run_ui_bench(robot, args.seconds)
+    elif args.bench == "estop":
+        from console.bench.estop_bench import run_estop_bench
+
+        result = run_estop_bench(robot, args.presses, args.sockets)
     else:
         from console.bench.pipeline_bench import run_pipeline_bench
 

@@ -8,6 +8,7 @@ announces, by label, so ``click("Sign in")`` sends what a click in a real tab se
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from typing import Any
@@ -29,22 +30,28 @@ def encode(message: vm.Message) -> bytes:
 
 class ViserWire:
     """One connection to a viser server. ``origin``: the page it claims to be from
-    ("auto": the server's own; None: none at all)."""
+    ("auto": the server's own; None: none at all). ``source_address``: the local address
+    to connect from (127.0.0.2, say: another machine, as far as the server can tell)."""
 
     def __init__(self, url: str, origin: str | None = "auto", timeout_s: float = 10.0,
-                 hello: bool = True) -> None:
+                 hello: bool = True, source_address: str | None = None) -> None:
         parts = urlsplit(url)
         if origin == "auto":
             origin = f"http://{parts.netloc}"
         ws_url = f"ws://{parts.netloc}/"
+        sock = None
+        if source_address is not None:
+            sock = socket.create_connection((parts.hostname, parts.port), timeout=timeout_s,
+                                            source_address=(source_address, 0))
         self.ws: ClientConnection = connect(
-            ws_url, origin=origin,  # type: ignore[arg-type]
+            ws_url, origin=origin, sock=sock,  # type: ignore[arg-type]
             subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
             open_timeout=timeout_s, max_size=None, compression=None)
         self.timeout_s = timeout_s
         self._lock = threading.Lock()
         self.gui: dict[str, dict[str, Any]] = {}  # uuid -> {"type", "props"}
         self.commands: dict[str, dict[str, Any]] = {}  # uuid -> props
+        self.theme: dict[str, Any] = {}  # the newest ThemeConfigurationMessage
         self.received = 0
         self.closed = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -81,6 +88,8 @@ class ViserWire:
             self.commands[m["uuid"]] = dict(m.get("props") or {})
         elif kind == "RemoveCommandMessage":
             self.commands.pop(m.get("uuid", ""), None)
+        elif kind == "ThemeConfigurationMessage":
+            self.theme = m
         elif kind == "ResetGuiMessage":
             self.gui.clear()
         elif kind.startswith("Gui") and "uuid" in m and isinstance(m.get("props"), dict):
@@ -111,7 +120,7 @@ class ViserWire:
                     if el["props"].get("label") == label:
                         return uuid
                 for uuid, props in self.commands.items():
-                    if props.get("name") == label or props.get("label") == label:
+                    if props.get("label") == label:
                         return uuid
             if time.monotonic() >= deadline or self.closed.is_set():
                 return None

@@ -191,10 +191,10 @@ def main(argv: list[str]) -> int:
         return 2
     try:
         robot = load_robot(args.robot, args.urdf, args.robot_settings)
+        options = zenoh_options_from(args, "listen")
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    options = zenoh_options_from(args, "listen")
     stall = Stall(args.stall_after, args.stall_for) if args.stall_after is not None else None
     try:
         sim = ArmSimProcess(

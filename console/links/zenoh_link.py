@@ -6,6 +6,13 @@ topics ``/joint_commands`` and ``/joint_states``, so a ROS 2 arm driver can sit 
 end unchanged. The link counts as connected while a subscriber matches the command key;
 whether the arm is really there is the watchdog's call (measured states stop coming), not
 the session's: a session can stay up while the driver is frozen.
+
+Nothing listens that the options do not name: a console that only connects is a Zenoh
+client (a peer would also listen on every interface, where any process could connect and
+publish joint states). ``--zenoh-config FILE`` takes a Zenoh configuration file for what
+a real vehicle network needs (TLS, user and password, access control); the endpoint
+options given on the command line replace the file's, and scouting stays off unless
+``--zenoh-scouting``.
 """
 
 from __future__ import annotations
@@ -16,7 +23,8 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
-from typing import Literal
+from pathlib import Path
+from typing import Any, Literal
 
 import zenoh
 
@@ -33,6 +41,20 @@ RETRY_MAX_MS = 1000
 Role = Literal["connect", "listen"]  # which end uses DEFAULT_ENDPOINT when none is given
 
 
+def _load_config(path: Path | None) -> zenoh.Config:
+    if path is None:
+        return zenoh.Config()
+    try:
+        return zenoh.Config.from_file(str(path))
+    except zenoh.ZError as exc:
+        reason = str(exc).split(" at /", 1)[0]
+        raise ValueError(f"Zenoh configuration {path}: {reason}") from exc
+
+
+def _config_value(cfg: zenoh.Config, key: str) -> Any:
+    return json.loads(cfg.get_json(key))
+
+
 @dataclass(frozen=True)
 class ZenohOptions:
     listen: tuple[str, ...] = ()
@@ -40,13 +62,20 @@ class ZenohOptions:
     scouting: bool = False  # multicast scouting; off: only the endpoints given
     command_key: str = COMMAND_KEY
     state_key: str = STATE_KEY
+    config_file: Path | None = None  # a Zenoh configuration (TLS, authentication, ACL)
 
     def config(self) -> zenoh.Config:
-        cfg = zenoh.Config()
-        cfg.insert_json5("mode", json.dumps("peer"))
+        cfg = _load_config(self.config_file)
+        mode = _config_value(cfg, "mode")
+        if mode is None:  # the file did not say: listen only where told to
+            mode = "peer" if self.listen or self.scouting else "client"
+            cfg.insert_json5("mode", json.dumps(mode))
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.scouting))
         if self.listen:
             cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        elif not isinstance(_config_value(cfg, "listen/endpoints"), list):
+            # Zenoh's default: a peer listens on every interface, a router on 7447.
+            cfg.insert_json5("listen/endpoints", "[]")
         if self.connect:
             cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         cfg.insert_json5("connect/retry", json.dumps({
@@ -57,7 +86,8 @@ class ZenohOptions:
     def describe(self) -> str:
         parts = [f"listen {', '.join(self.listen)}" if self.listen else "",
                  f"connect {', '.join(self.connect)}" if self.connect else "",
-                 "scouting on" if self.scouting else ""]
+                 "scouting on" if self.scouting else "",
+                 f"config {self.config_file}" if self.config_file else ""]
         return "; ".join(p for p in parts if p) or "no endpoints"
 
 
@@ -75,6 +105,10 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
                            f"; default {DEFAULT_ENDPOINT} when no endpoint is given)"))
     p.add_argument("--zenoh-scouting", action="store_true",
                    help="Zenoh: also find peers by multicast scouting (off by default)")
+    p.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                   help="Zenoh: a configuration file (JSON5) for TLS, user/password "
+                        "authentication and access control; the endpoint options above "
+                        "replace its endpoints (see the README)")
     p.add_argument("--command-key", default=COMMAND_KEY,
                    help=f"Zenoh key of the joint commands (default {COMMAND_KEY})")
     p.add_argument("--state-key", default=STATE_KEY,
@@ -87,12 +121,22 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
     connects somewhere itself."""
     listen = tuple(args.zenoh_listen or ())
     connect = tuple(args.zenoh_connect or ())
-    if default_role == "connect" and not listen and not connect and not args.zenoh_scouting:
+    config_file = args.zenoh_config
+    if config_file is not None:  # its endpoints count as given
+        cfg = _load_config(config_file)
+        has_listen = isinstance(_config_value(cfg, "listen/endpoints"), list) and bool(
+            _config_value(cfg, "listen/endpoints"))
+        has_connect = bool(_config_value(cfg, "connect/endpoints"))
+    else:
+        has_listen = has_connect = False
+    given = listen or connect or has_listen or has_connect
+    if default_role == "connect" and not given and not args.zenoh_scouting:
         connect = (DEFAULT_ENDPOINT,)
-    elif default_role == "listen" and not listen and not connect:
+    elif default_role == "listen" and not given:
         listen = (DEFAULT_ENDPOINT,)
     return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
-                        command_key=args.command_key, state_key=args.state_key)
+                        command_key=args.command_key, state_key=args.state_key,
+                        config_file=config_file)
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:

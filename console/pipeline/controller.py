@@ -82,6 +82,9 @@ class TickResult:
     clearance: Clearance | None = None  # at q; None while the collision check is off
     collision_held: bool = False  # the guard stopped the arm short this tick
     collision_scale: float = 1.0  # the fraction of this tick's step the guard let through
+    # Send nothing: the arm was measured far from the command and the operator has not yet
+    # accepted its pose (POSE_MISMATCH, or an e-stop during one).
+    withhold: bool = False
 
 
 @dataclass
@@ -128,6 +131,8 @@ class Controller:
         self._clearance_by: CollisionChecker = self.collision  # measured with this checker
         self._tracking = TrackingMonitor(kin.names)
         self._link_up = False  # measured states were coming at the last tick
+        self._linked_before = False  # the link has been up (commands went to the arm)
+        self._pose_refused = False  # a far-off measured pose waits for the operator
         self._reset_output_filters()
 
     # Commands from the operator (buttons, keys) are queued and applied at the next tick,
@@ -188,12 +193,44 @@ class Controller:
         self._tracking.reset()
         return True
 
+    def _far_from_command(self, measured_q: np.ndarray) -> str | None:
+        """How the measured arm is further than ``pose_mismatch_rad`` from the command
+        (arm joints), or None when it is not (or the measurement is unusable)."""
+        q = np.asarray(measured_q, dtype=float)[: self._n_arm]
+        if q.shape != self.q_arm.shape or not np.all(np.isfinite(q)):
+            return None
+        error = np.abs(q - self.q_arm)
+        worst = int(np.argmax(error))
+        if error[worst] <= self.params.pose_mismatch_rad:
+            return None
+        return f"{self.kin.names[worst]} {error[worst]:.2f} rad away"
+
+    def _take_measured_pose(self, now_s: float, measured_q: np.ndarray,
+                            note: Callable[[Transition | None], None]) -> None:
+        """The arm is back (or first seen): start the command from where it is, unless it
+        is far from where the console last had it, which the operator must accept first."""
+        far = self._far_from_command(measured_q) if self._linked_before else None
+        if far is not None:
+            self._pose_refused = True
+            note(self.states.pose_mismatch(now_s, far))
+            return
+        if self._restart_from(measured_q):
+            self._pose_refused = False
+
+    def _accept_pose(self, measured_q: np.ndarray | None) -> bool:
+        """The operator accepts the arm's measured pose after a mismatch."""
+        if measured_q is None or not self._restart_from(measured_q):
+            return False
+        self._pose_refused = False
+        return True
+
     def _reset_output_filters(self) -> None:
         self._alpha_beta.reset(self.q_arm)
         self._median.reset(self.q_arm)
         self._q_ik = self.q_arm.copy()
 
-    def _apply_command(self, cmd: Command, now_s: float) -> Transition | None:
+    def _apply_command(self, cmd: Command, now_s: float,
+                       measured_q: np.ndarray | None) -> Transition | None:
         sm = self.states
         if cmd is Command.START:
             hand_present = self.latest_hand is not None and self._hand_fresh(now_s)
@@ -210,10 +247,15 @@ class Controller:
                 self._reset_output_filters()
             return t
         if cmd is Command.TOGGLE_PAUSE:
+            if sm.state is State.POSE_MISMATCH and not self._accept_pose(measured_q):
+                return None  # nothing measured to go on from
             return sm.toggle_pause(now_s)
         if cmd is Command.ESTOP:
             return sm.emergency_stop(now_s)
         if cmd is Command.RESET:
+            if sm.state is State.ESTOP and self._pose_refused \
+                    and not self._accept_pose(measured_q):
+                return None
             return sm.reset(now_s)
         if cmd is Command.HOME:
             return sm.home(now_s)
@@ -233,18 +275,25 @@ class Controller:
         """Arm joints only: fingers closing on an object stop short of their command by
         design."""
         sm = self.states
-        if (measured_q is None or not link_connected
+        if (measured_q is None or not link_connected or self._pose_refused
                 or sm.state in (State.LINK_LOST, State.ESTOP, State.TRACKING_FAULT)):
             self._tracking.reset()
             return
         p = self.params
         fault = self._tracking.update(now_s, self.q_arm, np.asarray(measured_q)[: self._n_arm],
                                       p.tracking_tolerance_rad, p.tracking_fault_s)
-        if fault is not None:
-            t = sm.tracking_fault(now_s, fault.describe())
-            if t is not None:
-                self._restart_from(measured_q)  # stop pushing: hold where the arm is
-            note(t)
+        if fault is None:
+            return
+        if fault.error_rad > p.pose_mismatch_rad:
+            # Not an arm stopped short: another arm, or states from someone else. Its
+            # pose must not become the command.
+            self._pose_refused = True
+            note(sm.pose_mismatch(now_s, fault.describe()))
+            return
+        t = sm.tracking_fault(now_s, fault.describe())
+        if t is not None:
+            self._restart_from(measured_q)  # stop pushing: hold where the arm is
+        note(t)
 
     def _hand_fresh(self, now_s: float) -> bool:
         return (self._last_hand_time_s is not None
@@ -338,12 +387,12 @@ class Controller:
         # included): the command starts again from where the arm now is.
         came_back = link_connected and not self._link_up
         self._link_up = link_connected
-        t_link = sm.link_status(now_s, link_connected)
+        note(sm.link_status(now_s, link_connected))
         if came_back and measured_q is not None:
-            self._restart_from(measured_q)
-        note(t_link)
+            self._take_measured_pose(now_s, measured_q, note)
+        self._linked_before = self._linked_before or link_connected
         while self._pending:
-            note(self._apply_command(self._pending.pop(0), now_s))
+            note(self._apply_command(self._pending.pop(0), now_s, measured_q))
         if self._last_hand_time_s is not None:
             note(sm.hand_missing_for(now_s, now_s - self._last_hand_time_s,
                                      p.hand_lost_timeout_s))
@@ -461,4 +510,5 @@ class Controller:
             transitions=tuple(transitions), accepted_frames=accepted,
             clearance=self._clearance, collision_held=held,
             collision_scale=guarded.scale if guarded is not None else 1.0,
+            withhold=self._pose_refused,
         )

@@ -5,6 +5,8 @@
     RUNNING/UNREACHABLE/LOCKED --no hand for the timeout--> HAND_LOST --hand back--> LOCKED
     any --link lost--> LINK_LOST --link back--> LOCKED (or WAITING before any start)
     any moving or holding --arm not following--> TRACKING_FAULT --resume--> LOCKED (or WAITING)
+    any but ESTOP --arm measured far from its command--> POSE_MISMATCH --resume--> LOCKED
+        (or WAITING), from the pose the arm is at
     any --emergency stop--> ESTOP --reset--> WAITING
     any but ESTOP --home--> HOMING --arrived--> WAITING
 
@@ -29,6 +31,7 @@ class State(StrEnum):
     TRACKING_FAULT = "tracking_fault"
     ESTOP = "estop"
     HOMING = "homing"
+    POSE_MISMATCH = "pose_mismatch"
 
 
 MESSAGES: dict[State, str] = {
@@ -43,12 +46,15 @@ MESSAGES: dict[State, str] = {
                           "press space to go on",
     State.ESTOP: "EMERGENCY STOP: the arm is stopped; reset to continue",
     State.HOMING: "Moving to the home pose",
+    State.POSE_MISMATCH: "The arm is far from where the console last had it: nothing is "
+                         "sent; check it is the right arm, then press space to go on from "
+                         "where it is",
 }
 
 FOLLOWING = frozenset({State.RUNNING, State.UNREACHABLE})
 HOLDING = frozenset(
     {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP,
-     State.TRACKING_FAULT}
+     State.TRACKING_FAULT, State.POSE_MISMATCH}
 )
 NO_LINK_YET = "Waiting for the arm: no joint states from the link yet"
 
@@ -101,6 +107,9 @@ class OperatorStateMachine:
         if self.state is State.TRACKING_FAULT:
             return self._go(State.LOCKED if self.started else State.WAITING, now_s,
                             "fault_acknowledged")
+        if self.state is State.POSE_MISMATCH:
+            return self._go(State.LOCKED if self.started else State.WAITING, now_s,
+                            "pose_accepted")
         return None
 
     def lock(self, now_s: float, cause: str = "handed_over") -> Transition | None:
@@ -129,7 +138,8 @@ class OperatorStateMachine:
         return self._go(State.WAITING, now_s, "reset")
 
     def home(self, now_s: float) -> Transition | None:
-        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT):
+        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT,
+                          State.POSE_MISMATCH):
             return None
         self.started = False
         return self._go(State.HOMING, now_s, "home")
@@ -184,3 +194,18 @@ class OperatorStateMachine:
         return self._go(State.TRACKING_FAULT, now_s, "tracking_fault",
                         f"The arm is not following its command ({detail}): holding where "
                         "it is; press space to go on")
+
+    def pose_mismatch(self, now_s: float, detail: str) -> Transition | None:
+        """The arm was measured far from its command (back after a loss, or a tracking
+        fault too large to be an arm stopped short): refused, not adopted. In an e-stop
+        the e-stop stays, and says so."""
+        if self.state is State.ESTOP:
+            return self._go(State.ESTOP, now_s, "pose_mismatch",
+                            f"EMERGENCY STOP; the arm is far from its last command ({detail}): "
+                            "nothing is sent; reset to go on from where it is")
+        if self.state is State.POSE_MISMATCH:
+            return None
+        return self._go(State.POSE_MISMATCH, now_s, "pose_mismatch",
+                        f"The arm is far from where the console last had it ({detail}): "
+                        "nothing is sent; check it is the right arm, then press space to go "
+                        "on from where it is")

@@ -277,8 +277,9 @@ class ControlLoop:
         command = JointState(now_s, names, tick.q, tick.velocity)
         # While the link is lost nothing is sent (whatever the state, e-stop included): the
         # first command that reaches an arm coming back (perhaps restarted, somewhere else)
-        # is computed from its measured pose.
-        send = fresh and tick.state is not State.LINK_LOST
+        # is computed from its measured pose; nor while an arm measured far from its
+        # command waits for the operator to accept its pose.
+        send = fresh and tick.state is not State.LINK_LOST and not tick.withhold
         if send:
             self.link.send(command)
             self.commands_sent += 1

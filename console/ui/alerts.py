@@ -8,7 +8,8 @@ from typing import Any
 
 from console.pipeline.states import State
 
-ALERT_STATES = frozenset({State.LINK_LOST, State.TRACKING_FAULT, State.ESTOP})
+ALERT_STATES = frozenset({State.LINK_LOST, State.TRACKING_FAULT, State.ESTOP,
+                          State.POSE_MISMATCH})
 _STYLE = ("background:#c62828;color:#ffffff;padding:8px 12px;border-radius:6px;"
           "font-weight:600;font-family:sans-serif;font-size:0.95em")
 

@@ -551,6 +551,7 @@ class ConsoleApp:
         self._ui_thread.join(timeout=2)
         self.loop.stop()
         self.server.stop()
+        viser_guard.release(self.guard)
 
 
 def write_report(app: ConsoleApp, path: Path) -> None:

@@ -27,6 +27,8 @@ from console.ui.alerts import alert_html, set_content
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
+from console.web import viser_guard
+from console.web.escape import md
 
 UI_RATE_HZ = 30.0
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
@@ -75,10 +77,13 @@ class ReplayViewer:
         self.run = run
         self.robot = robot
         self.params = recorded_params(run)
+        self.guard = viser_guard.protect(host, port)  # its own origins only, no share
         self.server = viser.ViserServer(host=host, port=port, label="Console replay")
         if self.server.get_port() != port:
             self.server.stop()
             raise RuntimeError(f"viser took port {self.server.get_port()} instead of {port}")
+        self.guard.attach(self.server, None)
+        self.server.gui.configure_theme(show_share_button=False)
         self.url = f"http://{host}:{port}"
         self.server.scene.set_up_direction("+z")
         from console.ui.app import operator_view
@@ -101,10 +106,13 @@ class ReplayViewer:
     def _build_gui(self, speed: float) -> None:
         gui = self.server.gui
         run = self.run
-        gui.add_markdown(f"**Replay** of `{run.path.name}`: robot {self.robot.name}, "
-                         f"input {run.metadata.get('input', '?')}, link "
-                         f"{run.metadata.get('link', 'sim')}, {run.duration_s:.1f} s. "
-                         "Nothing here moves an arm.")
+        # A recording is a file from anywhere: everything it says is escaped.
+        cut = (" **The recording was cut short** (the console was killed): it reads up to "
+               "its last whole chunk." if run.cut else "")
+        gui.add_markdown(f"**Replay** of {md(run.path.name)}: robot {md(self.robot.name)}, "
+                         f"input {md(run.metadata.get('input', '?'))}, link "
+                         f"{md(run.metadata.get('link', 'sim'))}, {run.duration_s:.1f} s. "
+                         f"Nothing here moves an arm.{cut}")
         self.alert = gui.add_html("")
         self.status = gui.add_markdown("")
         self.play_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
@@ -195,12 +203,12 @@ class ReplayViewer:
         measured = moment.measured if moment.measured is not None \
             and len(moment.measured) == len(self.robot.joint_names) else None
         self.scene.draw(tick, measured, self.params.lock_radius_m, dragging=False)
-        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", moment.message or "",
+        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", md(moment.message or ""),
                  f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
         set_content(self.status, "\n\n".join(lines))
         set_content(self.alert, alert_html(tick.state, moment.message))
-        set_content(self.events, "\n".join(f"- {e.get('event', '?')}: " + ", ".join(
-            f"{k} {v}" for k, v in e.items() if k != "event") for e in moment.events))
+        set_content(self.events, "\n".join(f"- {md(e.get('event', '?'), 60)}: " + md(", ".join(
+            f"{k} {v}" for k, v in e.items() if k != "event")) for e in moment.events))
         # The slider follows playback only while playing: viser runs a user's slider
         # callback on another thread after it has set the value, so a write from here in
         # between would replace the time the user asked for. Paused, the slider is theirs.
@@ -220,6 +228,7 @@ class ReplayViewer:
         self._stop.set()
         self._thread.join(timeout=2)
         self.server.stop()
+        viser_guard.release(self.guard)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -256,6 +265,9 @@ def main(argv: list[str]) -> int:
         viewer.toggle_play()
     print(f"replay at {viewer.url}: {args.file} ({run.duration_s:.1f} s, robot {robot.name}); "
           "Ctrl-C stops", flush=True)
+    if run.cut:
+        print(f"note: {args.file} was cut short (no summary: the console was killed); "
+              f"read up to its last whole chunk, {run.duration_s:.1f} s", flush=True)
     try:
         while True:
             time.sleep(0.5)

@@ -40,6 +40,7 @@ RANGES: dict[str, Range] = {
     "link_timeout_s": Range("Link lost after (s)", 0.05, 5.0, 0.05),
     "tracking_tolerance_rad": Range("Tracking fault: error (rad)", 0.02, 1.5, 0.01),
     "tracking_fault_s": Range("Tracking fault: for (s)", 0.05, 5.0, 0.05),
+    "pose_mismatch_rad": Range("Measured pose refused beyond (rad)", 0.1, 3.0, 0.05),
 }
 
 CHOICES: dict[str, tuple[str, ...]] = {"solve_mode": tuple(m.value for m in SolveMode)}

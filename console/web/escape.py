@@ -19,10 +19,10 @@ _CONTROL = re.compile(r"[\x00-\x08\x0e-\x1f\x7f]")
 
 
 def md(text: object, max_chars: int = 500) -> str:
-    """``text`` as inert markdown, at most ``max_chars`` characters of it (then "...")."""
+    """``text`` as inert markdown, at most ``max_chars`` characters of it (then "…")."""
     s = str(text)
     if len(s) > max_chars:
-        s = s[:max_chars] + "..."
+        s = s[:max_chars] + "…"
     s = _CONTROL.sub("", _LINE_BREAKS.sub(" ", s))
     s = _MARKDOWN.sub(r"\\\1", s)
     return "".join(_HTML.get(c, c) for c in s)

@@ -103,7 +103,7 @@ class ServerGuard:
         websocket = (request.headers.get("Upgrade") or "").lower() == "websocket"
         try:
             reason = self.policy.refuse(request.headers, websocket)
-        except websockets.exceptions.MultipleValuesError:
+        except LookupError:  # websockets' MultipleValuesError: a header given twice
             reason = "repeated Host or Origin headers"
         if reason is None and websocket:
             address = str(connection.remote_address[0]) if connection.remote_address else "?"
@@ -139,9 +139,11 @@ def protect(host: str, port: int, extra_names: tuple[str, ...] = ()) -> ServerGu
     return guard
 
 
-def release(port: int) -> None:
+def release(guard: ServerGuard) -> None:
+    """Forget a stopped server's guard (its port may serve another server later)."""
     with _guards_lock:
-        _guards.pop(port, None)
+        if _guards.get(guard.policy.port) is guard:
+            del _guards[guard.policy.port]
 
 
 def guard_for(host: str, port: int) -> ServerGuard:

@@ -1,0 +1,169 @@
+"""How long the emergency stop of the tab in control takes to reach the control loop,
+with nobody else connected and while signed-out clients flood the console with sign-in
+tries: ``python -m console bench estop``.
+
+The console (with an access token, as on a network) runs in this process; the operator's
+tab is a ``ViserWire`` client signed in and in control; the flooders run in another
+process, from another loopback address (127.0.0.2, so the per-address limits that slow
+them do not touch the operator's own address), each socket sending wrong tokens as fast
+as it can and reconnecting whenever the console closes it. Each press: latency = the time
+the loop applied the e-stop (its transition's loop time on the machine's clock) - the
+time the click left the operator's socket. Between presses the operator resets and waits
+a random 0.1-0.3 s. A new tab's wait for its sign-in field is measured in both phases.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import random
+import secrets
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from console.bench.viser_wire import ViserWire
+from console.params import Params
+from console.pipeline.states import State
+from console.robots.config import Robot
+from console.ui.app import ConsoleApp, UiOptions
+from console.ui.ports import free_port
+
+FLOOD_FROM = "127.0.0.2"
+
+
+def _flood(url: str, seconds: float, sockets: int, counts: Any) -> None:
+    """Each of ``sockets`` threads: wrong tokens, as fast as the socket takes them."""
+    import threading
+
+    import viser._messages as vm
+
+    from console.bench.viser_wire import encode
+
+    stop = time.monotonic() + seconds
+
+    def one(k: int) -> None:
+        while time.monotonic() < stop:
+            try:
+                wire = ViserWire(url, source_address=FLOOD_FROM, timeout_s=2)
+            except Exception:  # refused (too many new connections): try again shortly
+                with counts.get_lock():
+                    counts[1] += 1
+                time.sleep(0.05)
+                continue
+            field, button = wire.find("Access token", 2), wire.find("Sign in", 2)
+            try:
+                while field and button and time.monotonic() < stop:
+                    guess = secrets.token_hex(6)
+                    wire.ws.send(encode(vm.GuiUpdateMessage(field, {"value": guess})))
+                    wire.ws.send(encode(vm.GuiUpdateMessage(button, {"value": True})))
+                    with counts.get_lock():
+                        counts[0] += 1
+            except Exception:  # closed by the console for flooding: reconnect
+                pass
+            wire.close()
+
+    threads = [threading.Thread(target=one, args=(k,)) for k in range(sockets)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+
+
+def _press_estop(app: ConsoleApp, operator: ViserWire, timeout_s: float = 5.0) -> float:
+    """One e-stop press: seconds from the click leaving to the loop applying it."""
+    events = app.loop.controller.states.events
+    seen = len(events)
+    sent = time.perf_counter()
+    operator.click("EMERGENCY STOP (Esc)")
+    deadline = sent + timeout_s
+    while time.perf_counter() < deadline:
+        for t in events[seen:]:
+            if t.after is State.ESTOP:
+                return app.loop.t0_perf + t.time_s - sent
+        time.sleep(0.0005)
+    raise RuntimeError("the emergency stop did not reach the loop in time")
+
+
+def _reset(app: ConsoleApp, operator: ViserWire) -> None:
+    operator.click("Reset after emergency stop")
+    deadline = time.monotonic() + 5
+    while app.loop.snapshot().tick.state is not State.WAITING:  # type: ignore[union-attr]
+        if time.monotonic() > deadline:
+            raise RuntimeError("reset did not take")
+        time.sleep(0.005)
+
+
+def _sign_in_field_s(app: ConsoleApp) -> float:
+    """A new tab (from the operator's address): seconds until its sign-in field shows."""
+    t0 = time.perf_counter()
+    wire = ViserWire(app.url, timeout_s=30)
+    try:
+        if wire.find("Access token", timeout_s=30) is None:
+            return float("inf")
+        return time.perf_counter() - t0
+    finally:
+        wire.close()
+
+
+def _figures(xs: list[float]) -> dict[str, float]:
+    a = np.array(xs) * 1e3
+    return {"n": len(xs), "median_ms": round(float(np.median(a)), 2),
+            "p90_ms": round(float(np.percentile(a, 90)), 2), "max_ms": round(float(a.max()), 2)}
+
+
+def run_estop_bench(robot: Robot, presses: int = 20, sockets: int = 4) -> dict[str, Any]:
+    # viser prints each connection; the result is the only thing for stdout.
+    with contextlib.redirect_stdout(sys.stderr):
+        return _run(robot, presses, sockets)
+
+
+def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
+    token = secrets.token_urlsafe(12)
+    with tempfile.TemporaryDirectory() as tmp:
+        app = ConsoleApp(robot, Params(), "gizmo", UiOptions(
+            port=free_port(), auto_start=False, token=token, sessions=Path(tmp)))
+        try:
+            operator = ViserWire(app.url)
+            operator.set("Access token", token)
+            operator.click("Sign in")
+            if operator.find("EMERGENCY STOP (Esc)", timeout_s=30) is None:
+                raise RuntimeError("the operator's tab did not sign in")
+            time.sleep(1.0)
+            result: dict[str, Any] = {}
+            for phase in ("quiet", "flood"):
+                flooder = None
+                counts = mp.get_context("spawn").Array("q", 2)
+                failures_before = app.sign_in_failures
+                if phase == "flood":
+                    seconds = presses * 0.6 + 10
+                    flooder = mp.get_context("spawn").Process(
+                        target=_flood, args=(app.url, seconds, sockets, counts), daemon=True)
+                    flooder.start()
+                    time.sleep(3.0)  # the flood under way
+                field_s = _sign_in_field_s(app)
+                latencies = []
+                for _ in range(presses):
+                    latencies.append(_press_estop(app, operator))
+                    _reset(app, operator)
+                    time.sleep(random.uniform(0.1, 0.3))
+                phase_result: dict[str, Any] = {"estop": _figures(latencies),
+                                                "sign_in_field_ms": round(field_s * 1e3, 1)}
+                if flooder is not None:
+                    flooder.terminate()
+                    flooder.join(5)
+                    phase_result.update({
+                        "tries_sent": int(counts[0]), "connections_refused": int(counts[1]),
+                        "tries_judged": app.sign_in_failures - failures_before,
+                        "tries_locked_out": app.sign_in_limits.refused,
+                        "connections_closed_for_flooding": app.guard.closed_connections,
+                    })
+                result[phase] = phase_result
+            operator.close()
+        finally:
+            app.close()
+    return {"robot": robot.name, "presses": presses, "flood_sockets": sockets, **result}

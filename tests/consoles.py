@@ -1,0 +1,57 @@
+"""Browser consoles for the tests, driven through viser's own protocol (``ViserWire``):
+what a real tab sends, without the cost of a browser where none is needed."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from console.bench.viser_wire import ViserWire
+from console.params import Params
+from console.pipeline.states import State
+from console.robots import load_robot
+from console.ui.app import ConsoleApp, UiOptions
+from console.ui.ports import free_port
+
+TOKEN = "correct-horse-battery"
+
+
+def eventually(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.02)
+
+
+@contextmanager
+def running_console(tmp: Path, input_spec: str = "gizmo", **options) -> Iterator[ConsoleApp]:
+    options.setdefault("port", free_port(options.get("host", "127.0.0.1")))
+    options.setdefault("auto_start", False)
+    options.setdefault("sessions", tmp / "sessions")
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), input_spec, UiOptions(**options))
+    try:
+        eventually(lambda: app.loop.snapshot() is not None)
+        yield app
+    finally:
+        app.close()
+
+
+def tab(app: ConsoleApp, token: str | None = None, **kw) -> ViserWire:
+    """A tab of this console (signed in with the token when one is given)."""
+    wire = ViserWire(app.url, **kw)
+    if token is not None:
+        assert wire.set("Access token", token) and wire.click("Sign in")
+    return wire
+
+
+def signed_in(app: ConsoleApp, wire: ViserWire) -> bool:
+    return wire.find("EMERGENCY STOP (Esc)", timeout_s=10) is not None
+
+
+def state(app: ConsoleApp) -> State:
+    snap = app.loop.snapshot()
+    assert snap is not None
+    return snap.tick.state

@@ -1,0 +1,87 @@
+"""Attack: web-input frames without the key of the tab in control drive the arm (issue 19,
+finding 1). Frames are sent for real to the console's web port, as a page (or a script
+claiming the page's origin) would."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+
+from websockets.sync.client import connect
+
+from console.pipeline.states import State
+from console.ui.ports import free_port
+from tests.consoles import TOKEN, eventually, running_console, signed_in, state, tab
+from tests.processes import Proc
+
+LB_HELD = [1.0 if i == 4 else 0.0 for i in range(17)]  # the dead-man switch
+
+
+def send_pad(host: str, port: int, key: str | None, seconds: float = 0.6) -> None:
+    """A gamepad page's messages (LB held, stick still) for a while, with ?key= or none."""
+    query = "" if key is None else f"?key={key}"
+    with connect(f"ws://{host}:{port}/hand{query}", origin=f"http://{host}:{port}") as ws:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            ws.send(json.dumps({"kind": "gamepad", "t": (time.monotonic() - t0) * 1e3,
+                                "axes": [0.0, 0.0, 0.0, 0.0], "buttons": LB_HELD}))
+            time.sleep(1 / 60)
+
+
+def test_no_tab_in_control_means_no_page_drives_the_arm(tmp_path):
+    host = "127.0.0.2"  # another loopback address, with a token, as the issue tried
+    web_port = free_port(host)
+    with running_console(tmp_path, "gamepad", host=host, token=TOKEN, auto_start=True,
+                         web_port=web_port) as app:
+        source = app.loop.source
+        # Before anyone signed in: no key, an empty key, a made-up key.
+        for key in (None, "", "0" * 16):
+            send_pad(host, web_port, key)
+        assert state(app) is State.WAITING and source.frames == 0
+        assert source.rejections["not_in_control"] > 0
+
+        holder = tab(app, TOKEN)
+        assert signed_in(app, holder)
+        cid = app.lease.holder
+        key = app.consoles[cid].web_key
+        send_pad(host, web_port, key)  # the holder's page: the arm starts following
+        eventually(lambda: state(app) is State.RUNNING)
+
+        # Released: nobody in control, and no page (not even the old holder's) drives it.
+        assert holder.click("Release control")
+        eventually(lambda: app.lease.holder is None)
+        eventually(lambda: state(app) is State.PAUSED)
+        frames = source.frames
+        for k in (key, None, ""):
+            send_pad(host, web_port, k)
+        assert source.frames == frames and state(app) is State.PAUSED
+
+        # Taken again, then the holder's tab closes: the same.
+        assert holder.click("Take control")
+        eventually(lambda: app.lease.holder == cid)
+        holder.close()
+        eventually(lambda: cid not in app.consoles)
+        assert source.accept_key is None
+        send_pad(host, web_port, key)
+        send_pad(host, web_port, None)
+        assert source.frames == frames
+
+
+def test_a_headless_console_off_loopback_needs_the_token_for_its_web_input(tmp_path):
+    """0.0.0.0: every interface, so not loopback; reached here on 127.0.0.1."""
+    web_port = free_port()
+    run = Proc(["--headless", "--input", "gamepad", "--host", "0.0.0.0", "--web-port",
+                str(web_port), "--auto-start", "--duration", "20"])
+    try:
+        run.wait_for("gamepad page:", 30)
+        page = next(line for line in run.lines if "gamepad page:" in line)
+        token = re.search(r"\?key=(\S+)", page)
+        assert token is not None and len(token.group(1)) >= 12, page
+        send_pad("127.0.0.1", web_port, None, 1.0)
+        send_pad("127.0.0.1", web_port, "not-the-token-at-all", 1.0)
+        assert not any("-> running" in line for line in run.lines), run.lines
+        send_pad("127.0.0.1", web_port, token.group(1), 1.0)
+        run.wait_for("waiting -> running", 5)
+    finally:
+        run.kill()
