@@ -289,7 +289,8 @@ def build_bench_parser() -> argparse.ArgumentParser:
                                       "signed-out clients flood the sign-in")
     es.add_argument("--robot", default="hdt_adroit")
     es.add_argument("--presses", type=int, default=20, help="e-stop presses per phase")
-    es.add_argument("--sockets", type=int, default=4, help="flooding sockets")
+    es.add_argument("--sockets", type=int, default=8,
+                    help="flooding sockets, each from its own loopback address")
     es.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 

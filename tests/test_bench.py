@@ -44,3 +44,16 @@ def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
     alone = out["without_browser"]  # the same console before the browser connected
     assert 2.5 < alone["seconds"] < 3.5 and 60 < alone["loop_hz"] < 130
     assert 0 <= alone["late_tick_fraction"] <= 1
+
+
+def test_estop_bench_measures_the_stop_quiet_and_under_a_sign_in_flood():
+    proc = subprocess.run([sys.executable, "-m", "console", "bench", "estop", "--presses", "3",
+                           "--sockets", "2", "--json"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)  # nothing else on stdout
+    for phase in ("quiet", "flood"):
+        estop = out[phase]["estop"]
+        assert estop["n"] == 3 and 0 < estop["median_ms"] <= estop["max_ms"] < 500
+    flood = out["flood"]
+    assert flood["tries_sent"] > 1000 and flood["tries_judged"] <= 2 * 3 + 4

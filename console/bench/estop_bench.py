@@ -4,9 +4,10 @@ tries: ``python -m console bench estop``.
 
 The console (with an access token, as on a network) runs in this process; the operator's
 tab is a ``ViserWire`` client signed in and in control; the flooders run in another
-process, from another loopback address (127.0.0.2, so the per-address limits that slow
-them do not touch the operator's own address), each socket sending wrong tokens as fast
-as it can and reconnecting whenever the console closes it. Each press: latency = the time
+process, each socket from its own loopback address (127.0.0.2 and up: as many machines,
+so the per-address limits slow each only so much, and none touches the operator's own
+address), sending wrong tokens as fast as it can and reconnecting whenever the console
+closes it. Each press: latency = the time
 the loop applied the e-stop (its transition's loop time on the machine's clock) - the
 time the click left the operator's socket. Between presses the operator resets and waits
 a random 0.1-0.3 s. A new tab's wait for its sign-in field is measured in both phases.
@@ -33,7 +34,9 @@ from console.robots.config import Robot
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
 
-FLOOD_FROM = "127.0.0.2"
+
+def flood_address(k: int) -> str:
+    return f"127.0.0.{2 + k}"
 
 
 def _flood(url: str, seconds: float, sockets: int, counts: Any) -> None:
@@ -49,7 +52,7 @@ def _flood(url: str, seconds: float, sockets: int, counts: Any) -> None:
     def one(k: int) -> None:
         while time.monotonic() < stop:
             try:
-                wire = ViserWire(url, source_address=FLOOD_FROM, timeout_s=2)
+                wire = ViserWire(url, source_address=flood_address(k), timeout_s=2)
             except Exception:  # refused (too many new connections): try again shortly
                 with counts.get_lock():
                     counts[1] += 1
@@ -116,7 +119,7 @@ def _figures(xs: list[float]) -> dict[str, float]:
             "p90_ms": round(float(np.percentile(a, 90)), 2), "max_ms": round(float(a.max()), 2)}
 
 
-def run_estop_bench(robot: Robot, presses: int = 20, sockets: int = 4) -> dict[str, Any]:
+def run_estop_bench(robot: Robot, presses: int = 20, sockets: int = 8) -> dict[str, Any]:
     # viser prints each connection; the result is the only thing for stdout.
     with contextlib.redirect_stdout(sys.stderr):
         return _run(robot, presses, sockets)
@@ -157,7 +160,9 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
                     flooder.terminate()
                     flooder.join(5)
                     phase_result.update({
-                        "tries_sent": int(counts[0]), "connections_refused": int(counts[1]),
+                        "tries_sent": int(counts[0]),
+                        "tries_per_s": round(counts[0] / seconds, 1),
+                        "connections_refused": int(counts[1]),
                         "tries_judged": app.sign_in_failures - failures_before,
                         "tries_locked_out": app.sign_in_limits.refused,
                         "connections_closed_for_flooding": app.guard.closed_connections,
