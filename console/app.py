@@ -231,7 +231,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
 class TrialOptions:
     spec: TrialSpec
     operator: str = "anonymous"
-    preset: str = "defaults"
+    preset: str = "adaptive"
     sessions: Path | None = Path("sessions")  # None: do not keep the result
 
 

@@ -14,7 +14,7 @@ from console.app import TrialOptions
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.links.zenoh_link import ZenohOptions, add_zenoh_arguments, zenoh_options_from
-from console.params import Params, load_params, params_from_dict
+from console.params import PRESETS, Params, load_params, params_from_dict, preset_name
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
 
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                "Leap service: python -m console leap-service --help. The simulated arm as "
                "its own process: python -m console arm-sim --help. A recording played back "
                "in the browser: python -m console replay FILE.mcap. Benchmarks: "
-               "python -m console bench {ik,pipeline,ui,estop} --help",
+               "python -m console bench {ik,pipeline,ui,fidelity,estop} --help",
     )
     p.add_argument("--robot", default="hdt_adroit",
                    help="robot by name (default hdt_adroit; known: "
@@ -85,8 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
     add_zenoh_arguments(p, "connect")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
+    p.add_argument("--preset", choices=list(PRESETS), default="adaptive",
+                   help="the pipeline's preset: 'adaptive' (default: One Euro filter, "
+                        "jerk-limited output, follows the nearest pose out of reach) or "
+                        "'study' (exactly the study's filters and values)")
     p.add_argument("--params", type=Path, metavar="JSON",
-                   help="load pipeline parameters from a settings file")
+                   help="load pipeline parameters from a settings file (instead of the "
+                        "preset)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override one pipeline parameter (repeatable), e.g. --set alpha=0.3; "
                         f"names: {', '.join(Params().to_dict())}")
@@ -204,7 +209,7 @@ def run_trial_command(argv: list[str]) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    preset = args.params.name if args.params else ("custom" if args.set else "defaults")
+    preset = args.params.name if args.params else preset_name(params)
     trial = TrialOptions(spec, operator=args.operator, preset=preset,
                          sessions=None if args.no_save else args.sessions)
     if not args.headless:
@@ -239,7 +244,7 @@ def run_trial_command(argv: list[str]) -> int:
 
 
 def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
-    params = load_params(args.params) if args.params else Params()
+    params = load_params(args.params) if args.params else PRESETS[args.preset]
     if args.set:
         params = params_from_dict({**params.to_dict(), **_parse_set(args.set)})
     robot = load_robot(args.robot, args.urdf, args.robot_settings)
@@ -285,6 +290,14 @@ def build_bench_parser() -> argparse.ArgumentParser:
     ui.add_argument("--robot", default="hdt_adroit")
     ui.add_argument("--seconds", type=float, default=20.0, help="measuring time (default 20)")
     ui.add_argument("--json", action="store_true", help="print one JSON object")
+    fi = sub.add_parser("fidelity", help="lag, error, jitter, overshoot and joint "
+                                         "acceleration per preset on ground-truth hands")
+    fi.add_argument("--robot", default="hdt_adroit")
+    fi.add_argument("--seeds", type=int, default=3,
+                    help="noise draws per stream; figures are medians (default 3)")
+    fi.add_argument("--presets", metavar="A,B",
+                    help="only these comparison presets (adaptive and study always run)")
+    fi.add_argument("--json", action="store_true", help="print one JSON object")
     es = sub.add_parser("estop", help="the e-stop's way to the loop, quiet and while "
                                       "signed-out clients flood the sign-in")
     es.add_argument("--robot", default="hdt_adroit")

@@ -1,7 +1,15 @@
-"""Every tunable of the control path, with the study's values as defaults.
+"""Every tunable of the control path, and the presets they come in.
 
 All of these can change while the loop runs (the study used dynamic_reconfigure); the
 control thread reads one consistent ``Params`` per tick, so a change is never half-applied.
+
+Two presets (``PRESETS``): ``study``, exactly the study's stages and values (dead band,
+moving mean, alpha-beta, median, a speed limit; frozen when out of reach), and
+``adaptive``, the default: a One Euro filter on the hand (its cut-off adapts to the
+hand's speed, less the tracker's measured noise), a play that swallows what noise is
+left, a short prediction of motion that stands out of the noise, an acceleration-limited
+way to each IK goal, and following the nearest reachable pose when the hand asks for
+more. ``bench fidelity`` measures both.
 """
 
 from __future__ import annotations
@@ -24,25 +32,68 @@ class SolveMode(StrEnum):
     MANIP2 = "manipulability2"  # maximise sigma_min / sigma_max
 
 
+class OperatingHand(StrEnum):
+    RIGHT = "right"
+    LEFT = "left"
+
+
+class OutputLimit(StrEnum):
+    """How the command goes to each IK goal."""
+
+    VELOCITY = "velocity"  # the study's: speed-limited steps
+    ACCELERATION = "acceleration"  # speed and acceleration limited (written here)
+    JERK = "jerk"  # speed, acceleration and jerk limited (ruckig)
+
+
 @dataclass(frozen=True)
 class Params:
+    # The hand the operator drives with (the other is ignored; a left hand is read
+    # mirrored, so that the same motion of either hand asks the same of the arm).
+    operating_hand: OperatingHand = OperatingHand.RIGHT
     # Mapping (SPEC stage 2)
     scale_m_per_mm: float = 0.005
-    # Input stabilisation (stage 3)
-    deadband_position_m: float = 0.009
-    deadband_orientation_rad: float = 0.05
-    mean_window: int = 4
+    # Input stabilisation (stage 3): the study's dead band and moving mean, then the One
+    # Euro filter (cut-offs in Hz; beta in Hz per m/s of tool speed, and per rad/s).
+    deadband_position_m: float = 0.0
+    deadband_orientation_rad: float = 0.0
+    mean_window: int = 1
+    one_euro: bool = True
+    one_euro_min_cutoff_hz: float = 0.2
+    one_euro_beta: float = 250.0
+    one_euro_d_cutoff_hz: float = 1.0
+    one_euro_rot_min_cutoff_hz: float = 0.5
+    one_euro_rot_beta: float = 4.0
+    # The tracker's measured noise taken off the speed the cut-off sees, in its standard
+    # deviations (0: the paper's filter), and the play after the filter widened to this
+    # many of the filter's own leftover noise (0: the fixed play only).
+    one_euro_noise_floor: float = 2.0
+    play_noise_sigmas: float = 8.0
+    # Extrapolate the filtered target along its filtered speed by this long (0: off).
+    prediction_s: float = 0.0125
+    # After the One Euro filter: play (a dead band that drags, never jumps) on the
+    # target's position (m) and rotation (rad); 0: none.
+    play_position_m: float = 0.0
+    play_orientation_rad: float = 0.0
     # Inverse kinematics (stage 4)
     solve_mode: SolveMode = SolveMode.SPEED
     position_only: bool = False
     ik_budget_s: float = 0.005
     ik_tolerance: float = 1e-5
-    # Output stabilisation (stage 5)
-    alpha: float = 0.4
-    beta: float = 0.005
+    # Out of reach: follow the nearest pose the IK reaches (off: the study's freeze), and
+    # spend at most this on each such tick, starting from the last nearest pose.
+    follow_nearest: bool = True
+    ik_budget_unreachable_s: float = 0.001
+    # Output stabilisation (stage 5): alpha-beta and median (the study's), then the way to
+    # the goal: speed-limited, or speed, acceleration (and jerk) limited. Each limit is
+    # capped by the robot's own (robot.toml).
+    alpha: float = 1.0
+    beta: float = 0.0
     sample_time_s: float = 0.5
-    median_window: int = 5
+    median_window: int = 1
+    output_limit: OutputLimit = OutputLimit.ACCELERATION
     velocity_limit_rad_s: float = 0.5
+    acceleration_limit_rad_s2: float = 10.0
+    jerk_limit_rad_s3: float = 200.0
     # A solution that moves any joint further than this is a "large jump": the arm goes
     # there along a straight line in joint space at the reduced speed below.
     jump_threshold_rad: float = 0.6
@@ -84,12 +135,16 @@ class Params:
             "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
             "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
             "link_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
-            "pose_mismatch_rad",
+            "pose_mismatch_rad", "one_euro_min_cutoff_hz", "one_euro_d_cutoff_hz",
+            "one_euro_rot_min_cutoff_hz", "ik_budget_unreachable_s",
+            "acceleration_limit_rad_s2", "jerk_limit_rad_s3",
         ]
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("deadband_position_m", "deadband_orientation_rad", "beta"):
+        for name in ("deadband_position_m", "deadband_orientation_rad", "beta",
+                     "one_euro_beta", "one_euro_rot_beta", "prediction_s", "play_position_m",
+                     "play_orientation_rad", "one_euro_noise_floor", "play_noise_sigmas"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0 < self.alpha <= 1:
@@ -115,8 +170,7 @@ class Params:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        d["solve_mode"] = self.solve_mode.value
-        return d
+        return {k: v.value if isinstance(v, StrEnum) else v for k, v in d.items()}
 
 
 def params_from_dict(data: dict[str, Any]) -> Params:
@@ -130,8 +184,8 @@ def params_from_dict(data: dict[str, Any]) -> Params:
     for name, value in data.items():
         default = getattr(defaults, name)
         try:
-            if isinstance(default, SolveMode):
-                values[name] = SolveMode(value)
+            if isinstance(default, StrEnum):
+                values[name] = type(default)(value)
             elif isinstance(default, bool):
                 if not isinstance(value, bool):
                     raise TypeError
@@ -161,3 +215,20 @@ def load_params(path: Path) -> Params:
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a JSON object of parameters")
     return params_from_dict(data)
+
+
+# The presets: the study's stages and values exactly, and the default (see the module's
+# docstring; the README says which to pick when, with ``bench fidelity``'s figures).
+STUDY = Params(
+    deadband_position_m=0.009, deadband_orientation_rad=0.05, mean_window=4,
+    one_euro=False, one_euro_noise_floor=0.0, play_noise_sigmas=0.0, prediction_s=0.0,
+    play_position_m=0.0, play_orientation_rad=0.0,
+    follow_nearest=False, ik_budget_unreachable_s=0.005,
+    alpha=0.4, beta=0.005, sample_time_s=0.5, median_window=5,
+    output_limit=OutputLimit.VELOCITY)
+PRESETS: dict[str, Params] = {"adaptive": Params(), "study": STUDY}
+
+
+def preset_name(params: Params) -> str:
+    """The preset these parameters are, or "custom"."""
+    return next((name for name, p in PRESETS.items() if p == params), "custom")

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from console.inputs.demo import _finger_json
+from console.inputs.leap_json import finger_json
 
 
 def hand_json(palm_mm=(0.0, 200.0, 0.0), direction=(0.0, 0.0, -1.0), normal=(0.0, -1.0, 0.0),
@@ -27,13 +27,13 @@ def frame_dict(t_s: float, hands: list[dict[str, Any]] | None = None, fingers: b
     if fingers:
         for h in hands:
             palm = np.array(h["palmPosition"])
-            pointables += [_finger_json(i, palm, h.get("grabStrength", 0.0), h["id"])
+            pointables += [finger_json(i, palm, h.get("grabStrength", 0.0), h["id"])
                            for i in range(5)]
     return {"id": frame_id, "timestamp": round(t_s * 1e6), "hands": hands,
             "pointables": pointables}
 
 
 def frame(t_s: float, palm_mm=(0.0, 200.0, 0.0), **kw: Any) -> str:
-    hand_kw = {k: kw.pop(k) for k in ("direction", "normal", "kind", "confidence", "grab")
-               if k in kw}
+    hand_kw = {k: kw.pop(k) for k in ("direction", "normal", "kind", "confidence", "grab",
+                                       "hand_id") if k in kw}
     return json.dumps(frame_dict(t_s, [hand_json(palm_mm, **hand_kw)], **kw))

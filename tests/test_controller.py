@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from console.params import Params
+from console.params import STUDY, Params
 from console.pipeline.controller import Command, Controller
 from console.pipeline.states import State
 from tests.driver import DT, Driver
@@ -36,11 +36,25 @@ def test_the_arm_follows_the_hand_in_the_mapped_direction(hdt):
 
 
 def test_tremor_inside_the_dead_band_leaves_the_arm_still(hdt):
-    d = Driver(hdt).started()
+    """The study's dead band: tremor within it never moves the arm."""
+    d = Driver(hdt, STUDY).started()
     rng = np.random.default_rng(0)
     r = d.run(2.0, lambda t: (0.8 * math.sin(60 * t) + rng.normal(0, 0.2), 200, 0))
     assert r.state is State.RUNNING
     assert np.allclose(r.q[:7], hdt.initial_joints, atol=1e-9)
+
+
+def test_a_still_hand_with_tremor_leaves_the_arm_still_by_default(hdt):
+    """The default's One Euro filter, noise floor and play: after the first frames (the
+    noise estimate's warm-up) the tool stands still, to within a tenth of a millimetre."""
+    d = Driver(hdt).started()
+    rng = np.random.default_rng(0)
+    d.run(0.5, lambda t: (0.8 * math.sin(60 * t) + rng.normal(0, 0.2), 200, 0))
+    settled = d.results[-1].ee_pose.translation.copy()
+    r = d.run(3.0, lambda t: (0.8 * math.sin(60 * t) + rng.normal(0, 0.2), 200, 0))
+    assert r.state is State.RUNNING
+    travel = max(np.linalg.norm(x.ee_pose.translation - settled) for x in d.results[-360:])
+    assert travel < 1e-4, travel
 
 
 def test_pause_holds_resume_locks_and_the_sphere_unlocks(hdt):
@@ -63,7 +77,8 @@ def test_pause_holds_resume_locks_and_the_sphere_unlocks(hdt):
 
 
 def test_unreachable_holds_the_last_valid_pose(hdt):
-    d = Driver(hdt).started()
+    """The study's behaviour (follow_nearest off): the arm freezes where it last was."""
+    d = Driver(hdt, STUDY).started()
     r = d.run(1.0, (0, 200, -400))  # 2 m out of the workspace
     assert r.state is State.UNREACHABLE
     assert r.message.startswith("Position not reachable")
@@ -89,11 +104,12 @@ def test_hand_lost_after_the_timeout_then_locked_on_return(hdt):
     assert np.array_equal(d.results[-1].q, held)
 
 
-def test_left_hand_only_counts_as_no_hand(hdt):
+def test_the_other_hand_alone_counts_as_no_hand(hdt):
     d = Driver(hdt).started()
-    r = d.run(0.5, (0, 200, 0), kind="left")
+    r = d.run(0.5, (0, 200, 0), kind="left", hand_id=2)
     assert r.state is State.HAND_LOST
-    assert d.c.rejections["left_hand_only"] > 0
+    assert d.c.rejections["no_right_hand"] > 0
+    assert "right hand" in r.message
 
 
 def test_estop_freezes_and_reset_waits(hdt):

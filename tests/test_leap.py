@@ -24,7 +24,7 @@ def test_every_recorded_frame_parses_or_is_refused_with_a_reason(leap_dir, name)
     hands = [r for r in results if isinstance(r, HandFrame)]
     for f, r in zip(frames, results, strict=True):
         types = [h["type"] for h in f["hands"]]
-        if types == ["right"]:
+        if types.count("right") == 1:  # the other hand, if any, is ignored
             assert isinstance(r, HandFrame), r
         else:
             assert isinstance(r, Rejection)
@@ -38,10 +38,17 @@ def test_every_recorded_frame_parses_or_is_refused_with_a_reason(leap_dir, name)
         assert [f.name for f in h.fingers] == ["thumb", "index", "middle", "ring", "pinky"]
 
 
-def test_both_hands_recording_is_held_not_guessed(leap_dir):
-    reasons = {parse_frame(json.dumps(f)).reason for f in load(leap_dir, "confidence2")
-               if len(f["hands"]) == 2}
-    assert reasons == {"two_hands"}
+def test_both_hands_recording_gives_each_operating_hand(leap_dir):
+    two = [f for f in load(leap_dir, "confidence2") if len(f["hands"]) == 2]
+    assert two
+    for f in two:
+        right = parse_frame(json.dumps(f))
+        left = parse_frame(json.dumps(f), "left")
+        assert isinstance(right, HandFrame) and isinstance(left, HandFrame)
+        assert right.hand_id != left.hand_id
+        # Each hand keeps its own fingers.
+        ids = {h["type"]: h["id"] for h in f["hands"]}
+        assert right.hand_id == ids["right"] and left.hand_id == ids["left"]
 
 
 def test_angles_follow_the_leap_sdk():
@@ -88,8 +95,8 @@ def _bad(mutate):
      "non_finite"),
     (_bad(lambda f: f["hands"][0].__setitem__("palmNormal", [0, 0, 0])), "bad_field"),
     (_bad(lambda f: f["hands"][0].__setitem__("confidence", 3.0)), "bad_field"),
-    (_bad(lambda f: f["hands"][0].__setitem__("type", "left")), "left_hand_only"),
-    (_bad(lambda f: f["hands"].append(hand_json(kind="left", hand_id=2))), "two_hands"),
+    (_bad(lambda f: f["hands"][0].__setitem__("type", "left")), "no_right_hand"),
+    (_bad(lambda f: f["hands"][0].__setitem__("type", "middle")), "bad_field"),
     (_bad(lambda f: f["hands"].append(hand_json(hand_id=2))), "two_right_hands"),
     (_bad(lambda f: f.__setitem__("hands", [])), "no_hand"),
     (_bad(lambda f: f["pointables"][0].pop("tipPosition")), "missing_field"),

@@ -2,11 +2,21 @@ import json
 
 import pytest
 
-from console.params import Params, SolveMode, load_params, params_from_dict, save_params
+from console.params import (
+    PRESETS,
+    STUDY,
+    OutputLimit,
+    Params,
+    SolveMode,
+    load_params,
+    params_from_dict,
+    preset_name,
+    save_params,
+)
 
 
-def test_defaults_are_the_studys_values():
-    p = Params()
+def test_the_study_preset_is_the_studys_values():
+    p = STUDY
     assert p.scale_m_per_mm == 0.005
     assert (p.deadband_position_m, p.deadband_orientation_rad) == (0.009, 0.05)
     assert (p.mean_window, p.median_window) == (4, 5)
@@ -16,6 +26,21 @@ def test_defaults_are_the_studys_values():
     assert p.ik_budget_s == 0.005
     assert p.position_only is False
     assert p.hand_lost_timeout_s == 0.25
+    # The study's stages only: no One Euro, no play, no prediction, speed limit only,
+    # frozen out of reach with the whole budget spent.
+    assert not p.one_euro and p.prediction_s == 0 and p.play_noise_sigmas == 0
+    assert p.output_limit is OutputLimit.VELOCITY and not p.follow_nearest
+    assert p.ik_budget_unreachable_s == p.ik_budget_s
+
+
+def test_the_default_is_the_adaptive_preset_and_presets_are_named():
+    assert Params() == PRESETS["adaptive"]
+    assert preset_name(Params()) == "adaptive" and preset_name(STUDY) == "study"
+    assert preset_name(Params().replace(alpha=0.3)) == "custom"
+    # The same safety-relevant values in both: only the filters differ.
+    for name in ("scale_m_per_mm", "velocity_limit_rad_s", "lock_radius_m", "ik_budget_s",
+                 "hand_lost_timeout_s", "collision_stop_distance_m"):
+        assert getattr(STUDY, name) == getattr(Params(), name), name
 
 
 def test_round_trip_through_a_file(tmp_path):

@@ -33,6 +33,11 @@ def run_bench(args: argparse.Namespace) -> int:
         from console.bench.ui_bench import run_ui_bench
 
         result = run_ui_bench(robot, args.seconds)
+    elif args.bench == "fidelity":
+        from console.bench.fidelity_bench import run_fidelity_bench
+
+        result = run_fidelity_bench(robot, args.seeds,
+                                    args.presets.split(",") if args.presets else None)
     elif args.bench == "estop":
         from console.bench.estop_bench import run_estop_bench
 

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from console.inputs.leap_json import frame_json, hand_json
+
 FRAME_RATE_HZ = 110.0
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
 # Hand travel (mm) to each buoy when no buoys are given: the HDT-style arm's buoys (its
@@ -68,47 +70,6 @@ def phase_at(t_s: float) -> tuple[Phase, float]:
     return SCRIPT[-1], 1.0
 
 
-# Finger layout of a right hand, palm down, fingers along -z (Leap's frame, mm):
-# (name, knuckle x offset, knuckle z offset, phalanx lengths)
-_FINGERS = (
-    ("thumb", -35.0, -10.0, (0.0, 40.0, 30.0, 25.0)),
-    ("index", -22.0, -55.0, (45.0, 40.0, 25.0, 20.0)),
-    ("middle", -5.0, -60.0, (45.0, 45.0, 28.0, 20.0)),
-    ("ring", 12.0, -55.0, (42.0, 42.0, 26.0, 19.0)),
-    ("pinky", 28.0, -48.0, (38.0, 32.0, 20.0, 18.0)),
-)
-
-
-def _finger_json(index: int, palm: np.ndarray, grab: float, hand_id: int) -> dict:
-    name, dx, dz, lengths = _FINGERS[index]
-    mcp = palm + np.array([dx, 0.0, dz])
-    if name == "thumb":
-        # The thumb leaves the palm's side forwards and inwards, closing under the palm.
-        direction = np.array([0.5 + 0.3 * grab, -0.3 * grab, -0.8])
-        direction = direction / np.linalg.norm(direction)
-        pts = [mcp]
-        for length in lengths[1:]:
-            pts.append(pts[-1] + direction * length)
-    else:
-        curl = grab * 1.3  # radians per joint at a full grab
-        pts = [mcp]
-        angle = 0.0
-        for length in lengths[1:]:
-            angle += curl / 3 * 1.5
-            d = np.array([0.0, -math.sin(angle), -math.cos(angle)])
-            pts.append(pts[-1] + d * length)
-        direction = (pts[-1] - pts[-2]) / np.linalg.norm(pts[-1] - pts[-2])
-    mcp_p, pip_p, dip_p, tip_p = pts
-    return {
-        "id": hand_id * 10 + index, "handId": hand_id, "type": index, "tool": False,
-        "extended": grab < 0.5, "length": float(sum(lengths[1:])), "width": 18.0,
-        "direction": direction.round(6).tolist(),
-        "mcpPosition": mcp_p.round(4).tolist(), "pipPosition": pip_p.round(4).tolist(),
-        "dipPosition": dip_p.round(4).tolist(), "tipPosition": tip_p.round(4).tolist(),
-        "carpPosition": (mcp_p + np.array([0.0, 0.0, 45.0])).round(4).tolist(),
-    }
-
-
 class ScriptedOperator:
     """An input source: frames of the scripted hand up to the time asked for."""
 
@@ -125,6 +86,7 @@ class ScriptedOperator:
         self._next_t = 0.0
         self._frame_id = 1
         self._phase_offset = self._rng.uniform(0, 2 * math.pi, size=3)
+        self.hand_type = "right"  # the operating hand (the pipeline's operating_hand)
 
     @property
     def finished(self) -> bool:
@@ -146,22 +108,10 @@ class ScriptedOperator:
         direction /= np.linalg.norm(direction)
         normal = np.array([0.0, -1.0, wobble])
         normal /= np.linalg.norm(normal)
-        hand_id = 1
-        frame = {
-            "id": self._frame_id,
-            "timestamp": round(t_s * 1e6),
-            "currentFrameRate": 1.0 / self._dt,
-            "hands": [{
-                "id": hand_id, "type": "right", "confidence": 1.0,
-                "palmPosition": palm.round(4).tolist(),
-                "palmNormal": normal.round(6).tolist(),
-                "direction": direction.round(6).tolist(),
-                "palmVelocity": [0.0, 0.0, 0.0],
-                "grabStrength": round(grab, 4), "pinchStrength": 0.0,
-                "timeVisible": round(t_s, 3),
-            }],
-            "pointables": [_finger_json(i, palm, grab, hand_id) for i in range(5)],
-        }
+        frame = frame_json(t_s, self._frame_id, [hand_json(
+            palm, direction, normal, grab=grab, hand_type=self.hand_type,
+            extra={"palmVelocity": [0.0, 0.0, 0.0], "timeVisible": round(t_s, 3)})],
+            extra={"currentFrameRate": 1.0 / self._dt})
         self._frame_id += 1
         return json.dumps(frame)
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from console.inputs.demo import _finger_json
+from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
 
 SPEED_MM_S = 150.0
 TURN_RAD_S = 1.0
@@ -54,6 +54,7 @@ class GamepadJog:
     roll_rad: float = 0.0
     pitch_rad: float = 0.0
     yaw_rad: float = 0.0
+    hand_type: str = "right"  # the operating hand (the pipeline's operating_hand)
     _last_t_s: float | None = None
     _frame_id: int = 1
 
@@ -79,19 +80,8 @@ class GamepadJog:
         self.yaw_rad = turn(self.yaw_rad, _button(buttons, DPAD_RIGHT)
                             - _button(buttons, DPAD_LEFT))
         grab = _button(buttons, GRIP)
-        direction = np.array([math.tan(self.yaw_rad), math.tan(self.pitch_rad), -1.0])
-        direction /= np.linalg.norm(direction)
-        normal = np.array([math.sin(self.roll_rad), -math.cos(self.roll_rad), 0.0])
-        frame = {
-            "id": self._frame_id, "timestamp": round(t_s * 1e6),
-            "hands": [{
-                "id": 1, "type": "right", "confidence": 1.0,
-                "palmPosition": self.palm_mm.round(3).tolist(),
-                "palmNormal": normal.round(6).tolist(),
-                "direction": direction.round(6).tolist(),
-                "grabStrength": round(grab, 4), "pinchStrength": 0.0,
-            }],
-            "pointables": [_finger_json(i, self.palm_mm, grab, 1) for i in range(5)],
-        }
+        direction, normal = direction_and_normal(self.roll_rad, self.pitch_rad, self.yaw_rad)
+        frame = frame_json(t_s, self._frame_id, [hand_json(
+            self.palm_mm, direction, normal, grab=grab, hand_type=self.hand_type)])
         self._frame_id += 1
         return frame

@@ -21,6 +21,7 @@ import threading
 import numpy as np
 import pinocchio as pin
 
+from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
 from console.pipeline.mapping import LEAP_ANGLES, AxisMap, palm_offset_mm
 
 PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
@@ -30,7 +31,8 @@ MAX_ANGLE_RAD = math.radians(80)
 
 
 def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
-                     scale_m_per_mm: float, t_s: float, frame_id: int) -> str:
+                     scale_m_per_mm: float, t_s: float, frame_id: int,
+                     hand_type: str = "right") -> str:
     palm = PALM_HOME_MM + palm_offset_mm(target.translation - initial.translation, axis_map,
                                          scale_m_per_mm)
     rpy = pin.rpy.matrixToRpy(target.rotation @ initial.rotation.T)
@@ -38,18 +40,9 @@ def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
     for i, (name, sign) in enumerate(zip(axis_map.rotation_from, axis_map.rotation_sign,
                                          strict=True)):
         angles[name] = max(-MAX_ANGLE_RAD, min(MAX_ANGLE_RAD, sign * float(rpy[i])))
-    direction = np.array([math.tan(angles["yaw"]), math.tan(angles["pitch"]), -1.0])
-    direction /= np.linalg.norm(direction)
-    normal = np.array([math.sin(angles["roll"]), -math.cos(angles["roll"]), 0.0])
-    frame = {
-        "id": frame_id, "timestamp": round(t_s * 1e6),
-        "hands": [{
-            "id": 1, "type": "right", "confidence": 1.0,
-            "palmPosition": palm.tolist(), "palmNormal": normal.tolist(),
-            "direction": direction.tolist(), "grabStrength": 0.0, "pinchStrength": 0.0,
-        }],
-        "pointables": [],
-    }
+    direction, normal = direction_and_normal(angles["roll"], angles["pitch"], angles["yaw"])
+    frame = frame_json(t_s, frame_id, [hand_json(palm, direction, normal,
+                                                 hand_type=hand_type, fingers=False)])
     return json.dumps(frame)
 
 
@@ -65,6 +58,7 @@ class GizmoOperator:
         self._dt = 1.0 / FRAME_RATE_HZ
         self._next_t = 0.0
         self._frame_id = 1
+        self.hand_type = "right"  # the operating hand (the pipeline's operating_hand)
 
     def set_target(self, target: pin.SE3) -> None:
         with self._lock:
@@ -88,7 +82,8 @@ class GizmoOperator:
         if self._next_t <= now_s:
             target = self.target
             out.append(frame_for_target(target, self._initial, self._axis_map,
-                                        self.scale_m_per_mm, now_s, self._frame_id))
+                                        self.scale_m_per_mm, now_s, self._frame_id,
+                                        self.hand_type))
             self._frame_id += 1
             while self._next_t <= now_s:
                 self._next_t += self._dt

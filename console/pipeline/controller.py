@@ -1,8 +1,14 @@
 """One control step: raw input frames in, one joint command out (SPEC stages 1-6).
 
-    frames -> parse -> gate -> map -> dead band -> mean   (per input frame)
+    frames -> parse -> operating hand -> gate -> map -> dead band -> mean -> One Euro
+                                                                    (per input frame)
            -> IK -> clamp -> alpha-beta -> median -> clamp -> singularity scale
-           -> velocity limit -> collision guard -> command   (per control tick)
+           -> speed (acceleration, jerk) limit -> collision guard -> command
+                                                                    (per control tick)
+
+Each stage runs as its parameters say: the ``study`` preset is the study's stages and
+values exactly (no One Euro, a speed limit only); the default adds the One Euro filter
+and a jerk-limited way to each goal, and follows the nearest reachable pose out of reach.
 
 The controller is pure computation: the control thread calls ``tick`` at a fixed rate
 with the frames that arrived since the last tick and what the link measured. Every stage
@@ -22,22 +28,30 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from console.params import Params
+from console.params import OutputLimit, Params
 from console.pipeline.alpha_beta import AlphaBetaFilter
 from console.pipeline.collision import Clearance, CollisionChecker, GuardedStep, KeepOutBox
-from console.pipeline.deadband import DeadBand
+from console.pipeline.deadband import DeadBand, Play
 from console.pipeline.fingers import finger_angles, gripper_opening
 from console.pipeline.gate import FrameGate
 from console.pipeline.hand import HandFrame
+from console.pipeline.hand_select import HandSelector
 from console.pipeline.ik import IKSolver
 from console.pipeline.joint_limits import clamp_to_limits
-from console.pipeline.leap import Rejection, parse_frame
+from console.pipeline.leap import Rejection, parse_hands
 from console.pipeline.link_health import TrackingMonitor
 from console.pipeline.mapping import Baseline, hand_offset, target_pose
 from console.pipeline.mean_filter import MeanFilter
 from console.pipeline.median_filter import MedianFilter
+from console.pipeline.one_euro import (
+    OneEuroRotation,
+    OneEuroSettings,
+    OneEuroVector,
+    output_noise,
+)
 from console.pipeline.singularity import assess
 from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Transition
+from console.pipeline.trajectory import AccelerationLimiter, JerkLimiter, JointLimiter
 from console.pipeline.velocity_limit import limit_step
 from console.robots.config import Robot
 
@@ -69,7 +83,7 @@ class TickResult:
     notice: str  # transient advice (near a singularity, large move), "" when none
     q: np.ndarray  # commanded positions, ``Robot.joint_names`` order
     velocity: np.ndarray
-    target_pose: pin.SE3 | None  # where the hand asks the tip to go (base frame)
+    target_pose: pin.SE3 | None  # where the filtered hand asks the tip to go (base frame)
     ee_pose: pin.SE3  # tip pose of the command
     last_valid_ee_m: np.ndarray  # the lock sphere's centre
     hand: HandFrame | None  # the latest accepted frame, if any this tick
@@ -85,17 +99,62 @@ class TickResult:
     # Send nothing: the arm was measured far from the command and the operator has not yet
     # accepted its pose (POSE_MISMATCH, or an e-stop during one).
     withhold: bool = False
+    # Where the hand itself asks the tip to go, before any filter (base frame): what the
+    # plots show beside the filtered target, and what lag and jitter are measured from.
+    raw_target_pose: pin.SE3 | None = None
 
 
 @dataclass
 class _InputStage:
+    selector: HandSelector = field(default_factory=HandSelector)
     gate: FrameGate = field(default_factory=FrameGate)
     deadband: DeadBand = field(default_factory=DeadBand)
     mean: MeanFilter = field(default_factory=lambda: MeanFilter(angular=(3, 4, 5)))
+    position: OneEuroVector = field(default_factory=OneEuroVector)
+    rotation: OneEuroRotation = field(default_factory=OneEuroRotation)
+    play_position: Play = field(default_factory=Play)
+    play_rotation: Play = field(default_factory=Play)
 
     def reset(self) -> None:
         self.deadband.reset()
         self.mean.reset()
+        self.reset_one_euro()
+
+    def reset_one_euro(self) -> None:
+        self.position.reset()
+        self.rotation.reset()
+        self.play_position.reset()
+        self.play_rotation.reset()
+
+    def one_euro(self, offset: np.ndarray, t_s: float, p: Params) -> np.ndarray:
+        """The One Euro filter on the offset's position (as a vector) and its rotation
+        (on SO(3)), then the prediction, if any."""
+        xyz = OneEuroSettings(p.one_euro_min_cutoff_hz, p.one_euro_beta,
+                              p.one_euro_d_cutoff_hz, p.one_euro_noise_floor)
+        rot = OneEuroSettings(p.one_euro_rot_min_cutoff_hz, p.one_euro_rot_beta,
+                              p.one_euro_d_cutoff_hz)
+        position = self.position.step(offset[:3], t_s, xyz)
+        rotation = self.rotation.step(pin.rpy.rpyToMatrix(*(float(a) for a in offset[3:])),
+                                      t_s, rot)
+        if p.prediction_s > 0:
+            position = self.position.predict(p.prediction_s)
+            rotation = self.rotation.predict(p.prediction_s)
+        # The play swallows what noise the filter lets through when the hand is still.
+        leftover = math.sqrt(3.0) * output_noise(self.position.noise.sigma,
+                                                 p.one_euro_min_cutoff_hz,
+                                                 self.position.interval_s)
+        radius = max(p.play_position_m, p.play_noise_sigmas * leftover)
+        return np.concatenate([self.play_position.step(position, radius),
+                               self.play_rotation.step(pin.rpy.matrixToRpy(rotation),
+                                                       p.play_orientation_rad)])
+
+
+def _limiter(kind: OutputLimit) -> JointLimiter | None:
+    if kind is OutputLimit.JERK:
+        return JerkLimiter()
+    if kind is OutputLimit.ACCELERATION:
+        return AccelerationLimiter()
+    return None
 
 
 class Controller:
@@ -119,7 +178,11 @@ class Controller:
         self._q_ik = self.q_arm.copy()
         self._baseline: Baseline | None = None
         self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
+        self._raw_offset: np.ndarray | None = None  # the same before any filter
         self._solved_offset: np.ndarray | None = None  # the offset the last IK solved for
+        self._unreachable = False  # the last IK found no solution
+        self._limiter: JointLimiter | None = None
+        self._limiter_kind: OutputLimit | None = None
         self.latest_hand: HandFrame | None = None
         self._last_hand_time_s: float | None = None
         self.last_valid_ee_m = robot.initial_pose.translation.copy()
@@ -224,10 +287,47 @@ class Controller:
         self._pose_refused = False
         return True
 
+    def _singular(self, q_arm: np.ndarray) -> bool:
+        p = self.params
+        return assess(self.kin.condition_number(q_arm, p.position_only),
+                      p.singularity_slow_cond, p.singularity_stop_cond).refuse
+
+    def _way_to(self, goal: np.ndarray, speeds: np.ndarray, dt_s: float,
+                speed_scale: float = 1.0) -> tuple[np.ndarray, bool]:
+        """The arm's next command towards goal, within the joint limits and at most
+        ``speeds`` (times ``speed_scale``, and the large-jump fraction when the goal is a
+        large jump away); acceleration and jerk limited as the parameters say. Returns
+        (command, whether the goal was a large jump)."""
+        p = self.params
+        step = limit_step(self.q_arm, goal, speeds, dt_s, p.jump_threshold_rad,
+                          p.jump_speed_fraction, speed_scale)
+        if p.output_limit is OutputLimit.VELOCITY:
+            self._limiter = None
+            self._limiter_kind = None
+            return clamp_to_limits(step.q, self.kin.lower, self.kin.upper), step.large_jump
+        if self._limiter is None or self._limiter_kind is not p.output_limit:
+            self._limiter = _limiter(p.output_limit)
+            self._limiter_kind = p.output_limit
+            assert self._limiter is not None
+            self._limiter.reset(self.q_arm)
+        scale = (p.jump_speed_fraction if step.large_jump else 1.0) * max(0.0, speed_scale)
+        vmax = speeds * scale
+        q, _ = self._limiter.step(goal, vmax,
+                                  np.minimum(p.acceleration_limit_rad_s2,
+                                             self.robot.max_acceleration),
+                                  np.minimum(p.jerk_limit_rad_s3, self.robot.max_jerk), dt_s)
+        # The speed limit is a hard one: a new setting applies at once, acceleration or
+        # not. The slow-downs for a large jump or near a singularity are the limiter's to
+        # brake into, within the acceleration limit.
+        capped = limit_step(self.q_arm, q, speeds, dt_s, math.inf, 1.0).q
+        return clamp_to_limits(capped, self.kin.lower, self.kin.upper), step.large_jump
+
     def _reset_output_filters(self) -> None:
         self._alpha_beta.reset(self.q_arm)
         self._median.reset(self.q_arm)
         self._q_ik = self.q_arm.copy()
+        if self._limiter is not None:
+            self._limiter.reset(self.q_arm)
 
     def _apply_command(self, cmd: Command, now_s: float,
                        measured_q: np.ndarray | None) -> Transition | None:
@@ -243,7 +343,9 @@ class Controller:
                 # baseline frame and the next must not get through as the first sample.
                 self._input.deadband.reset(np.zeros(6))
                 self._offset = None
+                self._raw_offset = None
                 self._solved_offset = None
+                self._unreachable = False
                 self._reset_output_filters()
             return t
         if cmd is Command.TOGGLE_PAUSE:
@@ -299,22 +401,41 @@ class Controller:
         return (self._last_hand_time_s is not None
                 and now_s - self._last_hand_time_s <= self.params.hand_lost_timeout_s)
 
+    @property
+    def baseline(self) -> Baseline | None:
+        """The hand pose taken at Start, that motion is measured from."""
+        return self._baseline
+
+    @property
+    def hand_choices(self) -> Counter[str]:
+        """Which hands were followed or ignored, and why (``pipeline.hand_select``)."""
+        return self._input.selector.counts
+
     def _accept(self, frame: Any, now_s: float) -> HandFrame | None:
-        """Parse and gate one raw frame; count the reason when it is refused."""
+        """Parse one raw frame, pick the operating hand and gate it; count the reason
+        when it is refused."""
         try:
-            hand = frame if isinstance(frame, HandFrame) else parse_frame(frame)
+            stage = self._input
+            if not self._hand_fresh(now_s):
+                # The hand was lost: what comes now is a new stream (a restarted tracker
+                # starts its clock again), judged on its own. The arm locks on it.
+                stage.gate.reset()
+                stage.selector.reset()
+                stage.reset_one_euro()
+            if isinstance(frame, HandFrame):
+                hand: HandFrame | Rejection = frame
+            else:
+                hands = parse_hands(frame)
+                hand = hands if isinstance(hands, Rejection) else stage.selector.choose(
+                    hands, self.params.operating_hand.value)
             if isinstance(hand, Rejection):
                 self.rejections[hand.reason] += 1
                 return None
             if hand.confidence < self.params.min_confidence:
                 self.rejections["low_confidence"] += 1
                 return None
-            gate = self._input.gate
+            gate = stage.gate
             gate.max_palm_speed_m_s = self.params.max_palm_speed_m_s
-            if not self._hand_fresh(now_s):
-                # The hand was lost: what comes now is a new stream (a restarted tracker
-                # starts its clock again), judged on its own. The arm locks on it.
-                gate.reset()
             refused = gate.check(hand)
             if refused is not None:
                 self.rejections[refused.reason] += 1
@@ -330,9 +451,13 @@ class Controller:
             return
         p = self.params
         raw = hand_offset(hand, self._baseline, self.robot.settings.axis_map, p.scale_m_per_mm)
+        self._raw_offset = raw
         thresholds = np.array([p.deadband_position_m] * 3 + [p.deadband_orientation_rad] * 3)
         held = self._input.deadband.step(raw, thresholds)
-        self._offset = self._input.mean.step(held, p.mean_window)
+        offset = self._input.mean.step(held, p.mean_window)
+        if p.one_euro:
+            offset = self._input.one_euro(offset, hand.timestamp_s, p)
+        self._offset = offset
 
     def _hand_goal_from(self, hand: HandFrame) -> np.ndarray:
         hs = self.robot.settings.hand
@@ -361,6 +486,7 @@ class Controller:
         when there is none to go by."""
         p = self.params
         sm = self.states
+        sm.hand = p.operating_hand.value
         transitions: list[Transition] = []
 
         def note(t: Transition | None) -> None:
@@ -423,8 +549,12 @@ class Controller:
             def clearance_of(q_arm: np.ndarray) -> float:
                 return ik_checker.clearance(np.concatenate([q_arm, q_hand])).distance_m
 
+            # Out of reach the last tick: start from the nearest pose it found, and keep
+            # to the shorter budget (a target past the arm's reach has no solution to find).
+            budget = min(p.ik_budget_s, p.ik_budget_unreachable_s) if self._unreachable \
+                else p.ik_budget_s
             result = self.ik.solve(
-                target, self._q_ik, mode=p.solve_mode, budget_s=p.ik_budget_s,
+                target, self._q_ik, mode=p.solve_mode, budget_s=budget,
                 tolerance=p.ik_tolerance, position_only=p.position_only, current=self.q_arm,
                 clearance=clearance_of if p.collision_check else None,
                 clear_levels_m=(p.collision_stop_distance_m, p.collision_slow_distance_m),
@@ -432,15 +562,21 @@ class Controller:
             ik_time = result.time_s
             ok = result.q is not None
             detail = ""
-            if result.q is not None:
-                check = assess(self.kin.condition_number(result.q, p.position_only),
-                               p.singularity_slow_cond, p.singularity_stop_cond)
-                if check.refuse:
-                    ok, detail = False, "too close to a singularity"
+            if result.q is not None and self._singular(result.q):
+                ok, detail = False, "too close to a singularity"
             ik_ok = ok
+            self._unreachable = not ok
             if ok and result.q is not None:
                 self._q_ik = clamp_to_limits(result.q, self.kin.lower, self.kin.upper)
                 self.last_valid_ee_m = self.kin.fk(self._q_ik).translation.copy()
+            elif p.follow_nearest and result.nearest is not None:
+                nearest = clamp_to_limits(result.nearest, self.kin.lower, self.kin.upper)
+                if not self._singular(nearest):
+                    # Follow the nearest pose the arm reaches, still saying it is not the
+                    # one asked for.
+                    self._q_ik = nearest
+                    self.last_valid_ee_m = self.kin.fk(nearest).translation.copy()
+                    detail = detail or "following the nearest pose the arm reaches"
             note(sm.ik_outcome(now_s, ok, detail))
 
         # 4. Output stabilisation, the velocity limit and the collision guard.
@@ -461,23 +597,20 @@ class Controller:
             smoothed = self._median.step(smoothed, p.median_window)
             smoothed = clamp_to_limits(smoothed, self.kin.lower, self.kin.upper)
             sing = assess(condition, p.singularity_slow_cond, p.singularity_stop_cond)
-            step = limit_step(self.q_arm, smoothed, speeds, dt_s, p.jump_threshold_rad,
-                              p.jump_speed_fraction, sing.speed_scale)
+            q_next, large = self._way_to(smoothed, speeds, dt_s, sing.speed_scale)
             if sing.near:
                 notice = "Near a singularity: slowing down"
-            elif step.large_jump:
+            elif large:
                 notice = "Large move: the arm is moving there slowly"
             if newest is not None:
                 self._hand_goal = self._hand_goal_from(newest)
-            guarded = self._move_to(clamp_to_limits(step.q, self.kin.lower, self.kin.upper),
-                                    self._step_hand(self._hand_goal, dt_s), checker, dt_s)
+            guarded = self._move_to(q_next, self._step_hand(self._hand_goal, dt_s), checker,
+                                    dt_s)
             moved = True
         elif sm.state is State.HOMING:
-            step = limit_step(self.q_arm, self.robot.initial_joints, speeds, dt_s,
-                              p.jump_threshold_rad, p.jump_speed_fraction)
-            guarded = self._move_to(clamp_to_limits(step.q, self.kin.lower, self.kin.upper),
-                                    self._step_hand(self.robot.hand_initial, dt_s), checker,
-                                    dt_s)
+            q_next, _ = self._way_to(self.robot.initial_joints, speeds, dt_s)
+            guarded = self._move_to(q_next, self._step_hand(self.robot.hand_initial, dt_s),
+                                    checker, dt_s)
             moved = True
             self._hand_goal = self.q_hand.copy()
             if (np.max(np.abs(self.q_arm - self.robot.initial_joints), initial=0.0)
@@ -488,6 +621,13 @@ class Controller:
                 self.last_valid_ee_m = self.robot.initial_pose.translation.copy()
                 self._offset = None
                 note(sm.home_reached(now_s))
+        if self._limiter is not None:
+            if moved:
+                # The command as sent (the guard or a limit may have cut the step): the
+                # next tick starts from it.
+                self._limiter.follow(self.q_arm, dt_s)
+            else:
+                self._limiter.reset(self.q_arm)  # holding: at rest
         if not p.collision_check:
             self._clearance = None
         held = guarded is not None and guarded.held

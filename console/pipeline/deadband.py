@@ -27,3 +27,34 @@ class DeadBand:
             move = np.abs(x - self._held) > thresholds
             self._held = np.where(move, x, self._held)
         return self._held.copy()
+
+
+@dataclass
+class Play:
+    """A dead band without the jump (mechanical play, backlash): the output stays put
+    while the input moves within ``radius`` of it, and beyond that is dragged along at
+    exactly that distance behind, continuously:
+
+        y <- y + (x - y) max(0, 1 - r / |x - y|)
+
+    over a vector (the target's position, or its rotation). A still hand's leftover
+    noise never moves the tool; a moving one is followed with a lag of r / speed, and
+    nothing jumps when the input leaves the band (the study's dead band jumps by the
+    whole excess).
+    """
+
+    _held: np.ndarray | None = field(default=None, repr=False)
+
+    def reset(self, value: np.ndarray | None = None) -> None:
+        self._held = None if value is None else np.array(value, dtype=float)
+
+    def step(self, x: np.ndarray, radius: float) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self._held is None or self._held.shape != x.shape:
+            self._held = x.copy()
+            return x.copy()
+        d = x - self._held
+        n = float(np.linalg.norm(d))
+        if n > radius:
+            self._held = self._held + d * (1.0 - radius / n)
+        return self._held.copy()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -29,9 +30,12 @@ class Finger:
         return d / n if n > 1e-9 else d
 
 
+_MIRROR = np.array([-1.0, 1.0, 1.0])
+
+
 @dataclass(frozen=True)
 class HandFrame:
-    """One tracked right hand.
+    """One tracked hand.
 
     Positions in metres, in the tracker's frame (Leap: x right, y up, z towards the
     operator). Angles follow the Leap SDK: pitch = atan2(dir.y, -dir.z),
@@ -47,6 +51,22 @@ class HandFrame:
     grab_strength: float = 0.0
     pinch_strength: float = 0.0
     frame_id: int = 0
+    kind: str = "right"  # "right" or "left", as the tracker labels it
+    hand_id: int | None = None  # the tracker's id, kept while it tracks the same hand
+
+    def as_right_hand(self) -> HandFrame:
+        """A left hand as the right hand it mirrors (x -> -x for the directions, the
+        normal and the fingers, about the palm), with the palm where it is: the pipeline
+        reads a left hand through the right hand's mapping, so the same motion of either
+        hand (a wrist turned palm up, fingers closing) asks the same of the arm, and
+        moving either hand right moves the tool right. Roll and yaw change sign; pitch
+        and the palm do not."""
+        palm = self.palm_position_m
+        fingers = tuple(Finger(f.name, palm + (f.joints_m - palm) * _MIRROR, f.extended)
+                        for f in self.fingers)
+        return dataclasses.replace(self, palm_normal=self.palm_normal * _MIRROR,
+                                   direction=self.direction * _MIRROR, fingers=fingers,
+                                   kind="right")
 
     @property
     def pitch_rad(self) -> float:

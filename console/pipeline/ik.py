@@ -58,6 +58,9 @@ class IKResult:
     iterations: int
     attempts: int
     time_s: float
+    # With no solution: where the descent from the seed ended, the nearest the arm comes
+    # to the target from where it is (the arm may follow it, out of reach).
+    nearest: np.ndarray | None = None
 
     @property
     def success(self) -> bool:
@@ -167,6 +170,7 @@ class IKSolver:
         chosen_err = math.inf  # the error of the solution picked
         iterations = 0
         attempts = 0
+        nearest: np.ndarray | None = None
         starts = q0[None, :]
         while True:
             # No new descent once the time is up (the compiled loop cannot see the clock),
@@ -179,6 +183,8 @@ class IKSolver:
             if its >= 50:
                 self._s_per_iteration = 0.5 * self._s_per_iteration + 0.5 * (
                     (time.perf_counter() - t_call) / its)
+            if nearest is None and idx < 0 and attempts == 0:
+                nearest = q  # the descent from the seed, which came closest from here
             attempts += tried
             iterations += its
             best_err = min(best_err, err)
@@ -200,4 +206,5 @@ class IKSolver:
             if len(starts) == 0:
                 starts = self.random_configurations(RESTART_BLOCK)
         return IKResult(best_q, best_err if best_q is None else chosen_err, iterations,
-                        attempts, time.perf_counter() - t0)
+                        attempts, time.perf_counter() - t0,
+                        nearest=None if best_q is not None else nearest)

@@ -2,9 +2,11 @@
 
 Takes both older services' frames (with ``stabilizedPalmPosition``, ``interactionBox``,
 ``r``/``s``/``t``) and newer ones (with ``carpPosition``, ``btipPosition``, ``bases``,
-``wrist``, ``elbow``). A frame that cannot become one clean right hand gives a
-``Rejection`` with a short machine-readable reason and a sentence for the operator;
-nothing here raises on bad input.
+``wrist``, ``elbow``). ``parse_hands`` gives every hand of a frame (a frame with any bad
+hand in it is refused whole); ``parse_frame`` the operating hand of a frame on its own
+(the control path chooses across frames, ``pipeline.hand_select``). What cannot be used
+gives a ``Rejection`` with a short machine-readable reason and a sentence for the
+operator; nothing here raises on bad input.
 """
 
 from __future__ import annotations
@@ -94,24 +96,50 @@ def _finger(p: dict[str, Any], direction: np.ndarray) -> Finger:
     return Finger(FINGER_NAMES[kind], joints, bool(p.get("extended", True)))
 
 
-def parse_frame(frame: Any) -> ParseResult:
-    """Parse one v6 frame (JSON text, bytes or an already-decoded dict)."""
+def _decoded(frame: Any) -> Any:
+    if isinstance(frame, bytes | bytearray):
+        frame = frame.decode("utf-8")
+    if isinstance(frame, str):
+        try:
+            frame = json.loads(frame)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise _Bad("malformed_json", f"not JSON: {exc}") from None
+    return frame
+
+
+def parse_hands(frame: Any) -> tuple[HandFrame, ...] | Rejection:
+    """Every hand of one v6 frame (JSON text, bytes or an already-decoded dict)."""
     try:
-        if isinstance(frame, bytes | bytearray):
-            frame = frame.decode("utf-8")
-        if isinstance(frame, str):
-            try:
-                frame = json.loads(frame)
-            except (json.JSONDecodeError, RecursionError) as exc:
-                raise _Bad("malformed_json", f"not JSON: {exc}") from None
-        return _parse_dict(frame)
+        return _parse_dict(_decoded(frame))
     except _Bad as bad:
         return Rejection(bad.reason, bad.detail)
     except (UnicodeDecodeError, RecursionError) as exc:
         return Rejection("malformed_json", f"undecodable frame: {exc}")
 
 
-def _parse_dict(frame: Any) -> HandFrame:
+def parse_frame(frame: Any, operating_hand: str = "right") -> ParseResult:
+    """The operating hand of one frame, on its own (other hands are ignored), read as a
+    right hand (``HandFrame.as_right_hand``). Two hands of the operating kind: refused,
+    since one frame cannot tell which one the operator is."""
+    hands = parse_hands(frame)
+    if isinstance(hands, Rejection):
+        return hands
+    mine = [h for h in hands if h.kind == operating_hand]
+    if not mine:
+        return no_operating_hand(operating_hand)
+    if len(mine) > 1:
+        return Rejection(f"two_{operating_hand}_hands", f"two {operating_hand} hands in view")
+    return mine[0].as_right_hand() if operating_hand == "left" else mine[0]
+
+
+def no_operating_hand(operating_hand: str) -> Rejection:
+    other = "left" if operating_hand == "right" else "right"
+    return Rejection(f"no_{operating_hand}_hand",
+                     f"no {operating_hand} hand in view (only a {other} one): use your "
+                     f"{operating_hand} hand, or set the operating hand")
+
+
+def _parse_dict(frame: Any) -> tuple[HandFrame, ...]:
     if not isinstance(frame, dict):
         raise _Bad("malformed_frame", "frame is not a JSON object")
     if "hands" not in frame:
@@ -122,17 +150,23 @@ def _parse_dict(frame: Any) -> HandFrame:
     hands = frame["hands"]
     if not isinstance(hands, list):
         raise _Bad("bad_field", "frame.hands is not a list")
-    rights = [h for h in hands if isinstance(h, dict) and h.get("type") == "right"]
     if not hands:
         raise _Bad("no_hand", "no hand in view")
-    if not rights:
-        raise _Bad("left_hand_only", "only a left hand in view: use your right hand")
-    if len(rights) > 1:
-        raise _Bad("two_right_hands", "two right hands in view")
-    if len(hands) > 1:
-        # The study's tracker confused overlapping hands; never guess which one leads.
-        raise _Bad("two_hands", "two hands in view: keep only your right hand over the sensor")
-    h = rights[0]
+    pointables = frame.get("pointables", [])
+    if not isinstance(pointables, list):
+        raise _Bad("bad_field", "frame.pointables is not a list")
+    frame_id = int(_number(frame, "id", "frame", default=0.0))
+    return tuple(_parse_hand(h, pointables, timestamp_us, frame_id, len(hands))
+                 for h in hands)
+
+
+def _parse_hand(h: Any, pointables: list[Any], timestamp_us: float, frame_id: int,
+                n_hands: int) -> HandFrame:
+    if not isinstance(h, dict):
+        raise _Bad("bad_field", "a hand is not a JSON object")
+    kind = h.get("type")
+    if kind not in ("right", "left"):
+        raise _Bad("bad_field", "hand.type is neither 'right' nor 'left'")
     palm = _vec3(h, "palmPosition", "hand") * MM_TO_M
     if float(np.max(np.abs(palm))) > MAX_RANGE_M:
         raise _Bad("out_of_range", f"palm reported {np.max(np.abs(palm)):.3g} m from the sensor")
@@ -142,14 +176,17 @@ def _parse_dict(frame: Any) -> HandFrame:
     if not 0.0 <= confidence <= 1.0:
         raise _Bad("bad_field", "hand.confidence outside [0, 1]")
     hand_id = h.get("id")
+    if hand_id is not None and (not isinstance(hand_id, int) or isinstance(hand_id, bool)):
+        raise _Bad("bad_field", "hand.id is not an integer")
     fingers: list[Finger] = []
-    pointables = frame.get("pointables", [])
-    if not isinstance(pointables, list):
-        raise _Bad("bad_field", "frame.pointables is not a list")
     for p in pointables:
         if not isinstance(p, dict) or p.get("tool"):
             continue
-        if hand_id is not None and p.get("handId") not in (None, hand_id):
+        owner = p.get("handId")
+        # Fingers name their hand; a lone hand also takes fingers that do not.
+        if owner is None and n_hands > 1:
+            continue
+        if owner is not None and hand_id is not None and owner != hand_id:
             continue
         fingers.append(_finger(p, direction))
     fingers.sort(key=lambda f: FINGER_NAMES.index(f.name))
@@ -162,5 +199,7 @@ def _parse_dict(frame: Any) -> HandFrame:
         fingers=tuple(fingers),
         grab_strength=_number(h, "grabStrength", "hand", default=0.0),
         pinch_strength=_number(h, "pinchStrength", "hand", default=0.0),
-        frame_id=int(_number(frame, "id", "frame", default=0.0)),
+        frame_id=frame_id,
+        kind=kind,
+        hand_id=hand_id,
     )

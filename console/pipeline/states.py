@@ -72,6 +72,7 @@ class Transition:
 class OperatorStateMachine:
     def __init__(self, now_s: float = 0.0) -> None:
         self.state = State.WAITING
+        self.hand = "right"  # the operating hand, which the messages name
         self.message = MESSAGES[State.WAITING]
         self.started = False  # a baseline exists
         self.linked = False  # measured states have come at least once
@@ -80,7 +81,8 @@ class OperatorStateMachine:
         ]
 
     def _go(self, after: State, now_s: float, cause: str, message: str | None = None) -> Transition:
-        t = Transition(now_s, self.state, after, cause, message or MESSAGES[after])
+        text = (message or MESSAGES[after]).replace("right hand", f"{self.hand} hand")
+        t = Transition(now_s, self.state, after, cause, text)
         self.state = after
         self.message = t.message
         self.events.append(t)

@@ -31,6 +31,10 @@ from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir, 
 
 SETTINGS_NAME = "robot.toml"
 HDT_ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox")
+# An arm whose settings give no acceleration limit: a cautious one. No jerk limit: full
+# acceleration in this long.
+DEFAULT_MAX_ACCELERATION_RAD_S2 = 5.0
+JERK_RISE_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -71,6 +75,10 @@ class RobotSettings:
     keep_out: tuple[KeepOutBox, ...] = ()
     ignore_pairs: tuple[tuple[str, str], ...] = ()
     trial: TrialSpec | None = None  # the buoys of the study's trial, base frame
+    # Arm joints' acceleration (rad/s^2) and jerk (rad/s^3) limits: one number for all,
+    # or one per joint; None: DEFAULT_MAX_ACCELERATION_RAD_S2, jerk from JERK_RISE_S.
+    max_acceleration: tuple[float, ...] | None = None
+    max_jerk: tuple[float, ...] | None = None
     description: str = ""
     settings_path: Path | None = None
 
@@ -109,6 +117,16 @@ def _trial(data: dict[str, Any]) -> TrialSpec | None:
                          Buoy("right", _tuple(t["right"], 3, "trial.right"), radius))
     except KeyError as exc:
         raise ValueError(f"trial needs {exc}") from exc
+
+
+def _limit(data: dict[str, Any], key: str) -> tuple[float, ...] | None:
+    v = data.get("limits", {}).get(key)
+    if v is None:
+        return None
+    out = _tuple(v if isinstance(v, list) else [v], None, f"limits.{key}")
+    if not all(x > 0 for x in out):
+        raise ValueError(f"limits.{key} must be > 0")
+    return out
 
 
 def _ignore_pairs(data: dict[str, Any]) -> tuple[tuple[str, str], ...]:
@@ -162,6 +180,8 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             keep_out=_keep_out(data),
             ignore_pairs=_ignore_pairs(data),
             trial=_trial(data),
+            max_acceleration=_limit(data, "max_acceleration"),
+            max_jerk=_limit(data, "max_jerk"),
             description=str(data.get("description", "")),
             settings_path=path,
         )
@@ -206,6 +226,8 @@ class Robot:
     hand_max_velocity: np.ndarray
     hand_initial: np.ndarray
     collision: CollisionChecker
+    max_acceleration: np.ndarray  # arm joints, rad/s^2
+    max_jerk: np.ndarray  # arm joints, rad/s^3
 
     @property
     def name(self) -> str:
@@ -283,11 +305,24 @@ def build_robot(settings: RobotSettings) -> Robot:
         kin.names, kin.root_M_base, settings.keep_out, settings.ignore_pairs,
         reference_configs=[np.concatenate([q0, hand_initial])],
     )
+    def per_joint(values: tuple[float, ...] | None, default: np.ndarray, what: str) -> np.ndarray:
+        if values is None:
+            return default
+        if len(values) == 1:
+            return np.full(kin.n, values[0])
+        if len(values) != kin.n:
+            raise ValueError(f"limits.{what} needs 1 or {kin.n} values, got {len(values)}")
+        return np.array(values)
+
+    max_acceleration = per_joint(settings.max_acceleration,
+                                 np.full(kin.n, DEFAULT_MAX_ACCELERATION_RAD_S2),
+                                 "max_acceleration")
+    max_jerk = per_joint(settings.max_jerk, max_acceleration / JERK_RISE_S, "max_jerk")
     return Robot(
         settings=settings, full_model=full, kinematics=kin, initial_joints=q0,
         initial_pose=kin.fk(q0), hand_names=hand_names, hand_lower=lower, hand_upper=upper,
         hand_max_velocity=np.array([lim[2] for lim in limits]), hand_initial=hand_initial,
-        collision=collision,
+        collision=collision, max_acceleration=max_acceleration, max_jerk=max_jerk,
     )
 
 

@@ -43,7 +43,7 @@ from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.inputs.web_input import BrowserHandSource
 from console.links.zenoh_link import ZenohOptions
-from console.params import Params
+from console.params import Params, preset_name
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import State
@@ -457,7 +457,7 @@ class ConsoleApp:
         if status is None or not status.ended or status.started_s == self._recorded_trial_s:
             return
         self._recorded_trial_s = status.started_s
-        preset = "defaults" if snap.params == Params() else "custom"
+        preset = preset_name(snap.params)
         record = TrialRecord.of(status, operator=self._trial_operator,
                                 input_spec=self.input_spec, robot=self.robot.name,
                                 preset=preset, params=snap.params.to_dict())

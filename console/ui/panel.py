@@ -12,6 +12,7 @@ import re
 import time
 from collections import deque
 from collections.abc import Callable
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from console.params import Params, SolveMode, load_params, save_params
+from console.params import PRESETS, Params, load_params, preset_name, save_params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import State
@@ -118,6 +119,12 @@ class ControlPanel:
         self.controls: dict[str, Any] = {}
         with gui.add_folder("Tuning"):
             p = get_params()
+            # A preset sets every parameter at once: "adaptive" (the default) or "study"
+            # (the study's stages and values); any change after makes the set "custom".
+            self.preset = gui.add_dropdown("Preset", (*PRESETS, "custom"),
+                                           initial_value=preset_name(p))
+            self.preset_button = gui.add_button("Apply preset")
+            self.preset_button.on_click(self._acting(self._apply_preset))
             for name, r in RANGES.items():
                 value = getattr(p, name)
                 is_int = isinstance(value, int)
@@ -128,9 +135,9 @@ class ControlPanel:
                 self.controls[name] = h
             for name, label in SWITCHES.items():
                 self.controls[name] = gui.add_checkbox(label, initial_value=getattr(p, name))
-            for name, options in CHOICES.items():
+            for name, (label, options) in CHOICES.items():
                 self.controls[name] = gui.add_dropdown(
-                    "IK solve mode", options, initial_value=getattr(p, name).value)
+                    label, options, initial_value=getattr(p, name).value)
             for name, h in self.controls.items():
                 h.on_update(self._acting(lambda n=name: self._control_changed(n),
                                          refused=lambda: self.show_params(get_params())))
@@ -207,7 +214,8 @@ class ControlPanel:
         live for every signed-in tab)."""
         handles = [self.start_button, self.pause_button, self.home_button, self.reset_button,
                    self.robot_dropdown, self.input_dropdown, self.switch_button,
-                   *self.controls.values(), self.settings_path, self.save_button,
+                   *self.controls.values(), self.preset, self.preset_button,
+                   self.settings_path, self.save_button,
                    self.load_button, self.defaults_button, self.keep_out_name,
                    self.keep_out_centre, self.keep_out_size, self.keep_out_add,
                    self.keep_out_remove, self.keep_out_remove_button]
@@ -229,8 +237,18 @@ class ControlPanel:
             self.tuning_note.content = f"**Not applied:** {md(exc)}"
             return
         self._set_params(params)
+        self._updating = True
+        try:
+            self.preset.value = preset_name(params)
+        finally:
+            self._updating = False
         self.tuning_note.content = (f"{RANGES[name].label if name in RANGES else name} = "
                                     f"{md(value)}")
+
+    def _apply_preset(self) -> None:
+        name = self.preset.value
+        if name in PRESETS:
+            self._apply(PRESETS[name], f"preset {md(name)} applied")
 
     def _apply(self, params: Params, note: str) -> None:
         self._set_params(params)
@@ -240,9 +258,10 @@ class ControlPanel:
     def show_params(self, params: Params) -> None:
         self._updating = True
         try:
+            self.preset.value = preset_name(params)
             for name, h in self.controls.items():
                 v = getattr(params, name)
-                h.value = v.value if isinstance(v, SolveMode) else v
+                h.value = v.value if isinstance(v, StrEnum) else v
         finally:
             self._updating = False
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from console.params import Params, SolveMode
+from console.params import OperatingHand, OutputLimit, Params, SolveMode
 
 
 @dataclass(frozen=True)
@@ -20,13 +20,27 @@ RANGES: dict[str, Range] = {
     "deadband_position_m": Range("Dead band, position (m)", 0.0, 0.05, 0.001),
     "deadband_orientation_rad": Range("Dead band, orientation (rad)", 0.0, 0.3, 0.005),
     "mean_window": Range("Mean window", 1, 20, 1),
+    "one_euro_min_cutoff_hz": Range("One Euro: min cut-off (Hz)", 0.05, 10.0, 0.05),
+    "one_euro_beta": Range("One Euro: beta (Hz per m/s)", 0.0, 500.0, 1.0),
+    "one_euro_d_cutoff_hz": Range("One Euro: speed cut-off (Hz)", 0.1, 10.0, 0.1),
+    "one_euro_rot_min_cutoff_hz": Range("One Euro: min cut-off, turning (Hz)", 0.05, 10.0,
+                                        0.05),
+    "one_euro_rot_beta": Range("One Euro: beta, turning (Hz per rad/s)", 0.0, 100.0, 0.5),
+    "one_euro_noise_floor": Range("One Euro: noise floor (sigmas)", 0.0, 6.0, 0.25),
+    "play_noise_sigmas": Range("Play: leftover noise (sigmas)", 0.0, 12.0, 0.5),
+    "prediction_s": Range("Prediction (s)", 0.0, 0.2, 0.005),
+    "play_position_m": Range("Play, position (m)", 0.0, 0.02, 0.0005),
+    "play_orientation_rad": Range("Play, orientation (rad)", 0.0, 0.2, 0.005),
     "ik_budget_s": Range("IK time budget (s)", 0.001, 0.02, 0.001),
+    "ik_budget_unreachable_s": Range("IK budget out of reach (s)", 0.0005, 0.02, 0.0005),
     "ik_tolerance": Range("IK tolerance", 1e-6, 1e-3, 1e-6),
     "alpha": Range("Alpha", 0.05, 1.0, 0.05),
     "beta": Range("Beta", 0.0, 0.1, 0.001),
     "sample_time_s": Range("Sample time (s)", 0.05, 2.0, 0.05),
     "median_window": Range("Median window", 1, 21, 1),
     "velocity_limit_rad_s": Range("Velocity limit (rad/s)", 0.05, 2.6, 0.05),
+    "acceleration_limit_rad_s2": Range("Acceleration limit (rad/s²)", 0.5, 50.0, 0.5),
+    "jerk_limit_rad_s3": Range("Jerk limit (rad/s³)", 10.0, 2000.0, 10.0),
     "jump_threshold_rad": Range("Large jump (rad)", 0.1, 3.0, 0.05),
     "jump_speed_fraction": Range("Large jump speed (fraction)", 0.1, 1.0, 0.05),
     "singularity_slow_cond": Range("Singularity: slow from (cond)", 10, 500, 5),
@@ -43,8 +57,14 @@ RANGES: dict[str, Range] = {
     "pose_mismatch_rad": Range("Measured pose refused beyond (rad)", 0.1, 3.0, 0.05),
 }
 
-CHOICES: dict[str, tuple[str, ...]] = {"solve_mode": tuple(m.value for m in SolveMode)}
-SWITCHES = {"position_only": "Position only IK", "collision_check": "Collision check"}
+CHOICES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "operating_hand": ("Operating hand", tuple(h.value for h in OperatingHand)),
+    "solve_mode": ("IK solve mode", tuple(m.value for m in SolveMode)),
+    "output_limit": ("Output: limit", tuple(m.value for m in OutputLimit)),
+}
+SWITCHES = {"one_euro": "One Euro filter", "position_only": "Position only IK",
+            "follow_nearest": "Out of reach: follow the nearest pose",
+            "collision_check": "Collision check"}
 
 
 def all_controls_cover_params() -> bool:
