@@ -15,7 +15,7 @@ from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.leap_service import LeapServiceSource
-from console.inputs.replay import ReplaySource
+from console.inputs.replay import ReplaySource, bundled_recordings, recording_path
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.inputs.web_input import BrowserHandSource
 from console.links.base import HardwareLink
@@ -92,7 +92,7 @@ def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
     """``demo``, ``leap`` (the Leap service at leap_url), ``webcam`` or ``gamepad`` (the
     console's web pages, served on web_host:web_port: only a page with ``web_key`` drives
     the arm, or any page of their origin when ``web_open``) or ``replay:FILE`` (a Leap
-    .json.gz recording or a console .mcap)."""
+    .json.gz recording or a console .mcap; a bundled recording by its name)."""
     if spec == "demo":
         return demo or ScriptedOperator()
     if spec == "leap":
@@ -101,11 +101,13 @@ def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
         return BrowserHandSource(spec, web_host, web_port, accept_key=web_key,
                                  open_access=web_open, allow_origins=allow_origins)
     if spec.startswith("replay:"):
-        path = Path(spec[len("replay:"):])
+        path = recording_path(spec[len("replay:"):])
         if not path.is_file():
-            raise ValueError(f"no such recording: {path}")
+            raise ValueError(f"no such recording: {path} (the bundled ones: "
+                             f"{', '.join(bundled_recordings())})")
         return ReplaySource.from_file(path, speed)
-    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad or replay:FILE")
+    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad, gizmo or "
+                     "replay:FILE")
 
 
 def simulated_arm(controller: Controller) -> SimulatedArm:

@@ -61,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "Motion service, see --leap-url), 'webcam' (hand tracking in a "
                         "browser tab, MediaPipe), 'gamepad' (jog with a gamepad in a browser "
                         "tab), 'gizmo' (drag the target in the browser) or 'replay:FILE' (a "
-                        "Leap .json.gz recording or a console .mcap)")
+                        "Leap .json.gz recording or a console .mcap; replay:grab, replay:wave "
+                        "... the recordings that come with the console)")
     p.add_argument("--web-port", type=int, default=WEB_PORT,
                    help=f"port of the webcam and gamepad pages (default {WEB_PORT})")
     p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",

@@ -82,7 +82,7 @@ class Params:
     # Out of reach: follow the nearest pose the IK reaches (off: the study's freeze), and
     # spend at most this on each such tick, starting from the last nearest pose.
     follow_nearest: bool = True
-    ik_budget_unreachable_s: float = 0.001
+    ik_budget_unreachable_s: float = 0.0002
     # Output stabilisation (stage 5): alpha-beta and median (the study's), then the way to
     # the goal: speed-limited, or speed, acceleration (and jerk) limited. Each limit is
     # capped by the robot's own (robot.toml).

@@ -6,22 +6,18 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
+from console.inputs.replay import RECORDINGS
 from console.robots import Robot, load_robot
-from console.robots.paths import REPO_ROOT
 
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 settings.load_profile("ci")
 
-LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
-
-
 @pytest.fixture(scope="session")
 def leap_dir() -> Path:
-    if not LEAP_DIR.is_dir():
-        pytest.skip(f"recordings not found at {LEAP_DIR}")
-    return LEAP_DIR
+    """The recordings that come with the console (in the repository: nothing skips)."""
+    return RECORDINGS
 
 
 @pytest.fixture(scope="session")

@@ -48,7 +48,11 @@ def tab(app: ConsoleApp, token: str | None = None, **kw) -> ViserWire:
 
 
 def signed_in(app: ConsoleApp, wire: ViserWire) -> bool:
-    return wire.find("EMERGENCY STOP (Esc)", timeout_s=10) is not None
+    """The tab has its panel, and the console has finished building it."""
+    if wire.find("EMERGENCY STOP (Esc)", timeout_s=10) is None:
+        return False
+    eventually(lambda: app._signed <= set(app.consoles))
+    return True
 
 
 def state(app: ConsoleApp) -> State:

@@ -29,6 +29,11 @@ def test_pipeline_bench_times_the_real_path():
     out = json.loads(proc.stdout)
     assert 0 < out["p50_ms"] <= out["p99_ms"]
     assert out["ik_ran_fraction"] > 0.1  # the frames moved the target: IK was in the path
+    assert 0 < out["study_preset"]["p50_ms"] <= out["study_preset"]["p99_ms"]
+    reach = out["out_of_reach"]
+    assert reach["adaptive"]["unreachable_ticks"] > 200 and reach["study"]["unreachable_ticks"]
+    # The study spends its whole IK budget failing on every such tick; the default does not.
+    assert reach["adaptive"]["p50_ms"] < reach["study"]["p50_ms"]
 
 
 def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
@@ -57,3 +62,24 @@ def test_estop_bench_measures_the_stop_quiet_and_under_a_sign_in_flood():
         assert estop["n"] == 3 and 0 < estop["median_ms"] <= estop["max_ms"] < 500
     flood = out["flood"]
     assert flood["tries_sent"] > 1000 and flood["tries_judged"] <= 2 * 3 + 4
+
+
+def test_fidelity_bench_measures_both_presets_on_every_stream():
+    proc = subprocess.run([sys.executable, "-m", "console", "bench", "fidelity", "--seeds",
+                           "1", "--presets", "adaptive,study", "--json"], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert set(out["presets"]) == {"adaptive", "study"}
+    names = set(out["presets"]["adaptive"])
+    assert {"still_0.2mm", "ramp_10mm_s", "sine_0.5hz", "step_20mm", "wrist_sweep"} <= names
+    for preset in out["presets"].values():
+        assert {"lag_ms", "rms_mm", "rms0_mm", "rot_rms_deg", "peak_accel_rad_s2"} <= set(
+            preset["ramp_10mm_s"])
+        assert "jitter_mm_s" in preset["still_1.0mm"]
+        assert "overshoot_mm" in preset["step_20mm"]
+    # The study's lag on a slow ramp is what the issue measured on recorded runs (126 ms
+    # at 13 mm/s): its filters, not a broken harness.
+    assert 100 < out["presets"]["study"]["ramp_10mm_s"]["lag_ms"] < 200
+    met = {t["target"].split(":")[0]: t["met"] for t in out["targets"]}
+    assert met["ramp_10mm_s"] and met["step_20mm"]

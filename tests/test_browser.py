@@ -20,7 +20,7 @@ from PIL import Image
 
 from console.app import TrialOptions
 from console.bench.browser import WsRecorder
-from console.params import Params
+from console.params import PRESETS, Params
 from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
@@ -101,31 +101,48 @@ def test_keys_s_space_and_escape(console):
 
 def test_a_slider_change_reaches_the_running_pipeline(console):
     app, page, _ = console
-    index = list(RANGES).index("alpha")
+    index = list(RANGES).index("velocity_limit_rad_s")
     thumb = page.locator('[role="slider"]').nth(index)
-    assert thumb.get_attribute("aria-valuenow") == "0.4"
+    assert thumb.get_attribute("aria-valuenow") == "0.5"
     thumb.focus()
     page.keyboard.press("ArrowRight")
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
-    assert math.isclose(app.loop.controller.params.alpha, 0.45)
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
+    assert math.isclose(app.loop.controller.params.velocity_limit_rad_s, 0.55)
+    # The preset the panel shows follows: a change makes the set "custom".
+    wait_for(page, lambda: app.consoles[next(iter(app.consoles))].panel.preset.value
+             == "custom")
 
 
 def test_settings_save_reset_and_load_from_the_panel(console):
     app, page, _ = console
-    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("alpha"))
+    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("velocity_limit_rad_s"))
     thumb.focus()
     page.keyboard.press("ArrowRight")
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
     page.get_by_role("button", name="Save settings").click()
     path = app.options.sessions / "settings" / f"{app.options.settings_name}.json"
     wait_for(page, path.exists)
-    assert '"alpha": 0.45' in path.read_text()
+    assert '"velocity_limit_rad_s": 0.55' in path.read_text()
     page.get_by_role("button", name="Reset to defaults").click()
     wait_for(page, lambda: app.loop.snapshot().params == Params())
-    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.4")
+    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.5")
     page.get_by_role("button", name="Load settings").click()
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.alpha, 0.45))
-    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.45")
+    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
+    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.55")
+
+
+def test_the_study_preset_is_one_click_away(console):
+    app, page, _ = console
+    page.get_by_role("combobox", name="Preset").click()
+    page.get_by_role("option", name="study", exact=True).click()
+    page.get_by_role("button", name="Apply preset").click()
+    wait_for(page, lambda: app.loop.snapshot().params == PRESETS["study"])
+    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("alpha"))
+    wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.4")  # the study's
+    page.get_by_role("combobox", name="Preset").click()
+    page.get_by_role("option", name="adaptive", exact=True).click()
+    page.get_by_role("button", name="Apply preset").click()
+    wait_for(page, lambda: app.loop.snapshot().params == Params())
 
 
 def test_switching_robots_reloads_the_scene(console):

@@ -195,3 +195,41 @@ def test_a_tracker_that_restarts_its_clock_is_taken_back_after_hand_lost(hdt):
     # While the hand is still seen, time going back is refused as before.
     d.tick([frame(0.0005, (0, 200, 0))])
     assert d.c.rejections["timestamp_not_increasing"] == 1
+
+
+def test_out_of_reach_the_arm_follows_the_nearest_pose_and_says_so(hdt):
+    """The default: not frozen, the arm goes as far towards the target as it reaches, and
+    each such tick's IK keeps to the short budget, starting from the last nearest pose."""
+    ends = {}
+    budgets: list[tuple[bool, float]] = []  # (the last solve failed, this solve's budget)
+    for preset in ("adaptive", "study"):
+        d = Driver(hdt, Params() if preset == "adaptive" else STUDY).started()
+        if preset == "adaptive":
+            solve = d.c.ik.solve
+
+            def spy(*args, _solve=solve, _d=d, **kw):
+                budgets.append((_d.c._unreachable, kw["budget_s"]))
+                return _solve(*args, **kw)
+
+            d.c.ik.solve = spy
+        t0 = d.t
+        # The hand reaches away from the operator, on and on: 2 m out of the workspace.
+        r = d.run(3.0, lambda t, t0=t0: (0, 200, -min(400.0, 150.0 * (t - t0))))
+        assert r.state is State.UNREACHABLE and r.message.startswith("Position not reachable")
+        ends[preset] = (d, r)
+    d, r = ends["adaptive"]
+    # It followed the nearest pose, until stretched out short of a singularity.
+    assert any("nearest pose" in x.message for x in d.results)
+    assert "singularity" in r.message
+    target = r.target_pose.translation
+    follow = np.linalg.norm(r.ee_pose.translation - target)
+    frozen = np.linalg.norm(ends["study"][1].ee_pose.translation - target)
+    assert follow < frozen - 0.05, (follow, frozen)
+    # Each solve after an unreachable one gets the short budget. (A target that stays put
+    # is not solved again at all.)
+    after_failure = [b for failed, b in budgets if failed]
+    assert after_failure and set(after_failure) == {d.c.params.ik_budget_unreachable_s}
+    assert {b for failed, b in budgets if not failed} == {d.c.params.ik_budget_s}
+    assert all(np.all(np.isfinite(x.q)) for x in d.results)
+    r = d.run(2.0, (0, 200, 0))  # back within reach: following again
+    assert r.state is State.RUNNING

@@ -91,3 +91,35 @@ def test_demo_operator_drives_the_arm_to_both_sides(hdt):
     y0 = hdt.initial_pose.translation[1]
     assert max(ys) > y0 + 0.15 and min(ys) < y0 - 0.07
     assert sum(snap.stats.rejections.values()) == 0
+
+
+def test_the_loop_reports_how_far_the_tool_trails_the_hand_and_its_jitter(hdt):
+    """The live figures the panel shows: lag while the demo hand moves to the left buoy
+    (3 to 7 s), jitter while it holds there with its tremor (7 to 17 s)."""
+    loop, _ = make_loop(hdt, auto_start=True)
+    dt = 1 / 120
+    lags, jitters = [], []
+    for k in range(int(16.5 / dt)):
+        s = loop.step(k * dt, dt).stats
+        if s.lag_ms is not None:
+            lags.append(s.lag_ms)
+        if s.jitter_mm_s is not None and k * dt > 11.0:
+            jitters.append(s.jitter_mm_s)
+    loop.stop()
+    assert jitters and max(jitters) < 1.0  # the demo's tremor: the tool stands still
+    assert lags and 0.0 < np.median(lags) < 150.0
+
+
+def test_a_synthetic_source_is_the_operating_hand(hdt):
+    """The demo hand (like the gamepad's and the gizmo's) follows the operating hand."""
+    c = Controller(hdt, Params().replace(operating_hand="left"))
+    source = ScriptedOperator()
+    loop = ControlLoop(c, source, simulated_arm(c), auto_start=True)
+    assert source.hand_type == "left"
+    for k in range(60):
+        snap = loop.step(k / 120, 1 / 120)
+    assert snap.tick.state is State.RUNNING and not c.rejections
+    loop.set_params(Params())
+    loop.step(0.51, 1 / 120)
+    assert source.hand_type == "right"
+    loop.stop()

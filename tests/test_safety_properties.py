@@ -17,7 +17,8 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from console.params import Params, SolveMode
+from console.inputs.replay import load_leap_recording, recording_path
+from console.params import PRESETS, OutputLimit, SolveMode
 from console.pipeline.controller import Command, Controller
 from console.pipeline.states import HOLDING, State
 from console.robots import load_robot
@@ -90,12 +91,16 @@ def scenario(draw):
         link = draw(st.integers(0, 30)) > 0
         params = None
         if draw(st.integers(0, 40)) == 0:
-            params = Params(
+            base = PRESETS[draw(st.sampled_from(list(PRESETS)))]
+            params = base.replace(
                 velocity_limit_rad_s=draw(st.floats(0.05, 2.6)),
                 alpha=draw(st.floats(0.05, 1.0)),
                 median_window=draw(st.integers(1, 9)),
                 solve_mode=draw(st.sampled_from([SolveMode.SPEED, SolveMode.DISTANCE])),
                 position_only=draw(st.booleans()),
+                output_limit=draw(st.sampled_from(list(OutputLimit))),
+                acceleration_limit_rad_s2=draw(st.floats(0.5, 30.0)),
+                prediction_s=draw(st.floats(0.0, 0.1)),
                 ik_budget_s=0.002,
             )
         ticks.append((frames, cmd, link, params))
@@ -103,18 +108,38 @@ def scenario(draw):
     return [([json.dumps(frame_dict(0.0))], Command.START, True, None), *ticks]
 
 
+def accelerated_too_much(c: Controller, robot, steps: list[np.ndarray], results) -> bool:
+    """Over the last three ticks, all following with nothing in between (no transition,
+    no collision slow-down, the same parameters): the change of the arm's speed is over
+    the acceleration limit in force."""
+    p = c.params
+    if p.output_limit is OutputLimit.VELOCITY or len(results) < 3:
+        return False
+    last = results[-3:]
+    if any(r.state not in (State.RUNNING, State.UNREACHABLE) or r.transitions
+           or r.collision_scale < 1.0 for r in last):
+        return False
+    amax = np.minimum(p.acceleration_limit_rad_s2, robot.max_acceleration)
+    change = np.abs(steps[-1] - steps[-2]) / DT / DT
+    return bool(np.any(change > amax * (1 + 1e-6) + 1e-6))
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
 @pytest.mark.parametrize("robot_name", list(ROBOTS))
 # No shrinking: these streams are long and shrinking them takes minutes; a failure still
 # prints the whole falsifying stream.
-@settings(max_examples=50, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
+@settings(max_examples=40, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(scenario())
-def test_invariants_hold_on_any_stream(robot_name, events):
+def test_invariants_hold_on_any_stream(robot_name, preset, events):
     robot = ROBOTS[robot_name]
     kin = robot.kinematics
     lower = np.concatenate([kin.lower, robot.hand_lower])
     upper = np.concatenate([kin.upper, robot.hand_upper])
-    c = Controller(robot)
+    c = Controller(robot, PRESETS[preset])
+    steps: list[np.ndarray] = []
+    results = []
+    params_changed_at = -10
     prev_q = np.concatenate([c.q_arm, c.q_hand])
     prev_state = c.states.state
     prev_clearance = robot.collision.clearance(prev_q).distance_m
@@ -122,6 +147,7 @@ def test_invariants_hold_on_any_stream(robot_name, events):
     for k, (frames, cmd, link, params) in enumerate(events):
         if params is not None:
             c.set_params(params)
+            params_changed_at = k
         if cmd is not None:
             c.command(cmd)
         r = c.tick(k * DT, DT, frames, link)
@@ -142,4 +168,48 @@ def test_invariants_hold_on_any_stream(robot_name, events):
         clearance = robot.collision.clearance(q).distance_m
         assert clearance >= min(prev_clearance, c.params.collision_stop_distance_m) - 1e-5, \
             "closer than the stop distance"
+        steps.append((q - prev_q)[:n_arm])
+        results.append(r)
+        if k - params_changed_at > 2:
+            assert not accelerated_too_much(c, robot, steps, results), "too much acceleration"
         prev_q, prev_state, prev_clearance = q, r.state, clearance
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+@pytest.mark.parametrize("recording", ["grab", "rollAndPitchCropped", "confidence2", "wave"])
+def test_real_recordings_keep_the_invariants(recording, preset):
+    """The recordings that come with the console, replayed tick by tick on the HDT-style
+    arm with each preset: inside the limits, never too fast, never accelerating past the
+    limit, nothing moving while holding."""
+    robot = ROBOTS["hdt_adroit"]
+    kin = robot.kinematics
+    frames = load_leap_recording(recording_path(recording))
+    c = Controller(robot, PRESETS[preset])
+    prev_q = np.concatenate([c.q_arm, c.q_hand])
+    steps: list[np.ndarray] = []
+    results = []
+    i = 0
+    t_end = frames[-1].offset_s + 0.5
+    for k in range(int(t_end / DT)):
+        now = k * DT
+        batch = []
+        while i < len(frames) and frames[i].offset_s <= now:
+            batch.append(frames[i].raw)
+            i += 1
+        if k == 5:
+            c.command(Command.START)
+        r = c.tick(now, DT, batch)
+        q = r.q
+        assert np.all(np.isfinite(q))
+        assert np.all(q[:kin.n] >= kin.lower - 1e-12) and np.all(q[:kin.n] <= kin.upper + 1e-12)
+        step = q - prev_q
+        speed = np.minimum(c.params.velocity_limit_rad_s, kin.max_velocity)
+        assert np.all(np.abs(step[:kin.n]) <= speed * DT + 1e-9)
+        steps.append(step[:kin.n])
+        results.append(r)
+        assert not accelerated_too_much(c, robot, steps, results)
+        if r.state in HOLDING and (not results[:-1] or results[-2].state in HOLDING) \
+                and not r.transitions:
+            assert np.array_equal(q, prev_q)
+        prev_q = q
+    assert any(r.state is State.RUNNING for r in results)

@@ -24,7 +24,7 @@ from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
 from console.inputs.leap_service import DEFAULT_URL
-from console.inputs.replay import load_leap_recording
+from console.inputs.replay import load_leap_recording, recording_path
 
 GREETING = {"serviceVersion": "2.3.1+33747", "version": 6}
 DEVICE_EVENT = {"event": {"state": {"attached": True, "id": "LP00000000001",
@@ -104,7 +104,9 @@ def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(
         prog="python -m console leap-service",
         description="Serve a Leap recording over the Leap service's WebSocket protocol (v6).")
-    p.add_argument("recording", type=Path, help="a Leap .json.gz recording")
+    p.add_argument("recording", type=recording_path,
+                   help="a Leap .json.gz recording, or a bundled one by its name (grab, "
+                        "wave, pinch, rollAndPitchCropped, waiting-short, confidence2)")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=default_port)
     p.add_argument("--loop", action="store_true", help="repeat the recording for ever")

@@ -1,5 +1,10 @@
 """Replay a recording at its recorded timing (or faster): Leap .json.gz recordings as
-the leapjs-playback project writes them, or a console MCAP recording's /hand topic."""
+the leapjs-playback project writes them, or a console MCAP recording's /hand topic.
+
+Six real Leap recordings come with the console (``recordings/``, from the leapjs-playback
+project, Apache-2.0; their README and licence are beside them): ``replay:grab`` names one
+by its own name, ``replay:FILE`` takes any file.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from console.recording.mcap_recorder import read_hand_frames
+
+RECORDINGS = Path(__file__).resolve().parent / "recordings"
+
+
+def bundled_recordings() -> list[str]:
+    """The names of the recordings that come with the console."""
+    return sorted(p.name.removesuffix(".json.gz") for p in RECORDINGS.glob("*.json.gz"))
+
+
+def recording_path(name_or_path: str) -> Path:
+    """A bundled recording by its name (``grab``), else the file the text names."""
+    if name_or_path in bundled_recordings():
+        return RECORDINGS / f"{name_or_path}.json.gz"
+    return Path(name_or_path)
 
 
 @dataclass(frozen=True)

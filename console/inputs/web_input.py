@@ -104,6 +104,15 @@ class BrowserHandSource:
         if self._error is not None:
             raise OSError(f"cannot serve the {kind} page on {host}:{port}: {self._error}")
 
+    @property
+    def hand_type(self) -> str:
+        """The gamepad's virtual hand is the operating hand (the webcam's are as seen)."""
+        return self._jog.hand_type
+
+    @hand_type.setter
+    def hand_type(self, value: str) -> None:
+        self._jog.hand_type = value
+
     # InputSource -------------------------------------------------------------------------
 
     def poll(self, now_s: float) -> list[str]:

@@ -120,6 +120,12 @@ class _InputStage:
         self.mean.reset()
         self.reset_one_euro()
 
+    def start_at_rest(self, t_s: float, p: Params) -> None:
+        """The filters' first sample: the baseline itself (no offset) at its time."""
+        self.reset_one_euro()
+        if p.one_euro:
+            self.one_euro(np.zeros(6), t_s, p)
+
     def reset_one_euro(self) -> None:
         self.position.reset()
         self.rotation.reset()
@@ -132,7 +138,7 @@ class _InputStage:
         xyz = OneEuroSettings(p.one_euro_min_cutoff_hz, p.one_euro_beta,
                               p.one_euro_d_cutoff_hz, p.one_euro_noise_floor)
         rot = OneEuroSettings(p.one_euro_rot_min_cutoff_hz, p.one_euro_rot_beta,
-                              p.one_euro_d_cutoff_hz)
+                              p.one_euro_d_cutoff_hz, p.one_euro_noise_floor)
         position = self.position.step(offset[:3], t_s, xyz)
         rotation = self.rotation.step(pin.rpy.rpyToMatrix(*(float(a) for a in offset[3:])),
                                       t_s, rot)
@@ -143,10 +149,14 @@ class _InputStage:
         leftover = math.sqrt(3.0) * output_noise(self.position.noise.sigma,
                                                  p.one_euro_min_cutoff_hz,
                                                  self.position.interval_s)
+        leftover_rot = math.sqrt(3.0) * output_noise(self.rotation.noise.sigma,
+                                                     p.one_euro_rot_min_cutoff_hz,
+                                                     self.rotation.interval_s)
         radius = max(p.play_position_m, p.play_noise_sigmas * leftover)
+        radius_rot = max(p.play_orientation_rad, p.play_noise_sigmas * leftover_rot)
         return np.concatenate([self.play_position.step(position, radius),
                                self.play_rotation.step(pin.rpy.matrixToRpy(rotation),
-                                                       p.play_orientation_rad)])
+                                                       radius_rot)])
 
 
 def _limiter(kind: OutputLimit) -> JointLimiter | None:
@@ -175,6 +185,7 @@ class Controller:
         self._hand_goal = self.q_hand.copy()
         role_of = {joint: role for role, joint in robot.settings.hand.roles.items()}
         self._hand_roles = [role_of.get(name, "") for name in robot.hand_names]
+        self._hand_role_set = frozenset(self._hand_roles)
         self._q_ik = self.q_arm.copy()
         self._baseline: Baseline | None = None
         self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
@@ -299,28 +310,29 @@ class Controller:
         large jump away); acceleration and jerk limited as the parameters say. Returns
         (command, whether the goal was a large jump)."""
         p = self.params
-        step = limit_step(self.q_arm, goal, speeds, dt_s, p.jump_threshold_rad,
-                          p.jump_speed_fraction, speed_scale)
         if p.output_limit is OutputLimit.VELOCITY:
             self._limiter = None
             self._limiter_kind = None
+            step = limit_step(self.q_arm, goal, speeds, dt_s, p.jump_threshold_rad,
+                              p.jump_speed_fraction, speed_scale)
             return clamp_to_limits(step.q, self.kin.lower, self.kin.upper), step.large_jump
         if self._limiter is None or self._limiter_kind is not p.output_limit:
             self._limiter = _limiter(p.output_limit)
             self._limiter_kind = p.output_limit
             assert self._limiter is not None
             self._limiter.reset(self.q_arm)
-        scale = (p.jump_speed_fraction if step.large_jump else 1.0) * max(0.0, speed_scale)
-        vmax = speeds * scale
-        q, _ = self._limiter.step(goal, vmax,
+        large = bool(np.max(np.abs(goal - self.q_arm), initial=0.0) > p.jump_threshold_rad)
+        scale = (p.jump_speed_fraction if large else 1.0) * max(0.0, speed_scale)
+        q, _ = self._limiter.step(goal, speeds * scale,
                                   np.minimum(p.acceleration_limit_rad_s2,
                                              self.robot.max_acceleration),
                                   np.minimum(p.jerk_limit_rad_s3, self.robot.max_jerk), dt_s)
         # The speed limit is a hard one: a new setting applies at once, acceleration or
         # not. The slow-downs for a large jump or near a singularity are the limiter's to
         # brake into, within the acceleration limit.
-        capped = limit_step(self.q_arm, q, speeds, dt_s, math.inf, 1.0).q
-        return clamp_to_limits(capped, self.kin.lower, self.kin.upper), step.large_jump
+        if np.any(np.abs(q - self.q_arm) > speeds * dt_s):
+            q = limit_step(self.q_arm, q, speeds, dt_s, math.inf, 1.0).q
+        return clamp_to_limits(q, self.kin.lower, self.kin.upper), large
 
     def _reset_output_filters(self) -> None:
         self._alpha_beta.reset(self.q_arm)
@@ -339,9 +351,11 @@ class Controller:
                 assert self.latest_hand is not None
                 self._baseline = Baseline.of(self.latest_hand)
                 self._input.reset()
-                # The dead band starts at the baseline (zero offset): tremor between the
-                # baseline frame and the next must not get through as the first sample.
+                # The dead band and the One Euro filter start at the baseline (zero
+                # offset): tremor between the baseline frame and the next must not get
+                # through as the first sample.
                 self._input.deadband.reset(np.zeros(6))
+                self._input.start_at_rest(self.latest_hand.timestamp_s, self.params)
                 self._offset = None
                 self._raw_offset = None
                 self._solved_offset = None
@@ -462,7 +476,7 @@ class Controller:
     def _hand_goal_from(self, hand: HandFrame) -> np.ndarray:
         hs = self.robot.settings.hand
         if hs.kind == "hdt":
-            angles = finger_angles(hand)
+            angles = finger_angles(hand, roles=self._hand_role_set)
             goal = self._hand_goal.copy()
             for i, role in enumerate(self._hand_roles):
                 if role in angles and math.isfinite(angles[role]):
@@ -577,6 +591,8 @@ class Controller:
                     self._q_ik = nearest
                     self.last_valid_ee_m = self.kin.fk(nearest).translation.copy()
                     detail = detail or "following the nearest pose the arm reaches"
+                else:  # stretched out towards it: as near as the arm may go
+                    detail = detail or "holding short of a singularity, as near as it goes"
             note(sm.ik_outcome(now_s, ok, detail))
 
         # 4. Output stabilisation, the velocity limit and the collision guard.
@@ -640,6 +656,8 @@ class Controller:
             else np.zeros(len(q_before))
 
         ee = self.kin.fk(self.q_arm)
+        raw_target = target_pose(self.robot.initial_pose, self._raw_offset) \
+            if self._raw_offset is not None and self._baseline is not None else None
         return TickResult(
             time_s=now_s, state=sm.state, message=sm.message, notice=notice,
             q=self._command_q(), velocity=velocity,
@@ -650,5 +668,5 @@ class Controller:
             transitions=tuple(transitions), accepted_frames=accepted,
             clearance=self._clearance, collision_held=held,
             collision_scale=guarded.scale if guarded is not None else 1.0,
-            withhold=self._pose_refused,
+            withhold=self._pose_refused, raw_target_pose=raw_target,
         )

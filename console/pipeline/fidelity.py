@@ -40,6 +40,30 @@ def best_lag(t: np.ndarray, actual: np.ndarray, tt: np.ndarray, truth: np.ndarra
     return best[0], float(np.sqrt(best[1]))
 
 
+def best_lag_uniform(t: np.ndarray, actual: np.ndarray, truth: np.ndarray,
+                     max_lag_s: float) -> float:
+    """``best_lag`` for two paths sampled at the same, about even, times (a running
+    console's ticks), cheap enough for its control thread: the error for every whole
+    number of samples' shift at once, then a parabola through the best three for the
+    fraction of a sample."""
+    step = float(t[-1] - t[0]) / max(1, len(t) - 1)
+    shifts = int(max_lag_s / step)
+    n = len(t) - shifts
+    if step <= 0 or n < 2:
+        return 0.0
+    windows = np.lib.stride_tricks.sliding_window_view(truth, n, axis=0)  # (shifts+1, d, n)
+    err = windows[::-1] - actual[shifts:].T[None, :, :]
+    mse = np.einsum("kdn,kdn->k", err, err)
+    k = int(np.argmin(mse))
+    frac = 0.0
+    if 0 < k < shifts:
+        below, at, above = mse[k - 1], mse[k], mse[k + 1]
+        curve = below - 2 * at + above
+        if curve > 0:
+            frac = 0.5 * (below - above) / curve
+    return (k + frac) * step
+
+
 def rms_distance(a: np.ndarray, b: np.ndarray) -> float:
     d = a - b
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if len(d) else 0.0
@@ -73,6 +97,7 @@ class LiveFidelity:
         self.max_lag_s = max_lag_s
         self._samples: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
 
+
     def add(self, t_s: float, hand_target_m: np.ndarray, tool_m: np.ndarray) -> None:
         self._samples.append((t_s, np.asarray(hand_target_m, float), np.asarray(tool_m, float)))
         while self._samples and self._samples[0][0] < t_s - self.window_s:
@@ -87,15 +112,14 @@ class LiveFidelity:
         t = np.array([s[0] for s in self._samples])
         hand = np.array([s[1] for s in self._samples])
         tool = np.array([s[2] for s in self._samples])
-        n = max(1, int(self.SMOOTH_S / max(1e-3, float(np.median(np.diff(t))))))
+        n = max(1, int(self.SMOOTH_S * (len(t) - 1) / max(1e-3, float(t[-1] - t[0]))))
         kernel = np.ones(n) / n
         smooth = np.stack([np.convolve(hand[:, i], kernel, mode="valid") for i in range(3)],
                           axis=1)
         travelled_mm = 1e3 * float(np.max(np.linalg.norm(smooth - smooth[0], axis=1)))
         if travelled_mm >= self.MOVING_MM:
-            keep = t >= t[0] + self.max_lag_s  # every shift has its hand sample
-            lag, _ = best_lag(t[keep], tool[keep], t, hand, self.max_lag_s, 0.002)
-            return LiveFigures(1e3 * lag, None)
+            return LiveFigures(1e3 * float(best_lag_uniform(t, tool, hand, self.max_lag_s)),
+                               None)
         if travelled_mm <= self.STILL_MM:
             return LiveFigures(None, 1e3 * path_speed(t, tool))
         return LiveFigures(None, None)

@@ -61,8 +61,13 @@ def relative_rpy(frame_a: np.ndarray, frame_b: np.ndarray) -> np.ndarray:
     return pin.rpy.matrixToRpy(frame_a.T @ frame_b)
 
 
-def finger_angles(hand: HandFrame, gains: FingerGains = FingerGains()) -> dict[str, float]:
-    """Unclamped hand-joint values by role: thumb_base, thumb_prox, index_prox, middle_prox.
+ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox", "ring_prox", "pinky_prox")
+
+
+def finger_angles(hand: HandFrame, gains: FingerGains = FingerGains(),
+                  roles: frozenset[str] | tuple[str, ...] = ROLES) -> dict[str, float]:
+    """Unclamped hand-joint values by role: thumb_base, thumb_prox, index_prox, middle_prox
+    (and ring_prox, pinky_prox), of those in ``roles`` (the robot's hand has only some).
 
     Roles whose fingers are not tracked in this frame are left out.
     """
@@ -70,14 +75,15 @@ def finger_angles(hand: HandFrame, gains: FingerGains = FingerGains()) -> dict[s
     index = hand.finger("index")
     thumb = hand.finger("thumb")
     n = hand.palm_normal
-    if index is not None and thumb is not None:
+    if index is not None and thumb is not None and ("thumb_base" in roles
+                                                    or "thumb_prox" in roles):
         index_meta = bone_frame(index.bone_direction(METACARPAL), n)
         thumb_tip = bone_frame(thumb.bone_direction(DISTAL), n)
         rpy = relative_rpy(index_meta, thumb_tip)
         out["thumb_base"] = rpy[0] * gains.thumb_base_scale + gains.thumb_base_offset
         out["thumb_prox"] = rpy[1] * gains.thumb_prox_scale + gains.thumb_prox_offset
     for name in ("index", "middle", "ring", "pinky"):
-        f = hand.finger(name)
+        f = hand.finger(name) if f"{name}_prox" in roles else None
         if f is None:
             continue
         rpy = relative_rpy(

@@ -85,6 +85,10 @@ class NoiseEstimate:
     def sigma(self) -> float:
         return 0.0 if self._var is None else math.sqrt(self._var)
 
+    @property
+    def samples(self) -> int:
+        return self._n
+
     def update(self, residual: np.ndarray, interval_s: float) -> float:
         """One sample of (dx - dxh) T_e: a position deviation."""
         sample = float(np.dot(residual, residual)) / len(residual)
@@ -103,6 +107,10 @@ def output_noise(sigma: float, min_cutoff_hz: float, interval_s: float) -> float
 
 # A sample arriving within this of the last counts as arriving this long after it.
 MIN_INTERVAL_S = 1e-4
+# With a noise floor, the cut-off stays at its minimum until the noise has been measured
+# over this many samples (80 ms at a tracker's rate): the first frames' speed estimate,
+# with no noise to weigh it against, would open the filter to noise.
+NOISE_WARMUP_SAMPLES = 10
 
 
 @dataclass
@@ -142,6 +150,8 @@ class OneEuroVector:
         if s.noise_floor > 0:
             floor = math.sqrt(len(x)) * sigma / interval * math.sqrt(a_d / (2.0 - a_d))
             speed = max(0.0, speed - s.noise_floor * floor)
+            if self.noise.samples < NOISE_WARMUP_SAMPLES:
+                speed = 0.0
         # What of the speed stands out of the noise: the prediction extrapolates only that.
         self._motion = 0.0 if raw_speed <= 0 else speed / raw_speed
         cutoff = s.min_cutoff_hz + s.beta * speed
@@ -157,28 +167,46 @@ class OneEuroVector:
 
 @dataclass
 class OneEuroRotation:
-    """The filter on SO(3); samples are rotation matrices."""
+    """The filter on SO(3); samples are rotation matrices (with the same noise floor as
+    ``OneEuroVector``, on the rotation vectors)."""
 
     _r: np.ndarray | None = field(default=None, repr=False)
     _w: np.ndarray | None = field(default=None, repr=False)  # angular speed, rad/s
     _t: float | None = None
+    noise: NoiseEstimate = field(default_factory=NoiseEstimate)
+    interval_s: float = 1.0 / 110.0
+    _motion: float = 1.0
 
     def reset(self) -> None:
         self._r = self._w = self._t = None
+        self.noise.reset()
 
     def step(self, rotation: np.ndarray, t_s: float, s: OneEuroSettings) -> np.ndarray:
         r = np.asarray(rotation, dtype=float)
         if self._r is None or self._w is None or self._t is None:
             self._r, self._w, self._t = r.copy(), np.zeros(3), t_s
+            self.noise.reset()
             return r.copy()
         interval = max(t_s - self._t, MIN_INTERVAL_S)
+        self.interval_s = interval
         self._t = t_s
         error = pin.log3(self._r.T @ r)
-        self._w = self._w + smoothing(s.d_cutoff_hz, interval) * (error / interval - self._w)
-        cutoff = s.min_cutoff_hz + s.beta * float(np.linalg.norm(self._w))
+        a_d = smoothing(s.d_cutoff_hz, interval)
+        w = error / interval
+        self._w = self._w + a_d * (w - self._w)
+        sigma = self.noise.update((w - self._w) * interval, interval)
+        raw_speed = float(np.linalg.norm(self._w))
+        speed = raw_speed
+        if s.noise_floor > 0:
+            floor = math.sqrt(3.0) * sigma / interval * math.sqrt(a_d / (2.0 - a_d))
+            speed = max(0.0, speed - s.noise_floor * floor)
+            if self.noise.samples < NOISE_WARMUP_SAMPLES:
+                speed = 0.0
+        self._motion = 0.0 if raw_speed <= 0 else speed / raw_speed
+        cutoff = s.min_cutoff_hz + s.beta * speed
         self._r = self._r @ pin.exp3(smoothing(cutoff, interval) * error)
         return self._r.copy()
 
     def predict(self, ahead_s: float) -> np.ndarray:
         assert self._r is not None and self._w is not None
-        return self._r @ pin.exp3(ahead_s * self._w)
+        return self._r @ pin.exp3(ahead_s * self._motion * self._w)

@@ -166,8 +166,12 @@ class OperatorStateMachine:
         return None
 
     def ik_outcome(self, now_s: float, reachable: bool, detail: str = "") -> Transition | None:
+        msg = MESSAGES[State.UNREACHABLE] + (f" ({detail})" if detail else "")
         if self.state is State.RUNNING and not reachable:
-            msg = MESSAGES[State.UNREACHABLE] + (f" ({detail})" if detail else "")
+            return self._go(State.UNREACHABLE, now_s, "unreachable", msg)
+        if self.state is State.UNREACHABLE and not reachable and msg != self.message:
+            # Still out of reach, for another reason (following the nearest pose now, or
+            # a singularity): the operator is told what the arm does.
             return self._go(State.UNREACHABLE, now_s, "unreachable", msg)
         if self.state is State.UNREACHABLE and reachable:
             return self._go(State.RUNNING, now_s, "reachable")

@@ -9,6 +9,7 @@ through a thread-safe queue and apply at the start of the next tick.
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import sys
@@ -24,6 +25,7 @@ from console.inputs.base import InputSource
 from console.links.base import HardwareLink, JointState
 from console.params import Params
 from console.pipeline.controller import Command, Controller, TickResult
+from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.link_health import StateWatchdog
 from console.pipeline.states import State
 from console.pipeline.touch import TouchSensor
@@ -41,6 +43,7 @@ MAX_DT_PERIODS = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
 RT_PRIORITY = 20
 STATS_EVERY_S = 0.1
+FIDELITY_EVERY_S = 1.0  # the live lag and jitter: a search over shifts, once a second
 
 
 def raise_thread_priority() -> str:
@@ -73,6 +76,12 @@ class LoopStats:
     ik_ms_p50: float = 0.0
     latency_ms_p50: float = 0.0  # frame arrival -> command handed to the link
     rejections: dict[str, int] = field(default_factory=dict)
+    # Over the last few seconds: the commanded tool's lag behind the hand's own target
+    # (None while the hand has not moved enough), and its path per second while the hand
+    # is still (None while it moves).
+    lag_ms: float | None = None
+    jitter_mm_s: float | None = None
+    hand_choices: dict[str, int] = field(default_factory=dict)  # hands followed / ignored
 
     @property
     def late_fraction(self) -> float:
@@ -150,6 +159,10 @@ class ControlLoop:
         self._touch: TouchSensor | None = None
         self._was_held = False
         self._watchdog = StateWatchdog()
+        self._fidelity = LiveFidelity()
+        self._fidelity_at = -math.inf
+        self._fidelity_figures = (None, None)
+        self._tell_source_the_hand(controller.params)
         self._link_fresh: bool | None = None
         self._states_recorded = -1
         self.commands_sent = 0
@@ -162,6 +175,11 @@ class ControlLoop:
 
     def set_params(self, params: Params) -> None:
         self._inbox.put(("params", params.validated()))
+
+    def _tell_source_the_hand(self, params: Params) -> None:
+        """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand."""
+        if self.source is not None and hasattr(self.source, "hand_type"):
+            self.source.hand_type = params.operating_hand.value
 
     def start_trial(self, spec: TrialSpec) -> None:
         """Start the buoy trial at the next tick (its contact checks are built here, in
@@ -254,6 +272,7 @@ class ControlLoop:
                 self.controller.command(payload)  # type: ignore[arg-type]
             elif kind == "params":
                 self.controller.set_params(payload)  # type: ignore[arg-type]
+                self._tell_source_the_hand(payload)  # type: ignore[arg-type]
             elif kind == "trial":
                 self._trial, self._touch = payload  # type: ignore[misc]
                 assert self._trial is not None
@@ -298,6 +317,15 @@ class ControlLoop:
             self._latencies.append(sent - arrival)
         if tick.ik_time_s is not None:
             self._ik_times.append(tick.ik_time_s)
+        if tick.state is State.RUNNING and tick.raw_target_pose is not None:
+            self._fidelity.add(now_s, tick.raw_target_pose.translation,
+                               tick.ee_pose.translation)
+        elif tick.state is not State.UNREACHABLE:
+            self._fidelity.clear()  # figures of following only
+        if now_s - self._fidelity_at >= FIDELITY_EVERY_S:
+            self._fidelity_at = now_s
+            f = self._fidelity.figures()
+            self._fidelity_figures = (f.lag_ms, f.jitter_mm_s)
         trial = None
         if self._trial is not None and self._touch is not None:
             phase = self._trial.phase
@@ -374,4 +402,6 @@ class ControlLoop:
             ik_ms_p50=p50(self._ik_times),
             latency_ms_p50=p50(self._latencies),
             rejections=dict(Counter(self.controller.rejections)),
+            lag_ms=self._fidelity_figures[0], jitter_mm_s=self._fidelity_figures[1],
+            hand_choices=dict(self.controller.hand_choices),
         )

@@ -40,6 +40,7 @@ from console.app import (
 from console.inputs.base import InputSource
 from console.inputs.gizmo import GizmoOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
+from console.inputs.replay import bundled_recordings
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.inputs.web_input import BrowserHandSource
 from console.links.zenoh_link import ZenohOptions
@@ -50,7 +51,6 @@ from console.pipeline.states import State
 from console.pipeline.trial import TrialSpec
 from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, available_robots, load_robot
-from console.robots.paths import REPO_ROOT
 from console.runtime.control_lease import TAKEOVER_AFTER_S, ControlLease, HandOver
 from console.runtime.loop import ControlLoop, Snapshot
 from console.ui.alerts import set_content
@@ -70,7 +70,6 @@ OPERATOR_NAME_CHARS = 60
 # from its first camera message) and the sign-in form's updates.
 SIGNED_OUT_MESSAGES = frozenset({"ViewerCameraMessage", "GuiUpdateMessage"})
 CONSOLE_NICE = -5
-LEAP_DIR = REPO_ROOT.parent / "shared" / "data" / "leap"
 
 
 def raise_process_priority() -> str:
@@ -88,8 +87,7 @@ def raise_process_priority() -> str:
 
 def input_choices(current: str) -> list[str]:
     choices = ["gizmo", "demo", "leap", "webcam", "gamepad"]
-    if LEAP_DIR.is_dir():
-        choices += [f"replay:{p}" for p in sorted(LEAP_DIR.glob("*.json.gz"))]
+    choices += [f"replay:{name}" for name in bundled_recordings()]
     if current not in choices:
         choices.append(current)
     return choices
@@ -197,6 +195,7 @@ class ConsoleApp:
         self.consoles: dict[int, ClientConsole] = {}
         self._prompts: dict[int, SignInPrompt] = {}
         self._signed: set[int] = set()  # tabs that gave the token (or needed none)
+        self._addresses: dict[int, str] = {}  # each tab's remote address, from its connect
         self.sign_in_limits = SignInLimiter()
         self.sign_in_failures = 0
         self.ignored_gizmo_moves = 0
@@ -271,6 +270,9 @@ class ConsoleApp:
         return uuid is None or (prompt is not None and uuid in prompt.uuids)
 
     def _client_connected(self, client: viser.ClientHandle) -> None:
+        # The address now, while the connection is live: a try judged after it closed is
+        # still the same address's.
+        self._addresses[client.client_id] = self.guard.address_of(client.client_id)
         with self._lock:
             if self.token is None:
                 self._signed.add(client.client_id)
@@ -291,7 +293,7 @@ class ConsoleApp:
         prompt = self._prompts.get(cid)
         if cid in self._signed or prompt is None or self.token is None:
             return
-        address = self.guard.address_of(cid)
+        address = self._addresses.get(cid) or self.guard.address_of(cid)
         wait = self.sign_in_limits.wait_s(cid, address)
         if wait > 0:
             set_content(prompt.note, f"**Too many wrong tokens:** try again in {wait:.0f} s.")
@@ -332,6 +334,7 @@ class ConsoleApp:
         with self._lock:
             self._prompts.pop(client.client_id, None)
             self._signed.discard(client.client_id)
+            self._addresses.pop(client.client_id, None)
             self.sign_in_limits.forget(client.client_id)
             if self.consoles.pop(client.client_id, None) is not None:
                 if self.lease.is_holder(client.client_id):

@@ -170,14 +170,18 @@ class ControlPanel:
 
         with gui.add_folder("Plots"):
             empty = np.zeros(2)
+            # Per axis: the hand's own target (before any filter), the filtered target
+            # (what the IK is asked) and the commanded tool: lag and jitter, visible.
             series_ee = [uplot.Series(label="t (s)")]
             for axis, colour in zip("xyz", AXIS_COLOURS, strict=True):
+                series_ee.append(uplot.Series(label=f"{axis} hand", stroke=colour, width=1,
+                                              dash=[2, 3]))
                 series_ee.append(uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
                                               dash=[6, 4]))
                 series_ee.append(uplot.Series(label=f"{axis} done", stroke=colour, width=2))
             seconds = {"x": uplot.Scale(time=False)}
-            self.ee_plot = gui.add_uplot((empty,) * 7, tuple(series_ee),
-                                         title="Tool position (m): asked vs achieved",
+            self.ee_plot = gui.add_uplot((empty,) * 10, tuple(series_ee),
+                                         title="Tool position (m): hand, asked, achieved",
                                          aspect=1.6, scales=seconds)
             series_q = [uplot.Series(label="t (s)")] + [
                 uplot.Series(label=n, stroke=JOINT_COLOURS[i % len(JOINT_COLOURS)], width=1.5)
@@ -189,6 +193,7 @@ class ControlPanel:
             self.figures = gui.add_markdown("")
         n = int(PLOT_SECONDS * PLOT_RATE_HZ)
         self._hist_t: deque[float] = deque(maxlen=n)
+        self._hist_hand: deque[np.ndarray] = deque(maxlen=n)
         self._hist_target: deque[np.ndarray] = deque(maxlen=n)
         self._hist_ee: deque[np.ndarray] = deque(maxlen=n)
         self._hist_q: deque[np.ndarray] = deque(maxlen=n)
@@ -336,22 +341,24 @@ class ControlPanel:
         set_content(self.status, "\n\n".join(lines))
         set_content(self.alert, alert_html(tick.state, tick.message))
         now = time.monotonic()
-        if tick.target_pose is not None:
-            target = tick.target_pose.translation
-        else:
-            target = tick.ee_pose.translation
+        target = tick.target_pose.translation if tick.target_pose is not None \
+            else tick.ee_pose.translation
+        hand = tick.raw_target_pose.translation if tick.raw_target_pose is not None \
+            else target
         if now >= self._next_plot:
             self._next_plot = now + 1.0 / PLOT_RATE_HZ
             self._hist_t.append(tick.time_s)
+            self._hist_hand.append(np.array(hand))
             self._hist_target.append(np.array(target))
             self._hist_ee.append(tick.ee_pose.translation.copy())
             self._hist_q.append(tick.q.copy())
             t = np.array(self._hist_t)
+            hands = np.array(self._hist_hand)
             asked = np.array(self._hist_target)
             done = np.array(self._hist_ee)
             cols: list[np.ndarray] = [t]
             for i in range(3):
-                cols += [asked[:, i], done[:, i]]
+                cols += [hands[:, i], asked[:, i], done[:, i]]
             self.ee_plot.data = tuple(cols)
             q = np.array(self._hist_q)
             self.q_plot.data = (t, *[q[:, i] for i in range(q.shape[1])])
@@ -362,6 +369,10 @@ class ControlPanel:
                           or "none")
             clearance = md(tick.clearance.describe()) if tick.clearance is not None \
                 else "collision check off"
+            lag = "-" if s.lag_ms is None else f"{s.lag_ms:.0f} ms"
+            jitter = "-" if s.jitter_mm_s is None else f"{s.jitter_mm_s:.1f} mm/s"
+            hands = md(", ".join(f"{k}: {v}" for k, v in sorted(s.hand_choices.items()))
+                       or "one hand")
             self.figures.content = "\n".join([
                 "| figure | value |", "|---|---|",
                 f"| control loop | {s.loop_hz:.1f} Hz, {s.late_fraction:.2%} late |",
@@ -369,6 +380,9 @@ class ControlPanel:
                 f"| IK time p50 | {s.ik_ms_p50:.2f} ms |",
                 f"| input rate | {s.input_hz:.1f} Hz |",
                 f"| frame to link p50 | {s.latency_ms_p50:.2f} ms |",
+                f"| tool behind the hand (last 3 s) | {lag} |",
+                f"| tool jitter, hand still | {jitter} |",
+                f"| hands seen | {hands} |",
                 f"| condition number | {tick.condition_number:.0f} |",
                 f"| nearest contact | {clearance} |",
                 f"| rejected frames | {rejected} |",

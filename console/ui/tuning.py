@@ -32,7 +32,7 @@ RANGES: dict[str, Range] = {
     "play_position_m": Range("Play, position (m)", 0.0, 0.02, 0.0005),
     "play_orientation_rad": Range("Play, orientation (rad)", 0.0, 0.2, 0.005),
     "ik_budget_s": Range("IK time budget (s)", 0.001, 0.02, 0.001),
-    "ik_budget_unreachable_s": Range("IK budget out of reach (s)", 0.0005, 0.02, 0.0005),
+    "ik_budget_unreachable_s": Range("IK budget out of reach (s)", 0.0001, 0.02, 0.0001),
     "ik_tolerance": Range("IK tolerance", 1e-6, 1e-3, 1e-6),
     "alpha": Range("Alpha", 0.05, 1.0, 0.05),
     "beta": Range("Beta", 0.0, 0.1, 0.001),
