@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from console.bench.hand_streams import Stream, streams
+from console.inputs.replay import ReplaySource, TimedFrame
 from console.links.sim import SimulatedArm
 from console.params import PRESETS, OutputLimit, Params
 from console.pipeline.controller import Controller
@@ -47,28 +48,6 @@ RATE_HZ = 120.0
 MAX_LAG_S = 0.5
 MIN_LAG_S = -0.2  # a prediction may lead the hand: the search goes that far ahead
 SETTLED_S = 0.5  # after the start, before anything is measured
-
-
-class _Frames:
-    """An input source delivering a stream's frames at their times."""
-
-    def __init__(self, frames: list[tuple[float, str, np.ndarray]]) -> None:
-        self._frames = frames
-        self._next = 0
-
-    def poll(self, now_s: float) -> list[str]:
-        out = []
-        while self._next < len(self._frames) and self._frames[self._next][0] <= now_s:
-            out.append(self._frames[self._next][1])
-            self._next += 1
-        return out
-
-    @property
-    def finished(self) -> bool:
-        return self._next >= len(self._frames)
-
-    def close(self) -> None:
-        pass
 
 
 def bench_presets() -> dict[str, Params]:
@@ -98,7 +77,8 @@ def run_stream(robot: Robot, params: Params, stream: Stream, seed: int = 0) -> d
     link = SimulatedArm(robot.joint_names, q0,
                         np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
     frames = stream.frames(seed)
-    loop = ControlLoop(controller, _Frames(frames), link, rate_hz=RATE_HZ, auto_start=True)
+    source = ReplaySource([TimedFrame(t, raw) for t, raw, _ in frames])
+    loop = ControlLoop(controller, source, link, rate_hz=RATE_HZ, auto_start=True)
     dt = 1.0 / RATE_HZ
     ts, ee, rot, q, measured = [], [], [], [], []
     started_at = None
