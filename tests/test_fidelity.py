@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from console.pipeline.fidelity import LiveFidelity, best_lag, best_lag_uniform, path_speed
@@ -13,6 +13,8 @@ from console.pipeline.fidelity import LiveFidelity, best_lag, best_lag_uniform, 
 
 @settings(max_examples=30, deadline=None)
 @given(lag_ms=st.floats(0.0, 300.0), freq=st.floats(0.2, 2.0))
+@example(lag_ms=3.0, freq=1.0)  # under half a tick: once read as no lag at all
+@example(lag_ms=0.0, freq=0.2)
 def test_the_lag_search_finds_a_known_shift(lag_ms, freq):
     tt = np.arange(0.0, 6.0, 0.001)
     a = 0.01  # a 10 mm sweep and a 10 mm/s drift

@@ -55,13 +55,16 @@ def best_lag_uniform(t: np.ndarray, actual: np.ndarray, truth: np.ndarray,
     err = windows[::-1] - actual[shifts:].T[None, :, :]
     mse = np.einsum("kdn,kdn->k", err, err)
     k = int(np.argmin(mse))
-    frac = 0.0
-    if 0 < k < shifts:
-        below, at, above = mse[k - 1], mse[k], mse[k + 1]
-        curve = below - 2 * at + above
-        if curve > 0:
-            frac = 0.5 * (below - above) / curve
-    return (k + frac) * step
+    if shifts < 2:
+        return k * step
+    # The parabola through the best three (at either end, the three nearest it: a lag
+    # under half a sample is still found, not read as none), its vertex kept within the
+    # shifts searched.
+    mid = min(max(k, 1), shifts - 1)
+    below, at, above = mse[mid - 1], mse[mid], mse[mid + 1]
+    curve = below - 2 * at + above
+    vertex = float(mid + 0.5 * (below - above) / curve) if curve > 0 else float(k)
+    return min(max(vertex, 0.0), float(shifts)) * step
 
 
 def rms_distance(a: np.ndarray, b: np.ndarray) -> float:
