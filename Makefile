@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 VENDOR := web_assets/vendor/.built
 IK_COMPILED := $(VENV)/.ik_compiled
 
-.PHONY: setup browser run headless test lint bench clean
+.PHONY: setup browser run headless test quick lint bench clean
 
 setup: $(STAMP) $(VENDOR) $(IK_COMPILED)
 
@@ -50,12 +50,16 @@ run: setup
 headless: setup
 	$(PY) -m console --headless --input demo --auto-start --duration 20
 
-test: setup browser
-	$(PY) -m ruff check console tests robot_description
+test: setup browser lint
 	$(PY) -m pytest -q
+
+# The quick inner loop: unit and property tests, no browser and no processes.
+quick: setup
+	$(PY) -m pytest -q -m "not browser and not process"
 
 lint: setup
 	$(PY) -m ruff check console tests robot_description
+	$(PY) -m mypy
 
 bench: setup
 	$(PY) -m console bench ik --robot hdt_adroit --n 2000 --json

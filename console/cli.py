@@ -8,15 +8,17 @@ import logging
 import os
 import secrets
 import sys
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
-from console.app import TrialOptions
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.links.zenoh_link import ZenohOptions, add_zenoh_arguments, zenoh_options_from
-from console.params import PRESETS, Params, load_params, params_from_dict, preset_name
+from console.params import PRESETS, Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
+from console.runner import RunOptions, TrialOptions
 
 
 def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
@@ -154,6 +156,18 @@ def record_path(args: argparse.Namespace) -> Path | None:
     return session_recording_path(args.sessions)
 
 
+def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptions | None,
+                **overrides: Any) -> RunOptions:
+    """The run the command line asks for (headless, or a trial's), written once."""
+    options = RunOptions(
+        input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
+        duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
+        quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
+        web_host=args.host, web_port=args.web_port, web_key=web_key,
+        allow_origins=tuple(args.allow_origin))
+    return replace(options, **overrides)
+
+
 def _point(text: str) -> tuple[float, float, float]:
     try:
         x, y, z = (float(v) for v in text.split(","))
@@ -210,8 +224,7 @@ def run_trial_command(argv: list[str]) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    preset = args.params.name if args.params else preset_name(params)
-    trial = TrialOptions(spec, operator=args.operator, preset=preset,
+    trial = TrialOptions(spec, operator=args.operator,
                          sessions=None if args.no_save else args.sessions)
     if not args.headless:
         return _serve(args, params, robot, trial)
@@ -219,13 +232,10 @@ def run_trial_command(argv: list[str]) -> int:
         print("error: the gizmo input needs the browser console (drop --headless)",
               file=sys.stderr)
         return 2
-    from console.app import RunOptions, run_trial_headless
+    from console.runner import run_trial_headless
 
-    options = RunOptions(input_spec=args.input, speed=args.speed, record=record_path(args),
-                         rate_hz=args.rate, quiet=args.quiet or args.json,
-                         leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
-                         web_key=web_key, zenoh=zenoh,
-                         allow_origins=tuple(args.allow_origin))
+    options = run_options(args, web_key, zenoh, quiet=args.quiet or args.json,
+                          auto_start=False, duration_s=None, report=None)
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
@@ -254,8 +264,9 @@ def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
 
 def _serve(args: argparse.Namespace, params: Params, robot: Robot,
            trial: TrialOptions | None = None) -> int:
-    from console.ui.app import UiOptions, serve
+    from console.ui.app import UiOptions
     from console.ui.ports import PortTaken
+    from console.ui.serve import serve
 
     try:
         return serve(robot, params, args.input, UiOptions(
@@ -289,7 +300,14 @@ def build_bench_parser() -> argparse.ArgumentParser:
     ui = sub.add_parser("ui", help="loop rate and scene latency with a headless browser "
                                    "connected")
     ui.add_argument("--robot", default="hdt_adroit")
-    ui.add_argument("--seconds", type=float, default=20.0, help="measuring time (default 20)")
+    ui.add_argument("--seconds", type=float, default=20.0,
+                    help="each window's measuring time (default 20)")
+    ui.add_argument("--runs", type=int, default=3,
+                    help="windows without and with the browser, side by side (default 3)")
+    ui.add_argument("--stall-ms", type=float, default=300.0,
+                    help="how long the UI process is stopped in the last run (default 300)")
+    ui.add_argument("--crashes", type=int, default=3,
+                    help="loop-process kills, each restarted from the page (default 3)")
     ui.add_argument("--json", action="store_true", help="print one JSON object")
     fi = sub.add_parser("fidelity", help="lag, error, jitter, overshoot and joint "
                                          "acceleration per preset on ground-truth hands")
@@ -350,16 +368,10 @@ def _main(argv: list[str]) -> int:
         print("error: the gizmo input needs the browser console (drop --headless)",
               file=sys.stderr)
         return 2
-    from console.app import RunOptions, run_headless
+    from console.runner import run_headless
 
     try:
-        options = RunOptions(
-            input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
-            duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
-            quiet=args.quiet, zenoh=zenoh_options(args), report=args.report,
-            leap_url=args.leap_url, web_host=args.host, web_port=args.web_port,
-            web_key=access_token(args), allow_origins=tuple(args.allow_origin),
-        )
+        options = run_options(args, access_token(args), zenoh_options(args))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -41,3 +41,15 @@ def browser() -> Iterator[object]:
         b = launch(pw)
         yield b
         b.close()
+
+
+# Markers by where a test lives: tests/browser/ drives Debian's Chromium, tests/e2e/ runs
+# real console, link or loop processes. `pytest -m "not browser and not process"` is the
+# quick inner loop (unit and property tests only).
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        parts = Path(str(item.path)).parts
+        if "browser" in parts or "browser" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.browser)
+        if "e2e" in parts or "browser" in parts:
+            item.add_marker(pytest.mark.process)

@@ -51,7 +51,7 @@ def signed_in(app: ConsoleApp, wire: ViserWire) -> bool:
     """The tab has its panel, and the console has finished building it."""
     if wire.find("EMERGENCY STOP (Esc)", timeout_s=10) is None:
         return False
-    eventually(lambda: app._signed <= set(app.consoles))
+    eventually(lambda: app.sign_in.signed <= set(app.consoles))
     return True
 
 
@@ -59,3 +59,23 @@ def state(app: ConsoleApp) -> State:
     snap = app.loop.snapshot()
     assert snap is not None
     return snap.tick.state
+
+
+def counts(app: ConsoleApp) -> dict[str, int]:
+    """A web input's frames taken and messages refused, as the loop's snapshot says."""
+    snap = app.loop.snapshot()
+    assert snap is not None
+    return snap.input_counts
+
+
+def settled_counts(app: ConsoleApp, timeout_s: float = 5.0) -> dict[str, int]:
+    """The web input's counts once they stop changing (the snapshot refreshes them ten
+    times a second, so a frame taken just now shows a little later)."""
+    deadline = time.monotonic() + timeout_s
+    before = dict(counts(app))
+    while True:
+        time.sleep(0.3)
+        now = dict(counts(app))
+        if now == before or time.monotonic() > deadline:
+            return now
+        before = now

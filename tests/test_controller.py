@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -233,3 +234,46 @@ def test_out_of_reach_the_arm_follows_the_nearest_pose_and_says_so(hdt):
     assert all(np.all(np.isfinite(x.q)) for x in d.results)
     r = d.run(2.0, (0, 200, 0))  # back within reach: following again
     assert r.state is State.RUNNING
+
+
+@pytest.mark.parametrize("params", [Params(), STUDY])
+def test_a_new_scale_moves_nothing_and_maps_motion_from_there(hdt, params):
+    """The hand held 30 mm right, the arm there; the scale halves: the target stays, and
+    the next 30 mm move the tool half as far as the first."""
+    d = Driver(hdt, params).started()
+    start = d.results[-1].ee_pose.translation.copy()
+    d.run(4.0, (30, 200, 0))
+    before = d.results[-1]
+    d.c.set_params(dataclasses.replace(params, scale_m_per_mm=params.scale_m_per_mm / 2))
+    after = d.run(2.0, (30, 200, 0))
+    assert np.allclose(after.target_pose.translation, before.target_pose.translation,
+                       atol=1e-6)
+    assert np.allclose(after.q, before.q, atol=1e-3)  # nothing moved
+    assert after.state is State.RUNNING
+    r = d.run(4.0, (60, 200, 0))
+    first = (before.ee_pose.translation - start)[1]
+    second = (r.ee_pose.translation - before.ee_pose.translation)[1]
+    assert second == pytest.approx(first / 2, abs=0.01)
+
+
+def test_a_new_scale_before_start_just_applies(hdt):
+    d = Driver(hdt)
+    d.run(0.1)
+    d.c.set_params(Params(scale_m_per_mm=0.0025))
+    d.press(Command.START)
+    start = d.results[-1].ee_pose.translation.copy()
+    r = d.run(4.0, (30, 200, 0))
+    assert (r.ee_pose.translation - start)[1] == pytest.approx(0.075, abs=0.01)
+
+
+def test_a_restarted_loop_goes_on_from_the_rebased_target(hdt):
+    d = Driver(hdt).started()
+    d.run(3.0, (30, 200, 0))
+    d.c.set_params(Params(scale_m_per_mm=0.0025))
+    held = d.run(1.0, (30, 200, 0))
+    point = d.c.resume_point()
+    again = Driver(hdt)
+    assert again.c.resume(point).after is State.LOCKED
+    r = again.run(1.0, (30, 200, 0))  # the same hand: on the sphere, the same target
+    assert r.state is State.RUNNING
+    assert np.allclose(r.target_pose.translation, held.target_pose.translation, atol=1e-6)

@@ -2,12 +2,12 @@ import time
 
 import numpy as np
 
-from console.app import simulated_arm
 from console.inputs.demo import ScriptedOperator, phase_at
 from console.links.sim import SimulatedArm
 from console.params import Params
 from console.pipeline.controller import Command, Controller
 from console.pipeline.states import State
+from console.runner import simulated_arm
 from console.runtime.loop import ControlLoop
 
 

@@ -1,4 +1,14 @@
-from console.pipeline.states import MESSAGES, OperatorStateMachine, State
+import pytest
+
+from console.pipeline.states import (
+    HOMES,
+    MESSAGES,
+    PAUSES,
+    RESETS,
+    STARTS,
+    OperatorStateMachine,
+    State,
+)
 
 
 def test_the_study_messages():
@@ -64,3 +74,17 @@ def test_home_then_waiting():
     assert sm.toggle_pause(1.1) is None
     assert sm.home_reached(2.0).after is State.WAITING
     assert not sm.started
+
+
+@pytest.mark.parametrize("state", list(State))
+def test_the_panels_enabled_commands_are_the_ones_that_act(state):
+    """A button is enabled in a state exactly when its command changes something there."""
+    def acts(press) -> bool:
+        sm = OperatorStateMachine()
+        sm.state, sm.started = state, True
+        return press(sm) is not None
+
+    assert acts(lambda sm: sm.start(1.0, hand_present=True)) == (state in STARTS)
+    assert acts(lambda sm: sm.toggle_pause(1.0)) == (state in PAUSES)
+    assert acts(lambda sm: sm.home(1.0)) == (state in HOMES)
+    assert acts(lambda sm: sm.reset(1.0)) == (state in RESETS)

@@ -255,6 +255,7 @@ def trial_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.process
 def test_the_scripted_operator_completes_the_trial_headless(tmp_path):
     p = trial_cli("--input", "demo", "--headless", "--json", "--sessions", str(tmp_path))
     assert p.returncode == 0, p.stderr
@@ -268,6 +269,7 @@ def test_the_scripted_operator_completes_the_trial_headless(tmp_path):
     assert len(kept) == 1 and kept[0].id == result["id"] and kept[0].input == "demo"
 
 
+@pytest.mark.process
 def test_unreachable_buoys_fail_cleanly(tmp_path):
     p = trial_cli("--input", "demo", "--headless", "--json", "--sessions", str(tmp_path),
                   "--left-buoy=-0.268,1.5,-0.614", "--hold", "2", "--time-limit", "8")
@@ -278,6 +280,7 @@ def test_unreachable_buoys_fail_cleanly(tmp_path):
     assert TrialResults(tmp_path).records[0].outcome == "failed"
 
 
+@pytest.mark.process
 def test_bad_trial_options_are_refused_with_a_reason():
     p = trial_cli("--headless", "--left-buoy", "1,2")
     assert p.returncode == 2 and "X,Y,Z" in p.stderr

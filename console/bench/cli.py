@@ -32,7 +32,11 @@ def run_bench(args: argparse.Namespace) -> int:
     elif args.bench == "ui":
         from console.bench.ui_bench import run_ui_bench
 
-        result = run_ui_bench(robot, args.seconds)
+        if args.runs < 1 or args.crashes < 0 or args.stall_ms < 0:
+            print("error: --runs must be >= 1, --crashes and --stall-ms >= 0")
+            return 2
+        result = run_ui_bench(robot, args.seconds, runs=args.runs,
+                              stall_s=args.stall_ms / 1e3, crashes=args.crashes)
     elif args.bench == "fidelity":
         from console.bench.fidelity_bench import run_fidelity_bench
 

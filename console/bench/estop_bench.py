@@ -79,15 +79,17 @@ def _flood(url: str, seconds: float, sockets: int, counts: Any) -> None:
 
 def _press_estop(app: ConsoleApp, operator: ViserWire, timeout_s: float = 5.0) -> float:
     """One e-stop press: seconds from the click leaving to the loop applying it."""
-    events = app.loop.controller.states.events
-    seen = len(events)
+    before = app.loop.snapshot()
+    assert before is not None
+    last_s = before.events[-1].time_s if before.events else -1.0
     sent = time.perf_counter()
     operator.click("EMERGENCY STOP (Esc)")
     deadline = sent + timeout_s
     while time.perf_counter() < deadline:
-        for t in events[seen:]:
-            if t.after is State.ESTOP:
-                return app.loop.t0_perf + t.time_s - sent
+        snap = app.loop.snapshot()
+        for t in snap.events if snap is not None else ():
+            if t.after is State.ESTOP and t.time_s > last_s:
+                return snap.t0_perf + t.time_s - sent
         time.sleep(0.0005)
     raise RuntimeError("the emergency stop did not reach the loop in time")
 
@@ -141,7 +143,7 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
             for phase in ("quiet", "flood"):
                 flooder = None
                 counts = mp.get_context("spawn").Array("q", 2)
-                failures_before = app.sign_in_failures
+                failures_before = app.sign_in.failures
                 if phase == "flood":
                     seconds = presses * 0.6 + 10
                     flooder = mp.get_context("spawn").Process(
@@ -163,8 +165,8 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
                         "tries_sent": int(counts[0]),
                         "tries_per_s": round(counts[0] / seconds, 1),
                         "connections_refused": int(counts[1]),
-                        "tries_judged": app.sign_in_failures - failures_before,
-                        "tries_locked_out": app.sign_in_limits.refused,
+                        "tries_judged": app.sign_in.failures - failures_before,
+                        "tries_locked_out": app.sign_in.limits.refused,
                         "connections_closed_for_flooding": app.guard.closed_connections,
                     })
                 result[phase] = phase_result

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from console.app import simulated_arm
 from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
 from console.inputs.replay import load_leap_recording, recording_path
 from console.links.base import JointState
 from console.params import PRESETS, Params
 from console.pipeline.controller import Command, Controller
 from console.robots.config import Robot
+from console.runner import simulated_arm
 
 RECORDING = recording_path("rollAndPitchCropped")
 

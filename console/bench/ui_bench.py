@@ -11,6 +11,12 @@ tick log (written on exit) gives its rate and late ticks over the same window. F
 bare Python loop reads the clock for a few seconds to count the machine's own stalls, and
 the console runs as long again with no browser connected, so late ticks can be read side
 by side against what the machine does to any program and to the console on its own.
+
+The control loop runs in its own process (``console.runtime.loop_process``), so the
+browser's work in the UI process cannot hold it up. Two faults are injected: the UI
+process stopped (SIGSTOP) for 300 ms while the browser watches (late ticks over the
+stall, and how long until the browser is shown the newest tick again), and the loop
+process killed (how long until the browser is sent the red banner).
 """
 
 from __future__ import annotations
@@ -47,7 +53,9 @@ def machine_stalls(seconds: float, threshold_s: float) -> dict[str, float]:
             "stalls": len(gaps), "longest_ms": round(max(gaps, default=0.0) * 1e3, 2)}
 
 
-def _start_console(robot: Robot, port: int, rate_hz: float, report: Path) -> subprocess.Popen:
+def _start_console(robot: Robot, port: int, rate_hz: float,
+                   report: Path) -> tuple[subprocess.Popen, int]:
+    """The console process, and its control loop's process id."""
     cmd = [sys.executable, "-m", "console", "--robot", robot.name, "--input", "demo",
            "--port", str(port), "--rate", str(rate_hz), "--report", str(report)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -58,12 +66,48 @@ def _start_console(robot: Robot, port: int, rate_hz: float, report: Path) -> sub
         if not line:
             break
         if line.startswith("console at "):
-            return proc
+            return proc, int(line.split("control loop process ")[1].split(")")[0])
     proc.kill()
     raise RuntimeError("the console did not start")
 
 
-def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0) -> dict:
+def _late_in(data: dict, w0: float, w1: float) -> tuple[int, int]:
+    ticks = np.array(data["tick_times_s"])
+    late = np.array(data["late_tick_times_s"])
+    return (int(np.count_nonzero((ticks >= w0) & (ticks <= w1))),
+            int(np.count_nonzero((late >= w0) & (late <= w1))))
+
+
+def _probes(recorder: WsRecorder) -> list[tuple[float, float]]:
+    out = []
+    for arrival, messages in recorder.take():
+        for m in messages:
+            if m.get("type") == "SetPositionMessage" and m.get("name") == PROBE:
+                out.append((arrival, float(m["position"][0])))
+    return out
+
+
+def _watch(page, recorder: WsRecorder, seconds: float) -> list[tuple[float, float]]:
+    probes: list[tuple[float, float]] = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        page.wait_for_timeout(250)
+        probes += _probes(recorder)
+    return probes
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, runs: int = 3,
+                 stall_s: float = 0.3, crashes: int = 3) -> dict:
+    """``runs`` windows of ``seconds`` each without and with the browser, side by side in
+    one console; then the stall; then, in a second console, ``crashes`` loop kills."""
     from playwright.sync_api import sync_playwright
 
     from console.ui.ports import free_port
@@ -72,56 +116,132 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0) ->
     baseline = machine_stalls(5.0, LATE_FRACTION * period)
     port = free_port()
     report = Path(tempfile.mkdtemp()) / "report.json"
-    proc = _start_console(robot, port, rate_hz, report)
+    proc, _loop_pid = _start_console(robot, port, rate_hz, report)
+    windows: list[tuple[str, float, float]] = []  # (phase, perf start, perf end)
     probes: list[tuple[float, float]] = []  # (arrival perf time, tick loop time)
+    stall: dict[str, float] = {}
     try:
         time.sleep(2.0)  # the console settles (robot loaded, loop and UI thread running)
-        alone = (time.perf_counter(), time.perf_counter() + seconds)
-        time.sleep(seconds)  # no browser: the console's own late ticks, for comparison
         with sync_playwright() as pw:
             browser = launch(pw)
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            recorder = WsRecorder(page)
-            page.goto(f"http://127.0.0.1:{port}")
-            page.wait_for_timeout(4000)  # connect, load the scene, settle
-            recorder.take()
-            end = time.perf_counter() + seconds
-            while time.perf_counter() < end:
-                page.wait_for_timeout(250)
-                for arrival, messages in recorder.take():
-                    for m in messages:
-                        if m.get("type") == "SetPositionMessage" and m.get("name") == PROBE:
-                            probes.append((arrival, float(m["position"][0])))
+            for _ in range(runs):
+                t = time.perf_counter()
+                time.sleep(seconds)  # no browser: the console's own late ticks
+                windows.append(("alone", t, time.perf_counter()))
+                page = browser.new_page(viewport={"width": 1280, "height": 800})
+                recorder = WsRecorder(page)
+                page.goto(f"http://127.0.0.1:{port}")
+                page.wait_for_timeout(4000)  # connect, load the scene, settle
+                recorder.take()
+                t = time.perf_counter()
+                probes += _watch(page, recorder, seconds)
+                windows.append(("browser", t, time.perf_counter()))
+                if len(windows) == 2 * runs:  # the last run: the UI process stalls
+                    os.kill(proc.pid, signal.SIGSTOP)
+                    stopped = time.perf_counter()
+                    time.sleep(stall_s)
+                    os.kill(proc.pid, signal.SIGCONT)
+                    resumed = time.perf_counter()
+                    after = _watch(page, recorder, 2.0)
+                    stall = {"stopped": stopped, "resumed": resumed,
+                             "after": after}  # type: ignore[dict-item]
+                page.close()
             browser.close()
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)
     data = json.loads(report.read_text())
     os.unlink(report)
     if not probes:
         raise RuntimeError("the browser received no scene updates")
-    w0, w1 = probes[0][1], probes[-1][1]
-    ticks = np.array(data["tick_times_s"])
-    late = np.array(data["late_tick_times_s"])
-    n_ticks = int(np.count_nonzero((ticks >= w0) & (ticks <= w1)))
-    n_late = int(np.count_nonzero((late >= w0) & (late <= w1)))
-    a0, a1 = (t - data["t0_perf"] for t in alone)
-    n_alone = int(np.count_nonzero((ticks >= a0) & (ticks <= a1)))
-    late_alone = int(np.count_nonzero((late >= a0) & (late <= a1)))
-    lat = np.array([arrival - (data["t0_perf"] + t) for arrival, t in probes]) * 1e3
-    return {
-        "robot": robot.name, "seconds": round(w1 - w0, 2),
-        "loop_hz": round(n_ticks / (w1 - w0), 2),
-        "late_tick_fraction": round(n_late / n_ticks, 5) if n_ticks else None,
-        "without_browser": {
-            "seconds": round(a1 - a0, 2), "loop_hz": round(n_alone / (a1 - a0), 2),
-            "late_tick_fraction": round(late_alone / n_alone, 5) if n_alone else None},
+    t0 = data["t0_perf"]
+    per_run = []
+    for phase, a, b in windows:
+        n, late = _late_in(data, a - t0, b - t0)
+        per_run.append({"phase": phase, "seconds": round(b - a, 2), "ticks": n,
+                        "loop_hz": round(n / (b - a), 2),
+                        "late_tick_fraction": round(late / n, 5) if n else None})
+    lat = np.array([arrival - (t0 + t) for arrival, t in probes]) * 1e3
+    result: dict = {
+        "robot": robot.name, "window_s": seconds, "runs": per_run,
+        "late_tick_fraction_with_browser": [r["late_tick_fraction"] for r in per_run
+                                            if r["phase"] == "browser"],
+        "late_tick_fraction_without_browser": [r["late_tick_fraction"] for r in per_run
+                                               if r["phase"] == "alone"],
         "scene_latency_ms_median": round(float(np.median(lat)), 2),
         "scene_latency_ms_p90": round(float(np.percentile(lat, 90)), 2),
         "scene_updates": int(lat.size),
         "scheduling": data["scheduling"],
         "machine_stalls_without_console": baseline,
     }
+    if stall:
+        n, late = _late_in(data, stall["stopped"] - t0, stall["resumed"] - t0 + 0.1)
+        # Caught up: the first probe after the stall showing a tick from after it.
+        fresh = [a for a, tick in stall["after"] if t0 + tick >= stall["resumed"]]
+        result["ui_stall"] = {
+            "stall_ms": round((stall["resumed"] - stall["stopped"]) * 1e3, 1),
+            "ticks": n, "late_ticks": late,
+            "caught_up_ms": round((min(fresh) - stall["resumed"]) * 1e3, 1) if fresh
+            else None}
+    if crashes:
+        result["loop_crash"] = _crash_detection(robot, rate_hz, crashes)
+    return result
+
+
+def _crash_detection(robot: Robot, rate_hz: float, crashes: int) -> dict:
+    """Kill the loop process with a browser watching: time until the banner reaches the
+    browser; restart from the page (which comes back locked) and again."""
+    from playwright.sync_api import sync_playwright
+
+    from console.ui.ports import free_port
+
+    port = free_port()
+    report = Path(tempfile.mkdtemp()) / "report.json"
+    proc, loop_pid = _start_console(robot, port, rate_hz, report)
+    seen_ms: list[float] = []
+    try:
+        with sync_playwright() as pw:
+            browser = launch(pw)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            recorder = WsRecorder(page)
+            page.goto(f"http://127.0.0.1:{port}")
+            page.wait_for_timeout(4000)
+            for _ in range(crashes):
+                recorder.take()
+                killed = time.perf_counter()
+                os.kill(loop_pid, signal.SIGKILL)
+                deadline = killed + 5.0
+                banner = None
+                while banner is None and time.perf_counter() < deadline:
+                    page.wait_for_timeout(20)
+                    for arrival, messages in recorder.take():
+                        if any("CONTROL LOOP DOWN" in json.dumps(m, default=str)
+                               for m in messages):
+                            banner = arrival
+                            break
+                if banner is None:
+                    raise RuntimeError("the browser was not told the loop was down")
+                seen_ms.append(round((banner - killed) * 1e3, 1))
+                page.get_by_role("button", name="Restart the control loop").first.click()
+                page.wait_for_timeout(6000)  # a new loop process, back in the scene
+                loop_pid = _loop_pid_now(proc.pid, loop_pid)
+            browser.close()
+    finally:
+        _stop(proc)
+    return {"kills": crashes, "banner_in_browser_ms": seen_ms,
+            "banner_in_browser_ms_median": float(np.median(seen_ms))}
+
+
+def _loop_pid_now(ui_pid: int, old: int) -> int:
+    """The console's new loop process (its child other than the old one)."""
+    for _ in range(100):
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit() or int(d.name) == old:
+                continue
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == ui_pid and "spawn_main" in (d / "cmdline").read_text():
+                return int(d.name)
+        time.sleep(0.1)
+    raise RuntimeError("no new loop process")

@@ -32,8 +32,11 @@ MAX_ANGLE_RAD = math.radians(80)
 
 def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
                      scale_m_per_mm: float, t_s: float, frame_id: int,
-                     hand_type: str = "right") -> str:
-    palm = PALM_HOME_MM + palm_offset_mm(target.translation - initial.translation, axis_map,
+                     hand_type: str = "right", palm_home_mm: np.ndarray = PALM_HOME_MM,
+                     ) -> str:
+    """The Leap frame of a hand asking for ``target``: the palm at ``palm_home_mm`` asks
+    for ``initial``'s position, and ``initial``'s orientation is the hand held level."""
+    palm = palm_home_mm + palm_offset_mm(target.translation - initial.translation, axis_map,
                                          scale_m_per_mm)
     rpy = pin.rpy.matrixToRpy(target.rotation @ initial.rotation.T)
     angles = dict.fromkeys(LEAP_ANGLES, 0.0)
@@ -52,13 +55,31 @@ class GizmoOperator:
     def __init__(self, initial: pin.SE3, axis_map: AxisMap, scale_m_per_mm: float) -> None:
         self._initial = initial
         self._axis_map = axis_map
-        self.scale_m_per_mm = scale_m_per_mm
+        self._scale_m_per_mm = scale_m_per_mm
+        self._palm_home_mm = PALM_HOME_MM.copy()
         self._target = initial.copy()
         self._lock = threading.Lock()
         self._dt = 1.0 / FRAME_RATE_HZ
         self._next_t = 0.0
         self._frame_id = 1
         self.hand_type = "right"  # the operating hand (the pipeline's operating_hand)
+
+    @property
+    def scale_m_per_mm(self) -> float:
+        return self._scale_m_per_mm
+
+    @scale_m_per_mm.setter
+    def scale_m_per_mm(self, scale: float) -> None:
+        """A new scale re-bases the hand where it is: the palm stays put (the pipeline keeps
+        the target where it is), and drags from here on map at the new scale."""
+        with self._lock:
+            if scale == self._scale_m_per_mm:
+                return
+            self._palm_home_mm = self._palm_home_mm + palm_offset_mm(
+                self._target.translation - self._initial.translation, self._axis_map,
+                self._scale_m_per_mm)
+            self._initial = pin.SE3(self._initial.rotation, self._target.translation.copy())
+            self._scale_m_per_mm = scale
 
     def set_target(self, target: pin.SE3) -> None:
         with self._lock:
@@ -80,10 +101,11 @@ class GizmoOperator:
         # A steady stream, like a tracker: the hand is "seen" while the console is open.
         out: list[str] = []
         if self._next_t <= now_s:
-            target = self.target
-            out.append(frame_for_target(target, self._initial, self._axis_map,
-                                        self.scale_m_per_mm, now_s, self._frame_id,
-                                        self.hand_type))
+            with self._lock:
+                target, initial = self._target.copy(), self._initial
+                scale, home = self._scale_m_per_mm, self._palm_home_mm
+            out.append(frame_for_target(target, initial, self._axis_map, scale, now_s,
+                                        self._frame_id, self.hand_type, home))
             self._frame_id += 1
             while self._next_t <= now_s:
                 self._next_t += self._dt

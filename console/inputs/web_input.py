@@ -133,6 +133,10 @@ class BrowserHandSource:
         with self._lock:
             return self._frames
 
+    def counts(self) -> dict[str, int]:
+        """Frames taken, and messages refused by reason (a loop's snapshot carries them)."""
+        return {"frames": self.frames, **self.rejections}
+
     def describe(self) -> str:
         with self._lock:
             clients, frames = self._clients, self._frames

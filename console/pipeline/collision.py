@@ -227,7 +227,7 @@ class CollisionChecker:
 
     def full_config(self, q: np.ndarray) -> np.ndarray:
         """The full model's configuration for a command (arm then hand)."""
-        out = self._q_full.copy()
+        out: np.ndarray = self._q_full.copy()
         for (idx, continuous), value in zip(self._slots, q, strict=True):
             if continuous:
                 out[idx], out[idx + 1] = math.cos(value), math.sin(value)

@@ -21,38 +21,26 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from console.params import OutputLimit, Params
-from console.pipeline.alpha_beta import AlphaBetaFilter
+from console.params import Params
 from console.pipeline.collision import Clearance, CollisionChecker, GuardedStep, KeepOutBox
-from console.pipeline.deadband import DeadBand, Play
-from console.pipeline.fingers import finger_angles, gripper_opening
-from console.pipeline.gate import FrameGate
+from console.pipeline.fingers import HandJoints
 from console.pipeline.hand import HandFrame
-from console.pipeline.hand_select import HandSelector
 from console.pipeline.ik import IKSolver
+from console.pipeline.input_stage import InputStage
 from console.pipeline.joint_limits import clamp_to_limits
 from console.pipeline.leap import Rejection, parse_hands
 from console.pipeline.link_health import TrackingMonitor
 from console.pipeline.mapping import Baseline, hand_offset, target_pose
-from console.pipeline.mean_filter import MeanFilter
-from console.pipeline.median_filter import MedianFilter
-from console.pipeline.one_euro import (
-    OneEuroRotation,
-    OneEuroSettings,
-    OneEuroVector,
-    output_noise,
-)
+from console.pipeline.output_stage import OutputStage
 from console.pipeline.singularity import assess
 from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Transition
-from console.pipeline.trajectory import AccelerationLimiter, JerkLimiter, JointLimiter
-from console.pipeline.velocity_limit import limit_step
 from console.robots.config import Robot
 
 # The velocity-limited step lands on its goal (to rounding) once within one step's reach.
@@ -104,67 +92,17 @@ class TickResult:
     raw_target_pose: pin.SE3 | None = None
 
 
-@dataclass
-class _InputStage:
-    selector: HandSelector = field(default_factory=HandSelector)
-    gate: FrameGate = field(default_factory=FrameGate)
-    deadband: DeadBand = field(default_factory=DeadBand)
-    mean: MeanFilter = field(default_factory=lambda: MeanFilter(angular=(3, 4, 5)))
-    position: OneEuroVector = field(default_factory=OneEuroVector)
-    rotation: OneEuroRotation = field(default_factory=OneEuroRotation)
-    play_position: Play = field(default_factory=Play)
-    play_rotation: Play = field(default_factory=Play)
+@dataclass(frozen=True)
+class ResumePoint:
+    """What a restarted control loop needs to go on from where an earlier one stopped:
+    the command (``Robot.joint_names`` order), the hand pose motion is measured from and
+    the lock sphere's centre. A start given before is kept, so the arm comes back locked."""
 
-    def reset(self) -> None:
-        self.deadband.reset()
-        self.mean.reset()
-        self.reset_one_euro()
-
-    def start_at_rest(self, t_s: float, p: Params) -> None:
-        """The filters' first sample: the baseline itself (no offset) at its time."""
-        self.reset_one_euro()
-        if p.one_euro:
-            self.one_euro(np.zeros(6), t_s, p)
-
-    def reset_one_euro(self) -> None:
-        self.position.reset()
-        self.rotation.reset()
-        self.play_position.reset()
-        self.play_rotation.reset()
-
-    def one_euro(self, offset: np.ndarray, t_s: float, p: Params) -> np.ndarray:
-        """The One Euro filter on the offset's position (as a vector) and its rotation
-        (on SO(3)), then the prediction, if any."""
-        xyz = OneEuroSettings(p.one_euro_min_cutoff_hz, p.one_euro_beta,
-                              p.one_euro_d_cutoff_hz, p.one_euro_noise_floor)
-        rot = OneEuroSettings(p.one_euro_rot_min_cutoff_hz, p.one_euro_rot_beta,
-                              p.one_euro_d_cutoff_hz, p.one_euro_noise_floor)
-        position = self.position.step(offset[:3], t_s, xyz)
-        rotation = self.rotation.step(pin.rpy.rpyToMatrix(*(float(a) for a in offset[3:])),
-                                      t_s, rot)
-        if p.prediction_s > 0:
-            position = self.position.predict(p.prediction_s)
-            rotation = self.rotation.predict(p.prediction_s)
-        # The play swallows what noise the filter lets through when the hand is still.
-        leftover = math.sqrt(3.0) * output_noise(self.position.noise.sigma,
-                                                 p.one_euro_min_cutoff_hz,
-                                                 self.position.interval_s)
-        leftover_rot = math.sqrt(3.0) * output_noise(self.rotation.noise.sigma,
-                                                     p.one_euro_rot_min_cutoff_hz,
-                                                     self.rotation.interval_s)
-        radius = max(p.play_position_m, p.play_noise_sigmas * leftover)
-        radius_rot = max(p.play_orientation_rad, p.play_noise_sigmas * leftover_rot)
-        return np.concatenate([self.play_position.step(position, radius),
-                               self.play_rotation.step(pin.rpy.matrixToRpy(rotation),
-                                                       radius_rot)])
-
-
-def _limiter(kind: OutputLimit) -> JointLimiter | None:
-    if kind is OutputLimit.JERK:
-        return JerkLimiter()
-    if kind is OutputLimit.ACCELERATION:
-        return AccelerationLimiter()
-    return None
+    q: np.ndarray
+    baseline: Baseline | None
+    last_valid_ee_m: np.ndarray
+    started: bool
+    anchor: pin.SE3 | None = None  # the tool pose a zero offset asks for; None: initial
 
 
 class Controller:
@@ -176,24 +114,24 @@ class Controller:
         self.ik = IKSolver(kin)
         self.states = OperatorStateMachine(now_s)
         self.rejections: Counter[str] = Counter()
-        self._input = _InputStage()
-        self._alpha_beta = AlphaBetaFilter()
-        self._median = MedianFilter()
+        self._input = InputStage()
+        self._output = OutputStage(kin.lower, kin.upper, robot.max_acceleration,
+                                   robot.max_jerk)
         self._n_arm = kin.n
         self.q_arm = robot.initial_joints.copy()
         self.q_hand = robot.hand_initial.copy()
         self._hand_goal = self.q_hand.copy()
-        role_of = {joint: role for role, joint in robot.settings.hand.roles.items()}
-        self._hand_roles = [role_of.get(name, "") for name in robot.hand_names]
-        self._hand_role_set = frozenset(self._hand_roles)
+        self._hand_joints = HandJoints.of(robot)
         self._q_ik = self.q_arm.copy()
         self._baseline: Baseline | None = None
+        # The tool pose a zero offset asks for: the initial pose from each start, moved to
+        # the target of the moment by a re-base (``set_params``).
+        self._anchor: pin.SE3 = robot.initial_pose
+        self._rebase_pending = False
         self._offset: np.ndarray | None = None  # filtered [dx dy dz droll dpitch dyaw]
         self._raw_offset: np.ndarray | None = None  # the same before any filter
         self._solved_offset: np.ndarray | None = None  # the offset the last IK solved for
         self._unreachable = False  # the last IK found no solution
-        self._limiter: JointLimiter | None = None
-        self._limiter_kind: OutputLimit | None = None
         self.latest_hand: HandFrame | None = None
         self._last_hand_time_s: float | None = None
         self.last_valid_ee_m = robot.initial_pose.translation.copy()
@@ -215,7 +153,30 @@ class Controller:
         self._pending.append(cmd)
 
     def set_params(self, params: Params) -> None:
-        self.params = params.validated()
+        """New parameters, from the next tick. A new scale or operating hand re-bases the
+        hand where it is: the target stays where it was (nothing moves), and the hand's
+        motion from here on maps at the new scale (or is the other hand's)."""
+        old, self.params = self.params, params.validated()
+        if old.scale_m_per_mm != self.params.scale_m_per_mm:
+            self._rebase()  # from the hand's pose of the moment
+        if old.operating_hand != self.params.operating_hand:
+            self._rebase_pending = True  # from the other hand's first frame
+
+
+    def _rebase(self) -> None:
+        """Measure the hand's motion from where it is now (``latest_hand``), from where the
+        target is."""
+        if self._baseline is None or self.latest_hand is None:
+            return
+        if self._offset is not None:
+            self._anchor = target_pose(self._anchor, self._offset)
+        self._baseline = Baseline.of(self.latest_hand)
+        # The filters start again at rest: this frame, offset zero, is their first sample.
+        self._input.reset()
+        self._input.deadband.reset(np.zeros(6))
+        self._offset = np.zeros(6) if self._offset is not None else None
+        self._raw_offset = None
+        self._solved_offset = None if self._offset is None else self._offset.copy()
 
     def set_keep_out(self, volumes: Sequence[KeepOutBox]) -> None:
         """Replace the keep-out volumes. The checker is built here, in the caller's thread;
@@ -305,41 +266,11 @@ class Controller:
 
     def _way_to(self, goal: np.ndarray, speeds: np.ndarray, dt_s: float,
                 speed_scale: float = 1.0) -> tuple[np.ndarray, bool]:
-        """The arm's next command towards goal, within the joint limits and at most
-        ``speeds`` (times ``speed_scale``, and the large-jump fraction when the goal is a
-        large jump away); acceleration and jerk limited as the parameters say. Returns
-        (command, whether the goal was a large jump)."""
-        p = self.params
-        if p.output_limit is OutputLimit.VELOCITY:
-            self._limiter = None
-            self._limiter_kind = None
-            step = limit_step(self.q_arm, goal, speeds, dt_s, p.jump_threshold_rad,
-                              p.jump_speed_fraction, speed_scale)
-            return clamp_to_limits(step.q, self.kin.lower, self.kin.upper), step.large_jump
-        if self._limiter is None or self._limiter_kind is not p.output_limit:
-            self._limiter = _limiter(p.output_limit)
-            self._limiter_kind = p.output_limit
-            assert self._limiter is not None
-            self._limiter.reset(self.q_arm)
-        large = bool(np.max(np.abs(goal - self.q_arm), initial=0.0) > p.jump_threshold_rad)
-        scale = (p.jump_speed_fraction if large else 1.0) * max(0.0, speed_scale)
-        q, _ = self._limiter.step(goal, speeds * scale,
-                                  np.minimum(p.acceleration_limit_rad_s2,
-                                             self.robot.max_acceleration),
-                                  np.minimum(p.jerk_limit_rad_s3, self.robot.max_jerk), dt_s)
-        # The speed limit is a hard one: a new setting applies at once, acceleration or
-        # not. The slow-downs for a large jump or near a singularity are the limiter's to
-        # brake into, within the acceleration limit.
-        if np.any(np.abs(q - self.q_arm) > speeds * dt_s):
-            q = limit_step(self.q_arm, q, speeds, dt_s, math.inf, 1.0).q
-        return clamp_to_limits(q, self.kin.lower, self.kin.upper), large
+        return self._output.way_to(self.q_arm, goal, speeds, dt_s, self.params, speed_scale)
 
     def _reset_output_filters(self) -> None:
-        self._alpha_beta.reset(self.q_arm)
-        self._median.reset(self.q_arm)
+        self._output.reset(self.q_arm)
         self._q_ik = self.q_arm.copy()
-        if self._limiter is not None:
-            self._limiter.reset(self.q_arm)
 
     def _apply_command(self, cmd: Command, now_s: float,
                        measured_q: np.ndarray | None) -> Transition | None:
@@ -350,6 +281,7 @@ class Controller:
             if t is not None and t.after is State.RUNNING:
                 assert self.latest_hand is not None
                 self._baseline = Baseline.of(self.latest_hand)
+                self._anchor = self.robot.initial_pose
                 self._input.reset()
                 # The dead band and the One Euro filter start at the baseline (zero
                 # offset): tremor between the baseline frame and the next must not get
@@ -415,6 +347,28 @@ class Controller:
         return (self._last_hand_time_s is not None
                 and now_s - self._last_hand_time_s <= self.params.hand_lost_timeout_s)
 
+    def resume_point(self) -> ResumePoint:
+        return ResumePoint(self._command_q(), self._baseline, self.last_valid_ee_m.copy(),
+                           self.states.started and self._baseline is not None,
+                           self._anchor)
+
+    def resume(self, point: ResumePoint, now_s: float = 0.0) -> Transition:
+        """Go on from an earlier loop's arm (before the first tick): hold at its command,
+        locked if it had been started (the hand must find the sphere), else waiting."""
+        n = self._n_arm
+        q = np.asarray(point.q, dtype=float)
+        if q.shape != (n + len(self.robot.hand_names),) or not np.all(np.isfinite(q)):
+            raise ValueError("a resume point's command does not fit this robot")
+        self.q_arm = clamp_to_limits(q[:n], self.kin.lower, self.kin.upper)
+        self.q_hand = clamp_to_limits(q[n:], self.robot.hand_lower, self.robot.hand_upper)
+        self._hand_goal = self.q_hand.copy()
+        self._q_ik = self.q_arm.copy()
+        self._baseline = point.baseline
+        self._anchor = point.anchor if point.anchor is not None else self.robot.initial_pose
+        self.last_valid_ee_m = np.asarray(point.last_valid_ee_m, dtype=float).copy()
+        self._reset_output_filters()
+        return self.states.resumed(now_s, point.started and point.baseline is not None)
+
     @property
     def baseline(self) -> Baseline | None:
         """The hand pose taken at Start, that motion is measured from."""
@@ -473,25 +427,8 @@ class Controller:
             offset = self._input.one_euro(offset, hand.timestamp_s, p)
         self._offset = offset
 
-    def _hand_goal_from(self, hand: HandFrame) -> np.ndarray:
-        hs = self.robot.settings.hand
-        if hs.kind == "hdt":
-            angles = finger_angles(hand, roles=self._hand_role_set)
-            goal = self._hand_goal.copy()
-            for i, role in enumerate(self._hand_roles):
-                if role in angles and math.isfinite(angles[role]):
-                    goal[i] = angles[role]
-        elif hs.kind == "gripper":
-            goal = np.full(len(self.robot.hand_names),
-                           gripper_opening(hand, hs.open_value, hs.closed_value))
-        else:
-            return self._hand_goal
-        return clamp_to_limits(goal, self.robot.hand_lower, self.robot.hand_upper)
-
     def _step_hand(self, goal: np.ndarray, dt_s: float) -> np.ndarray:
-        """The hand's joints one step towards goal at their own speed limits."""
-        step = limit_step(self.q_hand, goal, self.robot.hand_max_velocity, dt_s, math.inf, 1.0)
-        return clamp_to_limits(step.q, self.robot.hand_lower, self.robot.hand_upper)
+        return self._hand_joints.step(self.q_hand, goal, dt_s)
 
     def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
              link_connected: bool = True, measured_q: np.ndarray | None = None) -> TickResult:
@@ -518,6 +455,9 @@ class Controller:
             newest = hand
             self.latest_hand = hand
             self._last_hand_time_s = now_s
+            if self._rebase_pending:
+                self._rebase_pending = False
+                self._rebase()
             self._stabilise(hand)
         if newest is not None:
             note(sm.hand_back(now_s))
@@ -543,7 +483,7 @@ class Controller:
         # 3. Target, lock and IK.
         target: pin.SE3 | None = None
         if self._offset is not None and self._baseline is not None:
-            target = target_pose(self.robot.initial_pose, self._offset)
+            target = target_pose(self._anchor, self._offset)
         ik_time: float | None = None
         ik_ok: bool | None = None
         notice = ""
@@ -608,10 +548,7 @@ class Controller:
         guarded: GuardedStep | None = None
         moved = False
         if sm.state in FOLLOWING:
-            goal = clamp_to_limits(self._q_ik, self.kin.lower, self.kin.upper)
-            smoothed = self._alpha_beta.step(goal, p.alpha, p.beta, p.sample_time_s)
-            smoothed = self._median.step(smoothed, p.median_window)
-            smoothed = clamp_to_limits(smoothed, self.kin.lower, self.kin.upper)
+            smoothed = self._output.smooth(self._q_ik, p)
             sing = assess(condition, p.singularity_slow_cond, p.singularity_stop_cond)
             q_next, large = self._way_to(smoothed, speeds, dt_s, sing.speed_scale)
             if sing.near:
@@ -619,7 +556,7 @@ class Controller:
             elif large:
                 notice = "Large move: the arm is moving there slowly"
             if newest is not None:
-                self._hand_goal = self._hand_goal_from(newest)
+                self._hand_goal = self._hand_joints.goal(newest, self._hand_goal)
             guarded = self._move_to(q_next, self._step_hand(self._hand_goal, dt_s), checker,
                                     dt_s)
             moved = True
@@ -635,15 +572,10 @@ class Controller:
                     < HOME_TOLERANCE_RAD):
                 self._reset_output_filters()
                 self.last_valid_ee_m = self.robot.initial_pose.translation.copy()
+                self._anchor = self.robot.initial_pose
                 self._offset = None
                 note(sm.home_reached(now_s))
-        if self._limiter is not None:
-            if moved:
-                # The command as sent (the guard or a limit may have cut the step): the
-                # next tick starts from it.
-                self._limiter.follow(self.q_arm, dt_s)
-            else:
-                self._limiter.reset(self.q_arm)  # holding: at rest
+        self._output.sent(self.q_arm, moved, dt_s)
         if not p.collision_check:
             self._clearance = None
         held = guarded is not None and guarded.held
@@ -656,7 +588,7 @@ class Controller:
             else np.zeros(len(q_before))
 
         ee = self.kin.fk(self.q_arm)
-        raw_target = target_pose(self.robot.initial_pose, self._raw_offset) \
+        raw_target = target_pose(self._anchor, self._raw_offset) \
             if self._raw_offset is not None and self._baseline is not None else None
         return TickResult(
             time_s=now_s, state=sm.state, message=sm.message, notice=notice,

@@ -17,11 +17,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from console.pipeline.hand import HandFrame
+from console.pipeline.joint_limits import clamp_to_limits
+from console.pipeline.velocity_limit import limit_step
+
+if TYPE_CHECKING:
+    from console.robots.config import Robot
 
 METACARPAL, DISTAL = 0, 3
 
@@ -58,7 +64,8 @@ def bone_frame(direction: np.ndarray, palm_normal: np.ndarray) -> np.ndarray:
 
 
 def relative_rpy(frame_a: np.ndarray, frame_b: np.ndarray) -> np.ndarray:
-    return pin.rpy.matrixToRpy(frame_a.T @ frame_b)
+    rpy: np.ndarray = pin.rpy.matrixToRpy(frame_a.T @ frame_b)
+    return rpy
 
 
 ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox", "ring_prox", "pinky_prox")
@@ -96,3 +103,47 @@ def finger_angles(hand: HandFrame, gains: FingerGains = FingerGains(),
 def gripper_opening(hand: HandFrame, open_value: float, closed_value: float) -> float:
     g = min(1.0, max(0.0, hand.grab_strength))
     return open_value + (closed_value - open_value) * g
+
+
+@dataclass(frozen=True)
+class HandJoints:
+    """The robot hand's joints, driven from the operator's fingers (SPEC stage 6):
+    ``kind`` "hdt" (each joint by its finger's role), "gripper" (all joints by the grab)
+    or anything else (the hand is not driven; it holds)."""
+
+    kind: str
+    roles: tuple[str, ...]  # each joint's role, "" for none
+    lower: np.ndarray
+    upper: np.ndarray
+    max_velocity: np.ndarray  # rad/s (or m/s), per joint
+    open_value: float = 0.0
+    closed_value: float = 0.0
+
+    @staticmethod
+    def of(robot: Robot) -> HandJoints:
+        hs = robot.settings.hand
+        role_of = {joint: role for role, joint in hs.roles.items()}
+        return HandJoints(hs.kind, tuple(role_of.get(name, "") for name in robot.hand_names),
+                          robot.hand_lower, robot.hand_upper, robot.hand_max_velocity,
+                          hs.open_value, hs.closed_value)
+
+    def goal(self, hand: HandFrame, previous: np.ndarray) -> np.ndarray:
+        """Where the operator's fingers ask the joints to go; a joint whose finger gives
+        no angle (or an undriven hand) keeps its previous goal."""
+        if self.kind == "hdt":
+            angles = finger_angles(hand, roles=frozenset(self.roles))
+            goal = previous.copy()
+            for i, role in enumerate(self.roles):
+                if role in angles and math.isfinite(angles[role]):
+                    goal[i] = angles[role]
+        elif self.kind == "gripper":
+            goal = np.full(len(self.roles),
+                           gripper_opening(hand, self.open_value, self.closed_value))
+        else:
+            return previous
+        return clamp_to_limits(goal, self.lower, self.upper)
+
+    def step(self, q: np.ndarray, goal: np.ndarray, dt_s: float) -> np.ndarray:
+        """The joints one step from q towards goal at their own speed limits."""
+        step = limit_step(q, goal, self.max_velocity, dt_s, math.inf, 1.0)
+        return clamp_to_limits(step.q, self.lower, self.upper)

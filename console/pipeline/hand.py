@@ -27,7 +27,8 @@ class Finger:
         """Unit vector of bone 0..3 (metacarpal, proximal, intermediate, distal)."""
         d = self.joints_m[bone + 1] - self.joints_m[bone]
         n = float(np.linalg.norm(d))
-        return d / n if n > 1e-9 else d
+        unit: np.ndarray = d / n if n > 1e-9 else d
+        return unit
 
 
 _MIRROR = np.array([-1.0, 1.0, 1.0])

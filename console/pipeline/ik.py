@@ -70,8 +70,10 @@ class IKResult:
 def pose_error(current: pin.SE3, target: pin.SE3, position_only: bool = False) -> np.ndarray:
     """Error twist from current to target, in the current (tip) frame."""
     if position_only:
-        return current.rotation.T @ (target.translation - current.translation)
-    return pin.log6(current.actInv(target)).vector
+        local: np.ndarray = current.rotation.T @ (target.translation - current.translation)
+        return local
+    twist: np.ndarray = pin.log6(current.actInv(target)).vector
+    return twist
 
 
 class IKSolver:
@@ -132,12 +134,14 @@ class IKSolver:
         return float(s[-1] / s[0]) if s[0] > 0 else 0.0
 
     def random_configuration(self) -> np.ndarray:
-        return self.random_configurations(1)[0]
+        one: np.ndarray = self.random_configurations(1)[0]
+        return one
 
     def random_configurations(self, count: int) -> np.ndarray:
         """``count`` joint vectors uniformly within the limits, one per row."""
         kin = self.kin
-        return kin.lower + (kin.upper - kin.lower) * self._rng.random((count, kin.n))
+        qs: np.ndarray = kin.lower + (kin.upper - kin.lower) * self._rng.random((count, kin.n))
+        return qs
 
     def solve(
         self,

@@ -6,4 +6,5 @@ import numpy as np
 
 
 def clamp_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    return np.minimum(np.maximum(q, lower), upper)
+    clamped: np.ndarray = np.minimum(np.maximum(q, lower), upper)
+    return clamped

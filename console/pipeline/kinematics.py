@@ -101,7 +101,7 @@ class ArmKinematics:
         """Joint angles -> Pinocchio configuration vector."""
         if self._all_plain:
             return np.asarray(theta, dtype=float)
-        q = self._q.copy()
+        q: np.ndarray = self._q.copy()
         for k, idx in enumerate(self._idx_q):
             if k in self._continuous_idx:
                 q[idx] = math.cos(theta[k])
@@ -111,7 +111,8 @@ class ArmKinematics:
         return q
 
     def middle(self) -> np.ndarray:
-        return (self.lower + self.upper) / 2
+        middle: np.ndarray = (self.lower + self.upper) / 2
+        return middle
 
     def fk(self, theta: np.ndarray) -> pin.SE3:
         """Tip pose in the base frame."""

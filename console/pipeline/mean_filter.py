@@ -25,7 +25,7 @@ class MeanFilter:
         while len(self._samples) > max(1, window):
             self._samples.popleft()
         stack = np.stack(self._samples)
-        out = stack.mean(axis=0)
+        out: np.ndarray = stack.mean(axis=0)
         for i in self.angular:
             out[i] = np.arctan2(np.sin(stack[:, i]).mean(), np.cos(stack[:, i]).mean())
         return out

@@ -21,4 +21,5 @@ class MedianFilter:
         self._samples.append(np.array(x, dtype=float))
         while len(self._samples) > max(1, window):
             self._samples.popleft()
-        return np.median(np.stack(self._samples), axis=0)
+        median: np.ndarray = np.median(np.stack(self._samples), axis=0)
+        return median

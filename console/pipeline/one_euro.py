@@ -209,4 +209,5 @@ class OneEuroRotation:
 
     def predict(self, ahead_s: float) -> np.ndarray:
         assert self._r is not None and self._w is not None
-        return self._r @ pin.exp3(ahead_s * self._motion * self._w)
+        ahead: np.ndarray = self._r @ pin.exp3(ahead_s * self._motion * self._w)
+        return ahead

@@ -58,6 +58,13 @@ HOLDING = frozenset(
 )
 NO_LINK_YET = "Waiting for the arm: no joint states from the link yet"
 
+# The states in which each operator command does something (what a panel enables).
+STARTS = frozenset({State.WAITING})
+PAUSES = FOLLOWING | {State.LOCKED, State.PAUSED, State.TRACKING_FAULT, State.POSE_MISMATCH}
+HOMES = frozenset(State) - {State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT,
+                            State.POSE_MISMATCH}
+RESETS = frozenset({State.ESTOP})
+
 
 
 @dataclass(frozen=True)
@@ -127,6 +134,12 @@ class OperatorStateMachine:
             return self._go(State.PAUSED, now_s, "nobody_in_control",
                             "Paused: nobody is in control. Take control to go on")
         return None
+
+    def resumed(self, now_s: float, started: bool) -> Transition:
+        """A restarted control loop picks up an earlier one's arm: locked, when a start
+        had been given (the hand must find the sphere again), else waiting."""
+        self.started = started
+        return self._go(State.LOCKED if started else State.WAITING, now_s, "loop_restarted")
 
     def emergency_stop(self, now_s: float) -> Transition | None:
         if self.state is State.ESTOP:

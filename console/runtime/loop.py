@@ -3,8 +3,10 @@
 Every period (default 1/120 s) it takes the frames the input source has ready, runs one
 controller tick, sends the command to the hardware link and publishes an immutable
 ``Snapshot``. Readers (a UI, a status printer) take the latest snapshot reference and
-never hold a lock the loop waits on; operator commands and parameter changes go in
-through a thread-safe queue and apply at the start of the next tick.
+never hold a lock the loop waits on; everything else goes in as ``console.runtime.inbox``
+messages through one thread-safe queue (``post``), applied at the start of the next tick.
+The snapshot carries all a UI shows, the input's and the link's status included, so that
+the loop can run in a process of its own (``console.runtime.loop_process``).
 """
 
 from __future__ import annotations
@@ -24,13 +26,15 @@ import numpy as np
 from console.inputs.base import InputSource
 from console.links.base import HardwareLink, JointState
 from console.params import Params
-from console.pipeline.controller import Command, Controller, TickResult
+from console.pipeline.collision import KeepOutBox
+from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
 from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.link_health import StateWatchdog
-from console.pipeline.states import State
+from console.pipeline.states import State, Transition
 from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialSpec, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
+from console.runtime import inbox
 
 # A tick that starts later than this fraction of a period after its slot is late.
 LATE_FRACTION = 0.5
@@ -43,6 +47,7 @@ MAX_DT_PERIODS = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
 RT_PRIORITY = 20
 STATS_EVERY_S = 0.1
+RECENT_EVENTS = 32  # state changes a snapshot carries: a reader that skipped some misses none
 FIDELITY_EVERY_S = 1.0  # the live lag and jitter: a search over shifts, once a second
 
 
@@ -110,6 +115,65 @@ class Snapshot:
     joint_names: tuple[str, ...]
     trial: TrialStatus | None = None  # the buoy trial, once one was started
     link: LinkStatus | None = None
+    keep_out: tuple[KeepOutBox, ...] = ()
+    input_status: str = ""  # what the input says of itself (its connection, its device)
+    input_counts: dict[str, int] = field(default_factory=dict)  # a web input's frames, refusals
+    link_status: str = ""  # what the link says of itself
+    web_page: str | None = None  # the webcam or gamepad page a tab opens, for such an input
+    recording: str | None = None  # the recording's path, while there is one
+    # The newest state changes (a reader reading every few ticks still sees each one).
+    events: tuple[Transition, ...] = ()
+    refused: dict[str, int] = field(default_factory=dict)  # inbox messages refused, by reason
+    resume: ResumePoint | None = None  # for a restarted loop to go on from
+    t0_perf: float = 0.0  # the time.perf_counter() reading tick times count from
+
+
+@dataclass(frozen=True)
+class LoopReport:
+    """What a loop did, once it has stopped: for the runner's report and the benchmarks."""
+
+    ticks: int
+    late_ticks: int
+    t0_perf: float  # the time.perf_counter() reading tick times count from
+    scheduling: str
+    tick_times_s: tuple[float, ...]
+    late_tick_times_s: tuple[float, ...]
+    commands_sent: int
+    commands_withheld: int
+    states_received: int
+    states_refused: dict[str, int]
+    final_state: str | None
+    rejected_frames: dict[str, int]
+    refused_messages: dict[str, int]
+    error: str | None = None  # why the loop stopped, when it was not asked to
+
+    def as_dict(self, timing: bool = False) -> dict[str, object]:
+        out: dict[str, object] = {
+            "ticks": self.ticks, "late_ticks": self.late_ticks,
+            "final_state": self.final_state, "commands_sent": self.commands_sent,
+            "commands_withheld": self.commands_withheld,
+            "states_received": self.states_received, "states_refused": self.states_refused,
+            "rejected_frames": self.rejected_frames,
+            "refused_messages": self.refused_messages, "error": self.error}
+        if timing:
+            out.update(t0_perf=self.t0_perf, scheduling=self.scheduling,
+                       tick_times_s=list(self.tick_times_s),
+                       late_tick_times_s=list(self.late_tick_times_s))
+        return out
+
+
+@dataclass(frozen=True)
+class _TrialReady:
+    """A trial with its contact checks, built in the caller's thread (``post``)."""
+
+    trial: BuoyTrial
+    sensor: TouchSensor
+
+
+def source_status(source: InputSource | None) -> str:
+    """What a live source says of itself (its connection, its device), or ""."""
+    describe = getattr(source, "describe", None)
+    return describe() if callable(describe) else ""
 
 
 class ControlLoop:
@@ -136,7 +200,8 @@ class ControlLoop:
         self._auto_started = False
         self.on_tick = on_tick
         self._clock = clock
-        self._inbox: queue.Queue[tuple[str, object]] = queue.Queue()
+        self._inbox: queue.Queue[inbox.InboxMessage] = queue.Queue()
+        self.refused: Counter[str] = Counter()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._snapshot: Snapshot | None = None
@@ -161,34 +226,91 @@ class ControlLoop:
         self._watchdog = StateWatchdog()
         self._fidelity = LiveFidelity()
         self._fidelity_at = -math.inf
-        self._fidelity_figures = (None, None)
+        self._fidelity_figures: tuple[float | None, float | None] = (None, None)
         self._tell_source_the_hand(controller.params)
         self._link_fresh: bool | None = None
         self._states_recorded = -1
         self.commands_sent = 0
         self.commands_withheld = 0
+        self._events: tuple[Transition, ...] = ()
+        self._events_seen = 0
+        self._said = ("", "")  # the input's and the link's own words, refreshed with the stats
+        self._input_counts: dict[str, int] = {}
+        self._web_page = getattr(source, "page_url", None)
+        self._recording = str(recorder.path) if recorder is not None else None
+        self._closed = False
 
     # Thread-safe entry points ---------------------------------------------------------
 
+    def post(self, message: object) -> str | None:
+        """Queue an inbox message for the next tick; a bad one is refused (counted by its
+        reason, which is returned) and changes nothing."""
+        reason = inbox.refusal(message)
+        if reason is not None:
+            self.refused[reason] += 1
+            return reason
+        if isinstance(message, inbox.SetKeepOut):
+            # The new checker is built here, in the caller's thread; the control thread
+            # picks it up, whole, at its next tick.
+            self.controller.set_keep_out(message.volumes)
+            return None
+        if isinstance(message, inbox.StartTrial):
+            # Its contact checks too.
+            spec = message.spec
+            sensor = TouchSensor(self.controller.collision, (spec.left, spec.right))
+            self._inbox.put(_TrialReady(BuoyTrial(spec), sensor))  # type: ignore[arg-type]
+            return None
+        if isinstance(message, inbox.WebKey):
+            # At once, not at the next tick: the web input's own thread reads it.
+            if hasattr(self.source, "accept_key"):
+                self.source.accept_key = message.key  # type: ignore[union-attr]
+            return None
+        self._inbox.put(message)  # type: ignore[arg-type]
+        return None
+
     def command(self, cmd: Command) -> None:
-        self._inbox.put(("command", cmd))
+        self.post(inbox.SendCommand(cmd))
 
     def set_params(self, params: Params) -> None:
-        self._inbox.put(("params", params.validated()))
+        self.post(inbox.SetParams(params))
 
-    def _tell_source_the_hand(self, params: Params) -> None:
-        """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand."""
-        if self.source is not None and hasattr(self.source, "hand_type"):
-            self.source.hand_type = params.operating_hand.value
+    def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
+        self.post(inbox.SetKeepOut(tuple(volumes)))
 
     def start_trial(self, spec: TrialSpec) -> None:
-        """Start the buoy trial at the next tick (its contact checks are built here, in
-        the caller's thread)."""
-        sensor = TouchSensor(self.controller.collision, (spec.left, spec.right))
-        self._inbox.put(("trial", (BuoyTrial(spec), sensor)))
+        """Start the buoy trial at the next tick."""
+        self.post(inbox.StartTrial(spec))
 
     def abort_trial(self) -> None:
-        self._inbox.put(("trial_abort", None))
+        self.post(inbox.AbortTrial())
+
+    def _tell_source_the_hand(self, params: Params) -> None:
+        """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand, and
+        the gizmo's drag maps back to a hand at the pipeline's scale."""
+        if self.source is not None and hasattr(self.source, "hand_type"):
+            self.source.hand_type = params.operating_hand.value
+        if self.source is not None and hasattr(self.source, "scale_m_per_mm"):
+            self.source.scale_m_per_mm = params.scale_m_per_mm
+
+    def _apply(self, message: inbox.InboxMessage | _TrialReady, now_s: float) -> None:
+        if isinstance(message, inbox.SendCommand):
+            self.controller.command(message.command)
+        elif isinstance(message, inbox.SetParams):
+            self.controller.set_params(message.params.validated())
+            self._tell_source_the_hand(message.params)
+        elif isinstance(message, _TrialReady):
+            self._trial, self._touch = message.trial, message.sensor
+            self._trial.start(now_s)
+        elif isinstance(message, inbox.AbortTrial) and self._trial is not None:
+            self._trial.abort(now_s)
+        elif isinstance(message, inbox.GizmoTarget):
+            set_target = getattr(self.source, "set_target", None)
+            if callable(set_target):
+                set_target(message.pose())
+            else:
+                self.refused["no gizmo input"] += 1
+        elif isinstance(message, inbox.RecordEvent) and self.recorder is not None:
+            self.recorder.event(message.topic, message.data, message.time_s)
 
     def snapshot(self) -> Snapshot | None:
         return self._snapshot
@@ -210,17 +332,34 @@ class ControlLoop:
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
 
-    def stop(self) -> None:
+    def stop(self) -> LoopReport:
         """Stop the thread, close the input and the link and finish the recording (the
-        loop owns its source, link and recorder)."""
+        loop owns its source, link and recorder); what the loop did."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+        if self._closed:
+            return self.report()
+        self._closed = True
         if self.source is not None:
             self.source.close()
         self.link.close()
         if self.recorder is not None:
             self.recorder.close()
+        return self.report()
+
+    def report(self) -> LoopReport:
+        snap = self._snapshot
+        return LoopReport(
+            ticks=self._ticks, late_ticks=self._late, t0_perf=self.t0_perf,
+            scheduling=self.scheduling, tick_times_s=tuple(self.tick_log),
+            late_tick_times_s=tuple(self.late_log), commands_sent=self.commands_sent,
+            commands_withheld=self.commands_withheld, states_received=self.link.state_count,
+            states_refused=dict(getattr(self.link, "rejected", {})),
+            final_state=snap.tick.state.value if snap else None,
+            rejected_frames=dict(Counter(self.controller.rejections)),
+            refused_messages=dict(self.refused),
+            error=repr(self.error) if self.error is not None else None)
 
     @property
     def ticks(self) -> int:
@@ -265,20 +404,10 @@ class ControlLoop:
         t_start = self._clock()
         while True:
             try:
-                kind, payload = self._inbox.get_nowait()
+                message = self._inbox.get_nowait()
             except queue.Empty:
                 break
-            if kind == "command":
-                self.controller.command(payload)  # type: ignore[arg-type]
-            elif kind == "params":
-                self.controller.set_params(payload)  # type: ignore[arg-type]
-                self._tell_source_the_hand(payload)  # type: ignore[arg-type]
-            elif kind == "trial":
-                self._trial, self._touch = payload  # type: ignore[misc]
-                assert self._trial is not None
-                self._trial.start(now_s)
-            elif kind == "trial_abort" and self._trial is not None:
-                self._trial.abort(now_s)
+            self._apply(message, now_s)
         frames = self.source.poll(now_s) if self.source is not None else []
         arrival = self._clock()
         measured = self.link.measured()
@@ -344,8 +473,20 @@ class ControlLoop:
         if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
             self._stats_cache = self._stats()
             self._stats_at = now_s
+            self._said = (source_status(self.source), self.link.describe())
+            counts = getattr(self.source, "counts", None)
+            self._input_counts = counts() if callable(counts) else {}
+        events = self.controller.states.events
+        if len(events) != self._events_seen:
+            self._events_seen = len(events)
+            self._events = tuple(events[-RECENT_EVENTS:])
         snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names, trial,
-                        link)
+                        link, keep_out=self.controller.keep_out, input_status=self._said[0],
+                        link_status=self._said[1], web_page=self._web_page,
+                        input_counts=self._input_counts,
+                        recording=self._recording,
+                        events=self._events, refused=dict(self.refused),
+                        resume=self.controller.resume_point(), t0_perf=self.t0_perf)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)

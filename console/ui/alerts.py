@@ -23,6 +23,15 @@ def alert_html(state: State, message: str) -> str:
             f"{html.escape(message)}</div>")
 
 
+def loop_down_html(reason: str | None) -> str:
+    """The red banner of a control loop that is not running, or "" while it runs."""
+    if reason is None:
+        return ""
+    return (f'<div class="console-alert loop-down" style="{_STYLE}">CONTROL LOOP DOWN: '
+            f"{html.escape(reason)}. Nothing is sent to the arm; the simulated arm holds "
+            "where it was. Restart the loop to go on: the arm comes back locked.</div>")
+
+
 def set_content(handle: Any, content: str) -> None:
     """Set a markdown or HTML handle's content; viser sends every assignment to every tab,
     so an unchanged text (most UI frames) is not assigned."""

@@ -20,10 +20,11 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from console.inputs.replay import bundled_recordings
 from console.params import PRESETS, Params, load_params, preset_name, save_params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
-from console.pipeline.states import State
+from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State
 from console.runtime.loop import Snapshot
 from console.ui.alerts import alert_html, set_content
 from console.ui.tuning import CHOICES, RANGES, SWITCHES
@@ -49,6 +50,14 @@ def settings_file(folder: Path, name: str) -> Path:
     return folder / f"{name}.json"
 
 
+def input_choices(current: str) -> list[str]:
+    choices = ["gizmo", "demo", "leap", "webcam", "gamepad"]
+    choices += [f"replay:{name}" for name in bundled_recordings()]
+    if current not in choices:
+        choices.append(current)
+    return choices
+
+
 class ControlPanel:
     def __init__(
         self,
@@ -71,6 +80,8 @@ class ControlPanel:
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
     ) -> None:
         self._send = send
+        self._in_control = False
+        self._state: State | None = None  # the state the command buttons were last set for
         self._may_act = may_act
         self._set_params = set_params
         self.settings_dir = settings_dir
@@ -227,8 +238,18 @@ class ControlPanel:
         for h in handles:
             if h.disabled == in_control:
                 h.disabled = not in_control
+        self._in_control = in_control
+        self._enable_commands()
         if in_control:
             set_content(self.action_note, "")
+
+    def _enable_commands(self) -> None:
+        """Start, Pause, Home and Reset enabled only where they would do something."""
+        for handle, acts_in in ((self.start_button, STARTS), (self.pause_button, PAUSES),
+                                (self.home_button, HOMES), (self.reset_button, RESETS)):
+            disabled = not (self._in_control and self._state in acts_in)
+            if handle.disabled != disabled:
+                handle.disabled = disabled
 
     # Tuning -------------------------------------------------------------------------------
 
@@ -239,7 +260,10 @@ class ControlPanel:
         try:
             params = self._get_params().replace(**{name: value})
         except ValueError as exc:
-            self.tuning_note.content = f"**Not applied:** {md(exc)}"
+            in_force = getattr(self._get_params(), name)
+            self.tuning_note.content = (f"**Not applied:** {md(exc)}; "
+                                        f"{md(in_force)} stays in force")
+            self._show_value(name, in_force)  # the field shows what is in force
             return
         self._set_params(params)
         self._updating = True
@@ -264,11 +288,17 @@ class ControlPanel:
         self._updating = True
         try:
             self.preset.value = preset_name(params)
-            for name, h in self.controls.items():
-                v = getattr(params, name)
-                h.value = v.value if isinstance(v, StrEnum) else v
+            for name in self.controls:
+                self._show_value(name, getattr(params, name))
         finally:
             self._updating = False
+
+    def _show_value(self, name: str, value: Any) -> None:
+        was, self._updating = self._updating, True
+        try:
+            self.controls[name].value = value.value if isinstance(value, StrEnum) else value
+        finally:
+            self._updating = was
 
     def _save(self) -> None:
         try:
@@ -325,10 +355,17 @@ class ControlPanel:
 
     def draw(self, snap: Snapshot) -> None:
         tick = snap.tick
+        if tick.state is not self._state:
+            self._state = tick.state
+            self._enable_commands()
         seen = tick.state is not State.HAND_LOST and tick.hand_confidence > 0
         confidence = f"{tick.hand_confidence:.2f}" if seen else "no hand"
         # Messages name keep-out volumes and joints, which operators and files name.
-        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", md(tick.message)]
+        alert = alert_html(tick.state, tick.message)
+        # A fault's message is in its red banner: said once.
+        lines = [f"### {tick.state.value.replace('_', ' ').upper()}"]
+        if not alert:
+            lines.append(md(tick.message))
         if tick.state is State.UNREACHABLE and "not reachable" not in tick.message:
             lines.append("**Position not reachable**")
         if tick.notice:
@@ -339,7 +376,7 @@ class ControlPanel:
         if self.link_status:
             lines.append(f"Link: {md(self.link_status)}")
         set_content(self.status, "\n\n".join(lines))
-        set_content(self.alert, alert_html(tick.state, tick.message))
+        set_content(self.alert, alert)
         now = time.monotonic()
         target = tick.target_pose.translation if tick.target_pose is not None \
             else tick.ee_pose.translation

@@ -86,7 +86,7 @@ class ReplayViewer:
         self.server.gui.configure_theme(show_share_button=False)
         self.url = f"http://{host}:{port}"
         self.server.scene.set_up_direction("+z")
-        from console.ui.app import operator_view
+        from console.ui.scene import operator_view
 
         position, look_at = operator_view(robot)
         self.server.initial_camera.position = position

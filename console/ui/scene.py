@@ -55,6 +55,25 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
     return np.array([q.w, q.x, q.y, q.z])
 
 
+def operator_view(robot: Robot, distance_m: float = 1.3,
+                  height_m: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+    """A camera where the operator sits (on the tracker's +z side, which the axis map
+    says is which way on the robot), looking at the arm: moving the hand right moves the
+    tool right on the screen."""
+    am = robot.settings.axis_map
+
+    def robot_dir(leap_axis: str) -> np.ndarray:
+        i = am.position_from.index(leap_axis)
+        return np.eye(3)[i] * am.position_sign[i]
+
+    root_M_base = robot.kinematics.root_M_base
+    tool = root_M_base.act(robot.initial_pose.translation)
+    look_at = 0.5 * (tool + root_M_base.translation)
+    back = root_M_base.rotation @ robot_dir("z")
+    up = root_M_base.rotation @ robot_dir("y")
+    return look_at + back * distance_m + up * height_m, look_at
+
+
 class ConsoleScene:
     def __init__(self, server: viser.ViserServer, robot: Robot, gizmo_is_input: bool) -> None:
         self.server = server

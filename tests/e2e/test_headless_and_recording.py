@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 
@@ -11,6 +12,7 @@ import pytest
 
 from console.recording.mcap_recorder import joint_positions, read_hand_frames, read_topic
 from console.robots import load_robot
+from console.ui.ports import free_port
 
 TOPICS = ["/joint_commands", "/joint_states", "/target_pose", "/ee_pose", "/console/state",
           "/hand"]
@@ -115,6 +117,26 @@ def test_bad_arguments_are_refused_clearly(tmp_path):
     assert proc.returncode == 2 and "not valid JSON" in proc.stderr
 
 
+def test_a_browser_console_whose_input_cannot_start_says_why_in_one_line(tmp_path):
+    """Before any server starts: no viser banner, no traceback, exit 2."""
+    blocker = socket.socket()
+    blocker.bind(("127.0.0.1", 0))
+    blocker.listen()
+    try:
+        cases = [(["--input", "webcam", "--web-port", str(blocker.getsockname()[1])],
+                  "address already in use"),
+                 (["--input", "replay:/no/such/file.json.gz"], "no such recording")]
+        for args, reason in cases:
+            proc = run_console(*args, "--port", str(free_port()), "--sessions",
+                               str(tmp_path))
+            assert proc.returncode == 2, proc.stderr
+            lines = [line for line in proc.stderr.splitlines() if line.strip()]
+            assert len(lines) == 1 and lines[0].startswith("error:") and reason in lines[0]
+            assert "viser" not in proc.stdout and "Traceback" not in proc.stderr
+    finally:
+        blocker.close()
+
+
 def test_help_documents_every_option():
     proc = run_console("--help")
     assert proc.returncode == 0
@@ -130,7 +152,6 @@ def test_the_browser_console_records_too(tmp_path):
     import signal
     import time
 
-    from console.ui.ports import free_port
 
     out = tmp_path / "ui.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "console", "--port", str(free_port()),

@@ -1,4 +1,12 @@
-"""Wire a robot, an input, the simulated link and an optional recorder into a run."""
+"""The runner: a robot, an input, a link and an optional recorder wired into a control
+loop (``LoopSpec`` -> ``build_loop``), and the console without a browser (``run_headless``,
+``run_trial_headless``).
+
+A ``LoopSpec`` is plain data, so the browser console's loop process builds its loop from
+the very same one. The headless runner runs the loop in its own process, through the same
+``LoopHandle`` interface (``console.runtime.handle``): with no UI in the process there is
+nothing for the loop to share its interpreter with.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +21,7 @@ import numpy as np
 
 from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
+from console.inputs.gizmo import GizmoOperator
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.leap_service import LeapServiceSource
 from console.inputs.replay import ReplaySource, bundled_recordings, recording_path
@@ -21,14 +30,16 @@ from console.inputs.web_input import BrowserHandSource
 from console.links.base import HardwareLink
 from console.links.sim import SimulatedArm
 from console.params import Params
-from console.pipeline.controller import Controller
+from console.pipeline.collision import KeepOutBox
+from console.pipeline.controller import Controller, ResumePoint
 from console.pipeline.mapping import palm_offset_mm
-from console.pipeline.states import State
 from console.pipeline.trial import TrialSpec
 from console.recording.mcap_recorder import McapRecorder
 from console.recording.trial_results import TrialRecord, TrialResults
-from console.robots.config import Robot
+from console.robots.config import Robot, RobotSettings, build_robot
+from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
+from console.runtime.trials import TrialKeeper, operator_name
 from console.web.origin import is_loopback
 
 if TYPE_CHECKING:
@@ -54,25 +65,10 @@ class RunOptions:
     # The key a webcam or gamepad page must carry (a headless console's access token);
     # None: on loopback any page of the console's own origin drives the arm, elsewhere none.
     web_key: str | None = None
+    web_open: bool = False  # no key needed (a loopback console without a token)
     allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     report: Path | None = None  # on exit, the run's counts as JSON
-
-
-def run_report(loop: ControlLoop) -> dict[str, object]:
-    """What a run did, for whoever drives it from outside (tests, benchmarks, a soak)."""
-    snap = loop.snapshot()
-    link = loop.link
-    return {
-        "ticks": loop.ticks,
-        "late_ticks": snap.stats.late_ticks if snap else 0,
-        "final_state": snap.tick.state.value if snap else None,
-        "commands_sent": loop.commands_sent,
-        "commands_withheld": loop.commands_withheld,
-        "states_received": link.state_count,
-        "states_refused": dict(getattr(link, "rejected", {})),
-        "rejected_frames": dict(snap.stats.rejections) if snap else {},
-    }
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -126,9 +122,61 @@ def make_link(controller: Controller, zenoh: ZenohOptions | None) -> HardwareLin
     return ZenohLink(controller.robot.joint_names, zenoh)
 
 
-def make_loop(robot: Robot, params: Params, options: RunOptions,
-              source: InputSource | None) -> ControlLoop:
+@dataclass(frozen=True)
+class LoopSpec:
+    """Everything a control loop is built from: plain data (a loop process is given it)."""
+
+    robot: RobotSettings
+    params: Params
+    options: RunOptions
+    trial: TrialSpec | None = None  # the demo operator aims at these buoys
+    keep_out: tuple[KeepOutBox, ...] | None = None  # None: the robot's own
+    resume: ResumePoint | None = None  # go on from an earlier loop's arm
+    gizmo_target: GizmoTarget | None = None  # the gizmo input's pose at start (else home)
+
+
+def loop_source(robot: Robot, spec: LoopSpec, out: TextIO | None = None) -> InputSource:
+    """The input a loop spec names: the gizmo, the demo (at the trial's buoys when there
+    is a trial), or whatever ``make_source`` makes of it."""
+    o = spec.options
+    if o.input_spec == "gizmo":
+        gizmo = GizmoOperator(robot.initial_pose, robot.settings.axis_map,
+                              spec.params.scale_m_per_mm)
+        if spec.gizmo_target is not None:
+            gizmo.set_target(spec.gizmo_target.pose())
+        return gizmo
+    demo = demo_for_trial(robot, spec.trial, spec.params.scale_m_per_mm) \
+        if o.input_spec == "demo" and spec.trial is not None else None
+    source = make_source(o.input_spec, o.speed, demo, o.leap_url, o.web_host, o.web_port,
+                         web_key=o.web_key, web_open=o.web_open,
+                         allow_origins=o.allow_origins)
+    if out is not None and isinstance(source, BrowserHandSource):
+        key = f"?key={o.web_key}" if o.web_key else ""
+        print(f"{source.kind} page: {source.page_url}{key}", file=out, flush=True)
+    return source
+
+
+def build_loop(spec: LoopSpec, robot: Robot | None = None,
+               out: TextIO | None = None) -> ControlLoop:
+    """The loop a spec describes (the robot built from its settings unless given)."""
+    robot = robot if robot is not None else build_robot(spec.robot)
+    source = loop_source(robot, spec, out)
+    try:
+        return make_loop(robot, spec.params, spec.options, source, keep_out=spec.keep_out,
+                         resume=spec.resume)
+    except BaseException:
+        source.close()
+        raise
+
+
+def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSource | None,
+              *, keep_out: tuple[KeepOutBox, ...] | None = None,
+              resume: ResumePoint | None = None) -> ControlLoop:
     controller = Controller(robot, params)
+    if keep_out is not None:
+        controller.set_keep_out(keep_out)
+    if resume is not None:
+        controller.resume(resume)  # before the link: the simulated arm starts there
     link = make_link(controller, options.zenoh)
     recorder = None
     if options.record is not None:
@@ -142,24 +190,19 @@ def make_loop(robot: Robot, params: Params, options: RunOptions,
                        auto_start=options.auto_start)
 
 
-def source_status(source: InputSource | None) -> str:
-    """What a live source says of itself (its connection, its device), or ""."""
-    describe = getattr(source, "describe", None)
-    return describe() if callable(describe) else ""
-
-
 class StatusPrinter:
-    def __init__(self, out: TextIO, every_s: float, quiet: bool,
-                 source: InputSource | None = None) -> None:
+    """A headless console's terminal: state changes as they come, figures now and then.
+    It reads only what the snapshot carries."""
+
+    def __init__(self, out: TextIO, every_s: float, quiet: bool) -> None:
         self.out = out
         self.every_s = every_s
         self.quiet = quiet
         self._next = every_s
-        self._source = source
         self._source_said = ""
 
     def __call__(self, snap: Snapshot) -> None:
-        said = source_status(self._source)
+        said = snap.input_status
         if said != self._source_said:
             self._source_said = said
             print(f"[{snap.tick.time_s:7.2f} s] input: {said}", file=self.out, flush=True)
@@ -176,25 +219,24 @@ class StatusPrinter:
                   f"{sum(s.rejections.values())}", file=self.out, flush=True)
 
 
-def headless_source(options: RunOptions, demo: ScriptedOperator | None = None,
-                    out: TextIO = sys.stdout) -> InputSource:
-    """The input of a console without a browser UI (no tab to be in control): a web page
+def headless_loop(robot: Robot, params: Params, options: RunOptions, out: TextIO,
+                  trial: TrialSpec | None = None) -> ControlLoop:
+    """The loop of a console without a browser UI (no tab to be in control): a web page
     needs the access token as its key, except on loopback without one."""
-    source = make_source(options.input_spec, options.speed, demo, options.leap_url,
-                         options.web_host, options.web_port, web_key=options.web_key,
-                         web_open=options.web_key is None and is_loopback(options.web_host),
-                         allow_origins=options.allow_origins)
-    if isinstance(source, BrowserHandSource):
-        key = f"?key={options.web_key}" if options.web_key else ""
-        print(f"{source.kind} page: {source.page_url}{key}", file=out, flush=True)
-    return source
+    options = replace(options, web_open=options.web_key is None
+                      and is_loopback(options.web_host))
+    loop = build_loop(LoopSpec(robot.settings, params, options, trial=trial), robot, out)
+    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet)
+    return loop
+
+
+def _finished(loop: ControlLoop) -> bool:
+    return loop.source is not None and loop.source.finished
 
 
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
-    source = headless_source(options, out=out)
-    loop = make_loop(robot, params, options, source)
-    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
+    loop = headless_loop(robot, params, options, out)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
           f"link {loop.link.describe()}"
           + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
@@ -206,24 +248,25 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
             elapsed = loop.elapsed_s()
             if options.duration_s is not None and elapsed >= options.duration_s:
                 break
-            if source.finished:
+            if _finished(loop):
                 ended_at = elapsed if ended_at is None else ended_at
                 if elapsed - ended_at >= DRAIN_S:
                     break
     except KeyboardInterrupt:
         print("interrupted", file=out)
     finally:
-        loop.stop()
+        report = loop.stop()
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
         return 1
     if options.report is not None:
-        options.report.write_text(json.dumps(run_report(loop)))
+        options.report.write_text(json.dumps(report.as_dict()))
     snap = loop.snapshot()
     if snap is not None:
-        s = snap.stats
-        rejected = ", ".join(f"{k} {v}" for k, v in sorted(s.rejections.items())) or "none"
-        print(f"done: {s.ticks} ticks, {s.late_ticks} late ({s.late_fraction:.2%}), "
+        rejected = ", ".join(f"{k} {v}" for k, v in sorted(report.rejected_frames.items())) \
+            or "none"
+        late = report.late_ticks / report.ticks if report.ticks else 0.0
+        print(f"done: {report.ticks} ticks, {report.late_ticks} late ({late:.2%}), "
               f"final state {snap.tick.state.value}, rejected frames: {rejected}",
               file=out, flush=True)
     return 0
@@ -233,7 +276,6 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
 class TrialOptions:
     spec: TrialSpec
     operator: str = "anonymous"
-    preset: str = "adaptive"
     sessions: Path | None = Path("sessions")  # None: do not keep the result
 
 
@@ -254,51 +296,46 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
                        out: TextIO = sys.stdout) -> tuple[int, dict]:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
-    demo = demo_for_trial(robot, trial.spec, params.scale_m_per_mm)
-    source = headless_source(options, demo, out)
-    loop = make_loop(robot, params, replace(options, auto_start=True), source)
-    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet, source)
+    loop = headless_loop(robot, params, replace(options, auto_start=True), out, trial.spec)
+    keeper = TrialKeeper(loop, robot.name, options.input_spec,
+                         TrialResults(trial.sessions) if trial.sessions is not None else None,
+                         auto_start=trial.spec, operator=operator_name(trial.operator))
     loop.start()
-    started = False
+    record: TrialRecord | None = None
     ended_at: float | None = None
     try:
-        while loop.running:
+        while loop.running and record is None:
             time.sleep(0.02)
             snap = loop.snapshot()
             if snap is None:
                 continue
-            if not started and snap.tick.state is State.RUNNING:
-                loop.start_trial(trial.spec)
-                started = True
-            if snap.trial is not None and snap.trial.ended:
-                break
-            if source.finished:
+            record = keeper.observe(snap)
+            if record is None and _finished(loop):
                 ended_at = loop.elapsed_s() if ended_at is None else ended_at
                 if loop.elapsed_s() - ended_at >= DRAIN_S:
-                    _abort_and_wait(loop, started)
+                    _abort_and_wait(loop, keeper.started)
+                    snap = loop.snapshot()
+                    record = keeper.observe(snap) if snap is not None else None
                     break
     except KeyboardInterrupt:
-        _abort_and_wait(loop, started)
+        _abort_and_wait(loop, keeper.started)
+        snap = loop.snapshot()
+        record = keeper.observe(snap) if snap is not None else None
     finally:
         loop.stop()
-    snap = loop.snapshot()
-    status = snap.trial if snap is not None else None
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
         return 1, {}
-    if status is None or not status.ended:
-        reason = "the arm never started running" if not started else "the trial did not end"
+    if record is None:
+        reason = "the arm never started running" if not keeper.started \
+            else "the trial did not end"
         return 1, {"outcome": "failed", "left_buoy_s": None, "total_s": None,
                    "reason": reason}
-    result = {"outcome": status.phase.value, "left_buoy_s": status.left_buoy_s,
-              "right_buoy_s": status.right_buoy_s, "total_s": status.total_s,
-              "reason": status.reason, "robot": robot.name, "input": options.input_spec}
+    result = {"outcome": record.outcome, "left_buoy_s": record.left_buoy_s,
+              "right_buoy_s": record.right_buoy_s, "total_s": record.total_s,
+              "reason": record.reason, "robot": robot.name, "input": options.input_spec,
+              "preset": record.preset}
     if trial.sessions is not None:
-        store = TrialResults(trial.sessions)
-        record = TrialRecord.of(status, operator=trial.operator, input_spec=options.input_spec,
-                                robot=robot.name, preset=trial.preset,
-                                params=params.to_dict())
-        store.add(record)
         result["id"] = record.id
-        result["saved_to"] = str(store.path)
+        result["saved_to"] = str(TrialResults(trial.sessions).path)
     return 0, result

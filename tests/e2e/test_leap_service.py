@@ -15,12 +15,12 @@ from pathlib import Path
 import pytest
 from websockets.asyncio.server import serve
 
-from console.app import RunOptions, make_loop
 from console.inputs.leap_service import BACKGROUND, FOCUSED, LeapServiceSource
 from console.params import Params
 from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
 from console.robots.paths import REPO_ROOT
+from console.runner import RunOptions, make_loop
 from console.ui.ports import free_port
 
 RECORDING = "rollAndPitchCropped.json.gz"

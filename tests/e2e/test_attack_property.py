@@ -34,10 +34,11 @@ class Scene:
         self.watcher = self.fresh("watcher")
         self.stranger = self.fresh("stranger")
         self.holder_id = app.lease.holder
-        self.keep_out = app.loop.controller.keep_out
+        self.keep_out = app.loop.snapshot().keep_out
         self.files = self.listing()
         self.q = app.loop.snapshot().tick.q.copy()
-        self.target = app.gizmo_source.target.translation.copy()
+        self.events = app.loop.snapshot().events
+        self.target = app.gizmo_target.translation.copy()
 
     def fresh(self, who: str) -> ViserWire:
         if who == "watcher":
@@ -116,11 +117,11 @@ def test_no_message_from_a_signed_out_or_watching_tab_changes_anything(scene, wh
     app = scene.app
     snap = app.loop.snapshot()
     assert snap.tick.state is State.WAITING and np.array_equal(snap.tick.q, scene.q)
-    assert np.array_equal(app.gizmo_source.target.translation, scene.target)
+    assert np.array_equal(app.gizmo_target.translation, scene.target)
     assert snap.params == Params()
-    assert app.loop.controller.keep_out == scene.keep_out
+    assert app.loop.snapshot().keep_out == scene.keep_out
     assert app.lease.holder == scene.holder_id
     assert app.robot.name == "hdt_adroit" and app.input_spec == "gizmo"
-    assert app.loop.controller._pending == []
+    assert snap.events == scene.events  # nothing changed state, nothing waits to
     assert scene.listing() == scene.files
     assert app.server._share_tunnel is None

@@ -38,17 +38,23 @@ def test_pipeline_bench_times_the_real_path():
 
 def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
     proc = subprocess.run([sys.executable, "-m", "console", "bench", "ui", "--seconds", "3",
-                           "--json"], capture_output=True, text=True, timeout=300)
+                           "--runs", "2", "--crashes", "1", "--json"], capture_output=True,
+                          text=True, timeout=400)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert {"loop_hz", "late_tick_fraction", "scene_latency_ms_median",
-            "scene_latency_ms_p90"} <= set(out)
     assert out["scene_updates"] > 30  # ~30 Hz of scene updates reached the browser
     assert 0 < out["scene_latency_ms_median"] <= out["scene_latency_ms_p90"]
-    assert 60 < out["loop_hz"] < 130
-    alone = out["without_browser"]  # the same console before the browser connected
-    assert 2.5 < alone["seconds"] < 3.5 and 60 < alone["loop_hz"] < 130
-    assert 0 <= alone["late_tick_fraction"] <= 1
+    # Without and with the browser, side by side, twice.
+    assert [r["phase"] for r in out["runs"]] == ["alone", "browser"] * 2
+    for r in out["runs"]:
+        assert 2.5 < r["seconds"] < 3.6 and 60 < r["loop_hz"] < 130
+        assert 0 <= r["late_tick_fraction"] <= 1
+    assert len(out["late_tick_fraction_with_browser"]) == 2
+    stall = out["ui_stall"]  # the UI process stopped for 300 ms: the loop ticked on
+    assert stall["stall_ms"] >= 290 and stall["ticks"] > 0.25 * 120
+    assert stall["caught_up_ms"] is not None and stall["caught_up_ms"] >= 0
+    crash = out["loop_crash"]  # the banner reached the browser after the loop was killed
+    assert crash["kills"] == 1 and 0 < crash["banner_in_browser_ms"][0] < 5000
 
 
 def test_estop_bench_measures_the_stop_quiet_and_under_a_sign_in_flood():

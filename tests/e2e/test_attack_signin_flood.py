@@ -65,10 +65,10 @@ def test_a_sign_in_flood_neither_guesses_nor_delays_the_e_stop(tmp_path):
         # Thousands of tries from three addresses; a handful judged per address (three
         # free, then one after each lockout: 2 s, then 4 s, in the 8 s), the rest locked
         # out or dropped unread.
-        per_address = {a: f.count for a, f in app.sign_in_limits._by_address.items()}
+        per_address = {a: f.count for a, f in app.sign_in.limits._by_address.items()}
         assert len(per_address) == 3 and max(per_address.values()) <= FREE_TRIES + 2, \
             per_address
-        assert app.sign_in_failures == sum(per_address.values())
+        assert app.sign_in.failures == sum(per_address.values())
         assert app.guard.closed_connections >= 1
         assert app.lease.holder is not None and len(app.consoles) == 1
 

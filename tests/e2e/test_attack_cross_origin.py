@@ -104,10 +104,10 @@ def test_a_page_on_another_local_port_cannot_open_the_console(browser, tmp_path)
     port of this machine) tries to open the console's WebSocket in Chromium."""
     pytest.importorskip("playwright.sync_api")
     with running_console(tmp_path, "gamepad", web_port=free_port()) as app:
-        source = app.loop.source
+        page_url = app.loop.snapshot().web_page
         page = browser.new_page()
         try:
-            page.goto(f"{source.page_url}")
+            page.goto(f"{page_url}")
             result = page.evaluate("""url => new Promise(done => {
                 const ws = new WebSocket(url);
                 ws.onopen = () => done("open");

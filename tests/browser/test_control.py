@@ -20,6 +20,7 @@ from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
 from tests.browser_tabs import VIEW, drag_gizmo
 from tests.browser_tabs import wait_for as wait_until
+from tests.consoles import counts
 
 pytest.importorskip("playwright.sync_api")
 
@@ -112,11 +113,11 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         finally:
             script.close()
         # The gizmo: a real drag in the watching tab is put back, not followed.
-        target = app.gizmo_source.target
+        target = app.gizmo_target
         drag_gizmo(b, app, cid_b, lambda: app.ignored_gizmo_moves > 0)
         wait_for(b, lambda: app.ignored_gizmo_moves > 0, 5)
         b.wait_for_timeout(300)
-        assert np.allclose(app.gizmo_source.target.translation, target.translation)
+        assert np.allclose(app.gizmo_target.translation, target.translation)
         assert np.allclose(app.scene.gizmo.position, target.translation, atol=1e-6)
         # Take control is refused while the holder is there.
         b.get_by_role("button", name="Take control").click()
@@ -144,7 +145,7 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         a.get_by_role("button", name="Release control").click()
         wait_for(a, lambda: app.lease.holder is None)
         wait_for(a, lambda: state(app) is State.PAUSED)
-        here = app.gizmo_source.target
+        here = app.gizmo_target
         app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
         b.get_by_role("button", name="Take control").click()
         wait_for(b, lambda: app.lease.holder == cid_b)
@@ -153,8 +154,11 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         assert state(app) is State.LOCKED
         app.move_gizmo(here)
         wait_for(b, lambda: state(app) is State.RUNNING)
-        wait_for(b, lambda: b.get_by_role("button", name="Start (S)").is_enabled())
-        wait_for(a, lambda: a.get_by_role("button", name="Start (S)").is_disabled())
+        # B's panel acts (Pause is what acts while running; Start only while waiting).
+        pause = "Pause / Resume (space)"
+        wait_for(b, lambda: b.get_by_role("button", name=pause).is_enabled())
+        wait_for(a, lambda: a.get_by_role("button", name=pause).is_disabled())
+        assert b.get_by_role("button", name="Start (S)").is_disabled()
         # Everyone is told.
         wait_for(a, lambda: a.get_by_text("control: tab").count() > 0)
         # B's tab closes: the arm holds; A can take over only once the timeout has passed.
@@ -208,24 +212,31 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
     try:
         ctx_a, a, cid_a = open_tab(browser, app)
         ctx_b, b, cid_b = open_tab(browser, app)
-        source = app.loop.source
+        port = app.options.web_port
         key_a, key_b = app.consoles[cid_a].web_key, app.consoles[cid_b].web_key
-        assert source.accept_key == key_a != key_b
+        assert key_a != key_b
         wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
         message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
                               "buttons": [1.0] * 17})
-        for key in (key_a, key_b, "forged"):
-            with connect(f"ws://127.0.0.1:{source.port}/hand?key={key}",
-                         origin=f"http://127.0.0.1:{source.port}") as ws:
-                ws.send(message)
-                a.wait_for_timeout(200)
-        assert source.rejections["not_in_control"] == 2
-        assert source.frames == 1  # the holder's page only (the running loop took it)
+
+        def send(*keys: str) -> None:
+            for key in keys:
+                with connect(f"ws://127.0.0.1:{port}/hand?key={key}",
+                             origin=f"http://127.0.0.1:{port}") as ws:
+                    ws.send(message)
+                    a.wait_for_timeout(200)
+
+        send(key_a, key_b, "forged")
+        wait_for(a, lambda: counts(app).get("not_in_control") == 2)
+        assert counts(app)["frames"] == 1  # the holder's page only (the running loop took it)
         a.get_by_role("button", name="Release control").click()
         wait_for(a, lambda: app.lease.holder is None)
-        assert source.accept_key is None  # nobody in control: no page drives the arm
+        send(key_a)  # nobody in control: no page drives the arm
+        wait_for(a, lambda: counts(app)["not_in_control"] == 3)
         b.get_by_role("button", name="Take control").click()
-        wait_for(b, lambda: source.accept_key == key_b)
+        wait_for(b, lambda: app.lease.holder == cid_b)
+        # The new holder's page drives the arm (sent until the key has reached the loop).
+        wait_for(b, lambda: send(key_b) or counts(app)["frames"] >= 2)
         ctx_a.close()
         ctx_b.close()
     finally:

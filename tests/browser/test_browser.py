@@ -18,12 +18,12 @@ import pinocchio as pin
 import pytest
 from PIL import Image
 
-from console.app import TrialOptions
 from console.bench.browser import WsRecorder
 from console.params import PRESETS, Params
 from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
+from console.runner import TrialOptions
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
 from console.ui.tuning import RANGES
@@ -81,7 +81,7 @@ def test_buttons_change_the_backend_state(console):
     wait_for(page, lambda: state(app) is State.PAUSED)
     page.get_by_role("button", name="Pause / Resume (space)").click()
     # Resumed: locked, and the gizmo (the "hand") is on the sphere, so it unlocks at once.
-    wait_for(page, lambda: "resume" in [e.cause for e in app.loop.controller.states.events])
+    wait_for(page, lambda: "resume" in [e.cause for e in app.loop.snapshot().events])
     page.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
     wait_for(page, lambda: state(app) is State.ESTOP)
     page.get_by_role("button", name="Reset after emergency stop").click()
@@ -107,7 +107,7 @@ def test_a_slider_change_reaches_the_running_pipeline(console):
     thumb.focus()
     page.keyboard.press("ArrowRight")
     wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
-    assert math.isclose(app.loop.controller.params.velocity_limit_rad_s, 0.55)
+    assert math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55)
     # The preset the panel shows follows: a change makes the set "custom".
     wait_for(page, lambda: app.consoles[next(iter(app.consoles))].panel.preset.value
              == "custom")
@@ -189,7 +189,7 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
     before = _greens(page)
     page.get_by_role("button", name="Pause / Resume (space)").click()
     wait_for(page, lambda: state(app) is State.PAUSED)
-    here = app.gizmo_source.target
+    here = app.gizmo_target
     # While paused the operator's "hand" wanders off: on resume the arm stays locked.
     away = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.15, 0.05]))
     app.move_gizmo(away)
@@ -253,21 +253,21 @@ def test_keep_out_volumes_are_drawn_and_the_operator_can_add_and_remove_one(cons
     name.fill("rock")
     name.press("Enter")
     page.get_by_role("button", name="Add box").click()
-    wait_for(page, lambda: [b.name for b in app.loop.controller.keep_out] == ["vehicle", "rock"])
-    rock = app.loop.controller.keep_out[1]
+    wait_for(page, lambda: [b.name for b in app.loop.snapshot().keep_out] == ["vehicle", "rock"])
+    rock = app.loop.snapshot().keep_out[1]
     assert rock.added_by_operator and rock.size_m == (0.2, 0.2, 0.2)
     wait_for(page, lambda: ("BoxMessage", "/base/keep_out/rock") in {
         (m["type"], m.get("name")) for _, msgs in recorder.take() for m in msgs})
     # The vehicle came with the robot: the operator can only remove what they added.
     page.get_by_role("button", name="Remove selected").click()
-    wait_for(page, lambda: [b.name for b in app.loop.controller.keep_out] == ["vehicle"])
+    wait_for(page, lambda: [b.name for b in app.loop.snapshot().keep_out] == ["vehicle"])
 
 
 def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(console):
     app, page, recorder = console
     page.get_by_role("button", name="Start (S)").click()
     wait_for(page, lambda: state(app) is State.RUNNING)
-    here = app.gizmo_source.target
+    here = app.gizmo_target
     recorder.take()
     app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
     wait_for(page, lambda: app.loop.snapshot().tick.collision_held, 30)
@@ -303,7 +303,7 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
         wait_for(page, lambda: app.loop.snapshot().trial is not None, 5)
         page.get_by_text("Buoy trial").click()
         wait_for(page, lambda: page.get_by_text("to left buoy").count() > 0, 5)
-        here = app.gizmo_source.target
+        here = app.gizmo_target
         app.move_gizmo(pin.SE3(here.rotation, np.array(spec.left.centre_m)))
         wait_for(page, lambda: page.get_by_text("Holding the left buoy").count() > 0, 20)
         assert "left" in app.scene.buoys_touched()

@@ -12,7 +12,16 @@ from websockets.sync.client import connect
 
 from console.pipeline.states import State
 from console.ui.ports import free_port
-from tests.consoles import TOKEN, eventually, running_console, signed_in, state, tab
+from tests.consoles import (
+    TOKEN,
+    counts,
+    eventually,
+    running_console,
+    settled_counts,
+    signed_in,
+    state,
+    tab,
+)
 from tests.processes import Proc
 
 LB_HELD = [1.0 if i == 4 else 0.0 for i in range(17)]  # the dead-man switch
@@ -34,12 +43,11 @@ def test_no_tab_in_control_means_no_page_drives_the_arm(tmp_path):
     web_port = free_port(host)
     with running_console(tmp_path, "gamepad", host=host, token=TOKEN, auto_start=True,
                          web_port=web_port) as app:
-        source = app.loop.source
         # Before anyone signed in: no key, an empty key, a made-up key.
         for key in (None, "", "0" * 16):
             send_pad(host, web_port, key)
-        assert state(app) is State.WAITING and source.frames == 0
-        assert source.rejections["not_in_control"] > 0
+        eventually(lambda: counts(app).get("not_in_control", 0) > 0)
+        assert state(app) is State.WAITING and counts(app)["frames"] == 0
 
         holder = tab(app, TOKEN)
         assert signed_in(app, holder)
@@ -52,20 +60,23 @@ def test_no_tab_in_control_means_no_page_drives_the_arm(tmp_path):
         assert holder.click("Release control")
         eventually(lambda: app.lease.holder is None)
         eventually(lambda: state(app) is State.PAUSED)
-        frames = source.frames
+        settled = settled_counts(app)
+        frames, refused = settled["frames"], settled["not_in_control"]
         for k in (key, None, ""):
             send_pad(host, web_port, k)
-        assert source.frames == frames and state(app) is State.PAUSED
+        eventually(lambda: counts(app)["not_in_control"] > refused)
+        assert counts(app)["frames"] == frames and state(app) is State.PAUSED
 
         # Taken again, then the holder's tab closes: the same.
         assert holder.click("Take control")
         eventually(lambda: app.lease.holder == cid)
         holder.close()
         eventually(lambda: cid not in app.consoles)
-        assert source.accept_key is None
+        refused = counts(app)["not_in_control"]
         send_pad(host, web_port, key)
         send_pad(host, web_port, None)
-        assert source.frames == frames
+        eventually(lambda: counts(app)["not_in_control"] > refused)
+        assert counts(app)["frames"] == frames
 
 
 def test_a_headless_console_off_loopback_needs_the_token_for_its_web_input(tmp_path):

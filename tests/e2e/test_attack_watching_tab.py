@@ -24,7 +24,7 @@ def test_a_watching_tab_changes_nothing_and_writes_nothing(tmp_path, monkeypatch
         watcher = tab(app)
         assert signed_in(app, watcher)
         holder_id = app.lease.holder
-        keep_out = app.loop.controller.keep_out
+        keep_out = app.loop.snapshot().keep_out
         before = files_under(tmp_path)
         for name in ("../../escaped", str(tmp_path / "absolute"), "plain"):
             assert watcher.set("Settings name", name)
@@ -41,7 +41,7 @@ def test_a_watching_tab_changes_nothing_and_writes_nothing(tmp_path, monkeypatch
         time.sleep(1.0)
         assert files_under(tmp_path) == before
         assert app.loop.snapshot().params == Params()
-        assert app.loop.controller.keep_out == keep_out
+        assert app.loop.snapshot().keep_out == keep_out
         assert state(app) is State.WAITING and app.lease.holder == holder_id
         assert app.robot.name == "hdt_adroit"
         assert any("Not in control" in t for t in watcher.texts())

@@ -13,7 +13,6 @@ import pinocchio as pin
 import pytest
 from websockets.sync.client import connect
 
-from console.app import RunOptions, make_loop
 from console.bench.browser import CHROMIUM_ARGS, chromium_path
 from console.inputs.gamepad import DEADZONE, ENABLE, GRIP, SPEED_MM_S, GamepadJog
 from console.inputs.landmarks import CAMERA_TO_LEAP, PALM_HEIGHT_MM, CameraModel, landmarks_to_frame
@@ -23,6 +22,7 @@ from console.pipeline.fingers import finger_angles
 from console.pipeline.hand import HandFrame
 from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
+from console.runner import RunOptions, make_loop
 from console.ui.ports import free_port
 
 # A right hand, palm down, fingers away from the operator (Leap axes, mm from the palm):

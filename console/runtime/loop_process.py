@@ -1,0 +1,217 @@
+"""The control loop in a process of its own, for the browser console.
+
+The viser UI (its event loop, the drawing thread, scene serialisation) shares one
+interpreter lock with whatever runs in its process; a UI thread holding it while the OS
+runs the browser would keep a control thread in the same process waiting. So the loop
+(input, pipeline, link, recording) runs in a child process and the UI talks to it the way
+ros2_control's controller manager is talked to:
+
+- in: ``console.runtime.inbox`` messages down a pipe, in order; the child's main thread
+  checks each (a bad one is refused and counted, never applied) and queues it for the
+  next tick;
+- out: every tick's ``Snapshot`` into shared memory (``snapshot_channel``), the newest
+  wins; the loop never waits for the UI, the UI never blocks the loop.
+
+Failures, both ways: the UI sees a loop process that died or stopped publishing
+(``down()``); the child sees its UI gone (the pipe closed, or it was re-parented) and
+pauses the arm (``Command.HOLD``), keeps recording the hold for ``ORPHAN_EXIT_S``, then
+stops cleanly: an arm is never left running unattended.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import os
+import signal
+import threading
+import time
+from multiprocessing.connection import Connection
+from typing import Any
+
+from console.pipeline.controller import Command
+from console.runtime import inbox
+from console.runtime.loop import LoopReport, Snapshot
+from console.runtime.snapshot_channel import SnapshotReader, SnapshotWriter, buffer_size
+
+START_TIMEOUT_S = 90.0  # a cold machine: imports, the robot's models, the IK's compiled code
+STALE_S = 0.4  # no new snapshot for this long: the loop is stuck (or gone)
+ORPHAN_EXIT_S = 2.0
+INBOX_POLL_S = 0.05
+STOP_TIMEOUT_S = 10.0
+
+
+class LoopProcessError(RuntimeError):
+    """The loop process could not start, or stopped by itself."""
+
+
+def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer: Any) -> None:
+    """The loop process: build the loop from its spec, run it, relay the inbox."""
+    # Ctrl-C in a terminal reaches the whole process group: the UI decides when to stop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    terminated = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: terminated.set())
+    parent = os.getppid()
+    from console.runner import build_loop
+
+    try:
+        loop = build_loop(spec)
+    except BaseException as exc:  # told to the UI, which shows it
+        results_out.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    writer = SnapshotWriter(buffer)
+    loop.on_tick = writer.publish
+    loop.start()
+    orphaned_at: float | None = None
+    try:
+        while loop.running and not terminated.is_set():
+            if orphaned_at is None:
+                gone = os.getppid() != parent
+                try:
+                    if not gone and inbox_in.poll(INBOX_POLL_S):
+                        message = inbox_in.recv()
+                        if isinstance(message, inbox.Stop):
+                            break
+                        loop.post(message)
+                except (EOFError, OSError):
+                    gone = True
+                except Exception as exc:  # an unreadable message
+                    loop.refused[f"unreadable message: {type(exc).__name__}"] += 1
+                if gone:
+                    # Nobody can see the arm or stop it any more: pause it.
+                    loop.command(Command.HOLD)
+                    loop.post(inbox.RecordEvent("ui", {"event": "ui_gone"},
+                                                loop.elapsed_s()))
+                    orphaned_at = time.monotonic()
+            else:
+                time.sleep(INBOX_POLL_S)
+                if time.monotonic() - orphaned_at >= ORPHAN_EXIT_S:
+                    break
+    finally:
+        report = loop.stop()
+        with contextlib.suppress(OSError):  # the UI is gone: the recording says what happened
+            results_out.send(("stopped", report))
+
+
+class LoopProcess:
+    """The UI's handle on a loop process (``LoopHandle``)."""
+
+    def __init__(self, spec: Any, start_timeout_s: float = START_TIMEOUT_S) -> None:
+        ctx = mp.get_context("spawn")  # a fresh interpreter: nothing of the UI's threads
+        self._buffer = ctx.RawArray("B", buffer_size())
+        self._reader = SnapshotReader(self._buffer)
+        inbox_in, self._inbox = ctx.Pipe(duplex=False)
+        self._results, results_out = ctx.Pipe(duplex=False)
+        self._send_lock = threading.Lock()
+        self.process = ctx.Process(target=_child_main, name="control-loop",
+                                   args=(spec, inbox_in, results_out, self._buffer),
+                                   daemon=True)
+        self.process.start()
+        # Only the child holds these ends now: when it dies, our reads see it.
+        inbox_in.close()
+        results_out.close()
+        self.report: LoopReport | None = None
+        self.failure: str | None = None
+        self._last_seq = 0
+        self._seq_seen_at = time.monotonic()
+        deadline = time.monotonic() + start_timeout_s
+        while self.snapshot() is None:
+            self._collect()
+            if self.failure is not None or not self.process.is_alive():
+                self.process.join(timeout=5)
+                raise LoopProcessError(self.failure or "the control loop process exited "
+                                       f"at start (code {self.process.exitcode})")
+            if time.monotonic() > deadline:
+                self.kill()
+                raise LoopProcessError("the control loop process did not start in "
+                                       f"{start_timeout_s:g} s")
+            time.sleep(0.01)
+        self._seq_seen_at = time.monotonic()
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid
+
+    # In ----------------------------------------------------------------------------------
+
+    def post(self, message: object) -> str | None:
+        """Send an inbox message (checked here too: a bad one is never sent). Returns why
+        it was refused, or None; a loop that is down takes nothing."""
+        reason = inbox.refusal(message)
+        if reason is not None:
+            return reason
+        with self._send_lock:
+            try:
+                self._inbox.send(message)
+            except (OSError, ValueError):
+                return "the control loop is not running"
+        return None
+
+    # Out ---------------------------------------------------------------------------------
+
+    def snapshot(self) -> Snapshot | None:
+        snap = self._reader.read()
+        return snap if isinstance(snap, Snapshot) else None
+
+    @property
+    def t0_perf(self) -> float:
+        """The loop's clock origin (time.perf_counter is the machine's monotonic clock, the
+        same in both processes)."""
+        snap = self.snapshot()
+        return 0.0 if snap is None else snap.t0_perf
+
+    def elapsed_s(self) -> float:
+        snap = self.snapshot()
+        return 0.0 if snap is None else time.perf_counter() - snap.t0_perf
+
+    def down(self) -> str | None:
+        """Why the loop is not running (it exited, or stopped publishing), or None."""
+        self._collect()
+        if self.failure is not None:
+            return self.failure
+        if not self.process.is_alive():
+            return f"the control loop process exited (code {self.process.exitcode})"
+        seq = self._reader.seq
+        now = time.monotonic()
+        if seq != self._last_seq:
+            self._last_seq, self._seq_seen_at = seq, now
+        elif now - self._seq_seen_at > STALE_S:
+            return f"the control loop has published nothing for {now - self._seq_seen_at:.1f} s"
+        return None
+
+    def _collect(self) -> None:
+        try:
+            while self._results.poll():
+                kind, value = self._results.recv()
+                if kind == "failed":
+                    self.failure = str(value)
+                elif kind == "stopped" and isinstance(value, LoopReport):
+                    self.report = value
+                    if value.error is not None:
+                        self.failure = f"the control loop stopped: {value.error}"
+        except (EOFError, OSError):
+            pass
+
+    # Lifecycle ---------------------------------------------------------------------------
+
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> LoopReport | None:
+        """Stop the loop cleanly (the recording finished); what it did, if it could say."""
+        if self.process.is_alive():
+            self.post(inbox.Stop())
+            deadline = time.monotonic() + timeout_s
+            while self.report is None and self.process.is_alive() \
+                    and time.monotonic() < deadline:
+                self._collect()
+                time.sleep(0.01)
+            self.process.join(timeout=max(0.0, deadline - time.monotonic()))
+            if self.process.is_alive():
+                self.kill()
+        self._collect()
+        self._inbox.close()
+        return self.report
+
+    def kill(self) -> None:
+        """Stop a stuck loop at once: nothing more reaches the arm from it."""
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join(timeout=5)

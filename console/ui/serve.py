@@ -1,0 +1,45 @@
+"""Serving the browser console from the command line until Ctrl-C (or SIGTERM)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from console.params import Params
+from console.robots.config import Robot
+from console.ui.app import ConsoleApp, UiOptions
+
+
+def write_report(app: ConsoleApp, path: Path) -> None:
+    """What a benchmark driving this process from outside needs to know afterwards: the
+    last loop's own report (its tick log), and the UI's draws."""
+    report = app.loop_report
+    data: dict[str, Any] = report.as_dict(timing=True) if report is not None else {}
+    data.update(draws=app.draw_count, loop_pid=app.loop.pid, ui_pid=os.getpid(),
+                loop_restarts=app.loop_restarts)
+    path.write_text(json.dumps(data))
+
+
+def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
+          report: Path | None = None) -> int:
+    app = ConsoleApp(robot, params, input_spec, options)
+    print(f"console at {app.url} (robot {robot.name}, input {input_spec}, control loop "
+          f"process {app.loop.pid}); Ctrl-C stops", flush=True)
+    if options.token is not None:
+        print(f"access token: {options.token} (a tab must give it before it can control)",
+              flush=True)
+    if options.record is not None:
+        print(f"recording to {options.record}", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)  # a loop that goes down is shown in the tabs, with a restart
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+        if report is not None:
+            write_report(app, report)
+    return 0

@@ -1,0 +1,90 @@
+"""Each signed-in tab's own part of the page: who is in control, and its panels.
+
+The control lease (``runtime.control_lease``) decides who is in control; this is how each
+tab is told: its note, its Take / Release buttons, its link to its own webcam or gamepad
+page, the control loop's health, and its panels enabled only for the tab in control.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import viser
+
+from console.ui.alerts import loop_down_html, set_content
+from console.ui.panel import ControlPanel
+from console.ui.trial_panel import TrialPanel
+
+
+@dataclass
+class ControlFolder:
+    """The tab's "Control" folder."""
+
+    loop_banner: Any  # red when the control loop is down
+    restart: Any  # Restart the control loop (shown while it is down)
+    note: Any  # who is in control
+    take: Any
+    release: Any
+    web_link: Any  # this tab's webcam or gamepad page
+
+
+def add_control_folder(gui: viser.GuiApi) -> ControlFolder:
+    with gui.add_folder("Control"):
+        return ControlFolder(
+            loop_banner=gui.add_html(""),
+            restart=gui.add_button("Restart the control loop", visible=False),
+            note=gui.add_markdown(""), take=gui.add_button("Take control"),
+            release=gui.add_button("Release control"), web_link=gui.add_markdown(""))
+
+
+@dataclass
+class ClientConsole:
+    """One signed-in browser tab's panels."""
+
+    client: viser.ClientHandle
+    panel: ControlPanel
+    trial_panel: TrialPanel
+    control: ControlFolder
+    web_key: str  # ties a webcam or gamepad page to this tab
+    signed_in_at: float = field(default_factory=time.monotonic)
+
+    @property
+    def note(self) -> Any:
+        return self.control.note
+
+    @property
+    def loop_banner(self) -> Any:
+        return self.control.loop_banner
+
+
+def show_control(consoles: Mapping[int, ClientConsole], holder: int | None,
+                 web_page: str | None, input_kind: str) -> None:
+    """Tell every tab who is in control, and enable what each may use."""
+    for cid, console in consoles.items():
+        mine = cid == holder
+        c = console.control
+        c.note.content = ("**You are in control.**" if mine else
+                          "Watching: another tab is in control." if holder is not None
+                          else "Nobody is in control: take control to drive the arm.")
+        c.take.disabled = mine
+        c.release.disabled = not mine
+        console.panel.set_in_control(mine)
+        console.trial_panel.set_in_control(mine)
+        if web_page is not None:
+            page = f"{web_page}?key={console.web_key}"
+            c.web_link.content = f"Your {input_kind} page: [{page}]({page})"
+
+
+def web_key_in_control(consoles: Mapping[int, ClientConsole], holder: int | None) -> str | None:
+    """The key a webcam or gamepad page must carry: the tab in control's; None (no page
+    drives the arm) while nobody is in control."""
+    console = consoles.get(holder) if holder is not None else None
+    return console.web_key if console is not None else None
+
+
+def show_loop_down(console: ClientConsole, reason: str | None) -> None:
+    set_content(console.control.loop_banner, loop_down_html(reason))
+    console.control.restart.visible = reason is not None
