@@ -8,6 +8,7 @@ import logging
 import os
 import secrets
 import sys
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
                "in the browser: python -m console replay FILE.mcap. Benchmarks: "
                "python -m console bench {ik,pipeline,ui,fidelity,estop} --help",
     )
+    add_console_arguments(p)
+    return p
+
+
+def add_console_arguments(p: Any) -> None:
+    """The console's options, on a parser or on an argument group of one."""
     p.add_argument("--robot", default="hdt_adroit",
                    help="robot by name (default hdt_adroit; known: "
                         f"{', '.join(available_robots())})")
@@ -124,7 +131,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on exit, write the run's figures as JSON (headless: ticks and "
                         "link message counts; with the browser: the loop's timing, for "
                         "`bench ui`)")
-    return p
 
 
 def access_token(args: argparse.Namespace) -> str | None:
@@ -177,13 +183,13 @@ def _point(text: str) -> tuple[float, float, float]:
 
 
 def build_trial_parser() -> argparse.ArgumentParser:
-    p = build_parser()
-    p.prog = "python -m console trial"
-    p.description = ("The study's buoy trial: touch the left buoy, stay in contact 10 s, "
-                     "touch the right buoy; over 5 min 30 s fails. Headless, it starts the "
-                     "arm and the trial by itself and stops when the trial ends; in the "
-                     "browser, the trial starts once the arm runs.")
-    p.epilog = None
+    """The trial's own options first, then the console's (all of them apply)."""
+    p = argparse.ArgumentParser(
+        prog="python -m console trial",
+        description="The study's buoy trial: touch the left buoy, stay in contact 10 s, "
+                    "touch the right buoy; over 5 min 30 s fails. Headless, it starts the "
+                    "arm and the trial by itself and stops when the trial ends; in the "
+                    "browser, the trial starts once the arm runs.")
     p.add_argument("--operator", default="anonymous", help="who is operating (for the results)")
     p.add_argument("--no-save", action="store_true", help="do not keep the result")
     p.add_argument("--left-buoy", type=_point, metavar="X,Y,Z",
@@ -197,6 +203,8 @@ def build_trial_parser() -> argparse.ArgumentParser:
                    help=f"a trial not done by then fails (default {TIME_LIMIT_S:g})")
     p.add_argument("--json", action="store_true",
                    help="print only the result, as one JSON object")
+    add_console_arguments(p.add_argument_group(
+        "console options (as for python -m console)"))
     return p
 
 
@@ -333,6 +341,9 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s",
                         datefmt="%H:%M:%S")
     logging.getLogger("websockets").setLevel(logging.WARNING)  # not every open and close
+    # viser says so for every update still queued for a tab that has just closed: benign.
+    warnings.filterwarnings("ignore", message="Queued a GuiUpdateMessage on a closed",
+                            category=UserWarning)
     with stop_on_terminate():
         return _main(sys.argv[1:] if argv is None else argv)
 

@@ -16,6 +16,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import coal
 import numpy as np
@@ -330,9 +331,25 @@ def available_robots() -> list[str]:
     return sorted(p.parent.name for p in ROBOT_DESCRIPTION_DIR.glob(f"*/{SETTINGS_NAME}"))
 
 
+def check_urdf_file(urdf: Path) -> None:
+    """FileNotFoundError or ValueError, with the reason, for what is not a readable URDF
+    (before the C++ parser sees it, which would print its own lines and say less)."""
+    if not urdf.is_file():
+        raise FileNotFoundError(f"no such URDF file: {urdf}")
+    try:
+        root = ElementTree.parse(urdf).getroot()
+    except (ElementTree.ParseError, OSError) as exc:
+        raise ValueError(f"{urdf} is not a readable URDF: {exc}") from exc
+    if root.tag != "robot":
+        raise ValueError(f"{urdf} is not a URDF: its root element is <{root.tag}>, "
+                         "not <robot>")
+
+
 def load_robot(name: str = "hdt_adroit", urdf: Path | None = None,
                settings_file: Path | None = None) -> Robot:
     """By name (a folder of robot_description/), by settings file, or from a bare URDF."""
+    if urdf is not None:
+        check_urdf_file(urdf)
     if settings_file is not None:
         return build_robot(settings_from_toml(settings_file, urdf))
     if urdf is not None:

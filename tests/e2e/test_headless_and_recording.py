@@ -115,6 +115,14 @@ def test_bad_arguments_are_refused_clearly(tmp_path):
     bad.write_text("{")
     proc = run_console("--headless", "--params", str(bad))
     assert proc.returncode == 2 and "not valid JSON" in proc.stderr
+    # A URDF that is missing, or is not one: the reason in one line, no parser output.
+    broken = tmp_path / "arm.urdf"
+    broken.write_text("<robot name='x'><link")
+    for urdf, reason in ((tmp_path / "nope.urdf", "no such URDF file"),
+                         (broken, "not a readable URDF")):
+        proc = run_console("--headless", "--urdf", str(urdf))
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert proc.returncode == 2 and len(lines) == 1 and reason in lines[0], proc.stderr
 
 
 def test_a_browser_console_whose_input_cannot_start_says_why_in_one_line(tmp_path):
