@@ -89,8 +89,8 @@ def add_console_arguments(p: Any) -> None:
                    help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler); "
                         "'auto': a time-stamped file in the --sessions folder")
     p.add_argument("--link", choices=["sim", "zenoh"], default="sim",
-                   help="the arm: 'sim' (the simulated arm in this process, default) or "
-                        "'zenoh' (commands out on --command-key, measured states in on "
+                   help="the arm: 'sim' (the simulated arm, in the console's control loop, "
+                        "default) or 'zenoh' (commands out on --command-key, measured states in on "
                         "--state-key, ROS 2 CDR JointState; `python -m console arm-sim` "
                         "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
     add_zenoh_arguments(p, "connect")
