@@ -129,7 +129,9 @@ def refusal(message: object) -> str | None:
                 or not _finite((*message.rotation, *message.translation_m)):
             return "a gizmo target needs 9 + 3 finite numbers"
         r = np.array(message.rotation, dtype=float).reshape(3, 3)
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
+        with np.errstate(over="ignore", invalid="ignore"):  # huge numbers: refused below
+            rotation = np.allclose(r @ r.T, np.eye(3), atol=1e-6) and np.linalg.det(r) > 0
+        if not rotation:
             return "the gizmo's rotation is not a rotation"
     if isinstance(message, WebKey) and message.key is not None and not (
             isinstance(message.key, str) and 0 < len(message.key) <= MAX_KEY_CHARS):
