@@ -26,11 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from console.inputs.leap_json import PALM_HOME_MM as HOME_MM
 from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
 
 RATE_HZ = 110.0
 SETTLE_S = 1.0
-HOME_MM = np.array([0.0, 200.0, 0.0])
 TREMOR_MM = 0.3
 TREMOR_HZ = 9.0
 MOVING_NOISE_MM = 0.2

@@ -15,10 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from console.inputs.leap_json import frame_json, hand_json
+from console.inputs.leap_json import PALM_HOME_MM, frame_json, hand_json
 
 FRAME_RATE_HZ = 110.0
-PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
 # Hand travel (mm) to each buoy when no buoys are given: the HDT-style arm's buoys (its
 # robot.toml). With the default scale of 0.005 m/mm the tool moves 0.10 m to the operator's
 # left of its initial pose, near where the workspace (with the initial orientation) ends,

@@ -22,14 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
+from console.inputs.leap_json import PALM_HOME_MM, direction_and_normal, frame_json, hand_json
 
 SPEED_MM_S = 150.0
 TURN_RAD_S = 1.0
 DEADZONE = 0.12
 ENABLE, GRIP = 4, 7  # LB, RT in the standard mapping
 DPAD_UP, DPAD_DOWN, DPAD_LEFT, DPAD_RIGHT = 12, 13, 14, 15
-PALM_HOME_MM = (0.0, 200.0, 0.0)
 MAX_ANGLE_RAD = math.radians(75)
 MAX_REACH_MM = 300.0  # the virtual palm stays within this of home
 MAX_STEP_S = 0.1  # one late pad report does not fling the palm
@@ -66,10 +65,10 @@ class GamepadJog:
             return None
         move = np.array([_axis(axes, 0), -_axis(axes, 3), _axis(axes, 1)])
         self.palm_mm = self.palm_mm + move * SPEED_MM_S * dt
-        offset = self.palm_mm - np.array(PALM_HOME_MM)
+        offset = self.palm_mm - PALM_HOME_MM
         reach = float(np.linalg.norm(offset))
         if reach > MAX_REACH_MM:
-            self.palm_mm = np.array(PALM_HOME_MM) + offset * (MAX_REACH_MM / reach)
+            self.palm_mm = PALM_HOME_MM + offset * (MAX_REACH_MM / reach)
 
         def turn(angle: float, rate: float) -> float:
             return max(-MAX_ANGLE_RAD, min(MAX_ANGLE_RAD, angle + rate * TURN_RAD_S * dt))

@@ -21,10 +21,9 @@ import threading
 import numpy as np
 import pinocchio as pin
 
-from console.inputs.leap_json import direction_and_normal, frame_json, hand_json
+from console.inputs.leap_json import PALM_HOME_MM, direction_and_normal, frame_json, hand_json
 from console.pipeline.mapping import LEAP_ANGLES, AxisMap, palm_offset_mm
 
-PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
 FRAME_RATE_HZ = 60.0
 # Leap angles past this cannot be written as a hand direction facing away from the operator.
 MAX_ANGLE_RAD = math.radians(80)

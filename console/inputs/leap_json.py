@@ -25,6 +25,9 @@ FINGERS = (
     ("pinky", 28.0, -48.0, (38.0, 32.0, 20.0, 18.0)),
 )
 _MIRROR = np.array([-1.0, 1.0, 1.0])
+# Where a hand rests over the tracker (mm, tracker axes): every synthetic hand starts there.
+PALM_HOME_MM = np.array([0.0, 200.0, 0.0])
+PALM_HOME_MM.setflags(write=False)
 
 
 def direction_and_normal(roll_rad: float, pitch_rad: float,

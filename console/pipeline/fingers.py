@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -127,11 +128,15 @@ class HandJoints:
                           robot.hand_lower, robot.hand_upper, robot.hand_max_velocity,
                           hs.open_value, hs.closed_value)
 
+    @cached_property
+    def _role_set(self) -> frozenset[str]:
+        return frozenset(self.roles)
+
     def goal(self, hand: HandFrame, previous: np.ndarray) -> np.ndarray:
         """Where the operator's fingers ask the joints to go; a joint whose finger gives
         no angle (or an undriven hand) keeps its previous goal."""
         if self.kind == "hdt":
-            angles = finger_angles(hand, roles=frozenset(self.roles))
+            angles = finger_angles(hand, roles=self._role_set)
             goal = previous.copy()
             for i, role in enumerate(self.roles):
                 if role in angles and math.isfinite(angles[role]):

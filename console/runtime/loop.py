@@ -32,7 +32,7 @@ from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.link_health import StateWatchdog
 from console.pipeline.states import State, Transition
 from console.pipeline.touch import TouchSensor
-from console.pipeline.trial import BuoyTrial, TrialSpec, TrialStatus
+from console.pipeline.trial import BuoyTrial, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
 from console.runtime import inbox
 
@@ -274,13 +274,6 @@ class ControlLoop:
     def set_params(self, params: Params) -> None:
         self.post(inbox.SetParams(params))
 
-    def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
-        self.post(inbox.SetKeepOut(tuple(volumes)))
-
-    def start_trial(self, spec: TrialSpec) -> None:
-        """Start the buoy trial at the next tick."""
-        self.post(inbox.StartTrial(spec))
-
     def abort_trial(self) -> None:
         self.post(inbox.AbortTrial())
 
@@ -296,7 +289,7 @@ class ControlLoop:
         if isinstance(message, inbox.SendCommand):
             self.controller.command(message.command)
         elif isinstance(message, inbox.SetParams):
-            self.controller.set_params(message.params.validated())
+            self.controller.set_params(message.params)  # validated there
             self._tell_source_the_hand(message.params)
         elif isinstance(message, _TrialReady):
             self._trial, self._touch = message.trial, message.sensor

@@ -100,7 +100,6 @@ class ConsoleApp:
         self.results = TrialResults(options.sessions)
         self._trial_override: TrialSpec | None = options.trial.spec if options.trial else None
         self._auto_trial = options.trial
-        self.token = options.token
         self.lease = ControlLease(options.takeover_after_s)
         self.consoles: dict[int, ClientConsole] = {}
         self.gizmo: GizmoDrive | None = None  # the gizmo, when it is the input
