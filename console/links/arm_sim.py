@@ -24,6 +24,7 @@ import zenoh
 
 from console.links.base import JointState
 from console.links.faults import DelayLine, Stall
+from console.links.ros2_wire import JointStateWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(commands in, measured joint states out), with injectable faults.")
     p.add_argument("--link", choices=["zenoh"], default="zenoh",
                    help="the link to serve (zenoh: ROS 2 CDR JointState, as "
-                        "zenoh-bridge-ros2dds carries it)")
+                        "zenoh-bridge-ros2dds or rmw_zenoh carries it, see --ros2)")
     p.add_argument("--robot", default="hdt_adroit",
                    help=f"robot by name (known: {', '.join(available_robots())})")
     p.add_argument("--urdf", type=Path, help="any other arm's URDF (as the console takes it)")
@@ -93,17 +94,33 @@ class ArmSimProcess:
         self._t0 = time.monotonic()
         self.options = options
         self._session = open_session(options)
-        self._publisher = self._session.declare_publisher(
-            options.state_key, congestion_control=zenoh.CongestionControl.DROP)
-        self._subscriber = self._session.declare_subscriber(options.command_key,
-                                                            self._on_command)
+        try:
+            self._wire = JointStateWire(
+                self._session, options.ros2, publish=options.state_key,
+                subscribe=options.command_key, on_payload=self._on_command,
+                on_refused=self._on_refused, node="arm_sim", domain_id=options.ros_domain)
+        except (ValueError, zenoh.ZError):
+            self._session.close()
+            raise
+
+    @property
+    def command_key(self) -> str:
+        return self._wire.subscribe_key
+
+    @property
+    def state_key(self) -> str:
+        return self._wire.publish_key
 
     def elapsed_s(self) -> float:
         return time.monotonic() - self._t0
 
-    def _on_command(self, sample: zenoh.Sample) -> None:
+    def _on_refused(self, reason: str) -> None:
+        with self._lock:
+            self.counts["commands_refused_by_wire"] += 1
+
+    def _on_command(self, payload: bytes) -> None:
         try:
-            command = decode_joint_state(sample.payload.to_bytes())
+            command = decode_joint_state(payload)
         except BadMessage:
             with self._lock:
                 self.counts["commands_bad"] += 1
@@ -141,10 +158,10 @@ class ArmSimProcess:
             # Put only while a subscriber (a console) matches: Zenoh would route nothing
             # otherwise, and a put just before the match is seen here can still be
             # delivered, which would make "published" and "received" differ by a state.
-            heard = self._publisher.matching_status.matching
+            heard = self._wire.matching
             if heard:
                 for payload in due:
-                    self._publisher.put(payload)
+                    self._wire.put(payload)
             self.counts["states_published" if heard else "states_unheard"] += len(due)
 
     def run(self, duration_s: float | None = None, stats: Path | None = None) -> None:
@@ -177,9 +194,10 @@ class ArmSimProcess:
         tmp.replace(path)
 
     def close(self) -> None:
-        self._subscriber.undeclare()
-        self._publisher.undeclare()
-        self._session.close()
+        try:
+            self._wire.close()
+        finally:
+            self._session.close()
 
 
 def main(argv: list[str]) -> int:
@@ -214,7 +232,7 @@ def main(argv: list[str]) -> int:
               f"stall {args.stall_for:g} s after {args.stall_after:g} s" if stall else ""]
     said = ", ".join(f for f in faults if f) or "no faults"
     print(f"arm-sim ready: robot {robot.name}, {options.describe()}, commands on "
-          f"{options.command_key!r}, states on {options.state_key!r} at {args.rate:g} Hz; "
+          f"{sim.command_key!r}, states on {sim.state_key!r} at {args.rate:g} Hz; "
           f"{said}", flush=True)
     try:
         sim.run(args.duration, args.stats)

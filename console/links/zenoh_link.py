@@ -7,6 +7,10 @@ end unchanged. The link counts as connected while a subscriber matches the comma
 whether the arm is really there is the watchdog's call (measured states stop coming), not
 the session's: a session can stay up while the driver is frozen.
 
+``--ros2 rmw_zenoh`` speaks ROS 2's own Zenoh middleware instead of the bridge's keys (no
+bridge, no ROS on this machine; ``ros2_wire.py`` and ``rmw_zenoh.py`` say how), in the
+domain ``--ros-domain``.
+
 Nothing listens that the options do not name: a console that only connects is a Zenoh
 client (a peer would also listen on every interface, where any process could connect and
 publish joint states). ``--zenoh-config FILE`` takes a Zenoh configuration file for what
@@ -29,6 +33,7 @@ from typing import Any, Literal
 import zenoh
 
 from console.links.base import JointState, in_joint_order
+from console.links.ros2_wire import JointStateWire, Ros2Wire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -63,6 +68,8 @@ class ZenohOptions:
     command_key: str = COMMAND_KEY
     state_key: str = STATE_KEY
     config_file: Path | None = None  # a Zenoh configuration (TLS, authentication, ACL)
+    ros2: Ros2Wire = "bridge"  # how the JointStates are put on the wire
+    ros_domain: int = 0  # ROS_DOMAIN_ID, with rmw_zenoh
 
     def config(self) -> zenoh.Config:
         cfg = _load_config(self.config_file)
@@ -87,6 +94,7 @@ class ZenohOptions:
         parts = [f"listen {', '.join(self.listen)}" if self.listen else "",
                  f"connect {', '.join(self.connect)}" if self.connect else "",
                  "scouting on" if self.scouting else "",
+                 f"rmw_zenoh domain {self.ros_domain}" if self.ros2 == "rmw_zenoh" else "",
                  f"config {self.config_file}" if self.config_file else ""]
         return "; ".join(p for p in parts if p) or "no endpoints"
 
@@ -110,9 +118,17 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
                         "authentication and access control; the endpoint options above "
                         "replace its endpoints (see the README)")
     p.add_argument("--command-key", default=COMMAND_KEY,
-                   help=f"Zenoh key of the joint commands (default {COMMAND_KEY})")
+                   help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the joint "
+                        f"commands (default {COMMAND_KEY})")
     p.add_argument("--state-key", default=STATE_KEY,
-                   help=f"Zenoh key of the measured joint states (default {STATE_KEY})")
+                   help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the measured "
+                        f"joint states (default {STATE_KEY})")
+    p.add_argument("--ros2", choices=["bridge", "rmw_zenoh"], default="bridge",
+                   help="how ROS 2 sees the link: 'bridge' (the keys as they are, for "
+                        "zenoh-bridge-ros2dds; default) or 'rmw_zenoh' (ROS 2 Jazzy's own "
+                        "Zenoh middleware: typed keys, attachments, the node in the ROS graph)")
+    p.add_argument("--ros-domain", type=int, default=0, metavar="N",
+                   help="ROS_DOMAIN_ID with --ros2 rmw_zenoh (default 0)")
 
 
 def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOptions:
@@ -134,9 +150,11 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
         connect = (DEFAULT_ENDPOINT,)
     elif default_role == "listen" and not given:
         listen = (DEFAULT_ENDPOINT,)
+    if not 0 <= args.ros_domain <= 232:  # ROS 2's range of domain ids
+        raise ValueError("--ros-domain is a ROS_DOMAIN_ID, 0 to 232")
     return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
                         command_key=args.command_key, state_key=args.state_key,
-                        config_file=config_file)
+                        config_file=config_file, ros2=args.ros2, ros_domain=args.ros_domain)
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
@@ -163,40 +181,46 @@ class ZenohLink:
         self._last_refusal = ""
         self._closed = False
         self._session = open_session(options)
-        # Drop, never block, when the network backs up: the control loop must not wait,
-        # and a newer command follows in one tick. Not express: on this 2-core machine,
-        # loaded, express messages were dropped when the TX queue was busy (4 in 2300);
-        # batched, none were, and the loopback round trip was no longer.
-        self._publisher = self._session.declare_publisher(
-            options.command_key, express=False,
-            congestion_control=zenoh.CongestionControl.DROP)
-        self._subscriber = self._session.declare_subscriber(options.state_key, self._on_state)
+        # Not express: on this 2-core machine, loaded, express messages were dropped when
+        # the TX queue was busy (4 in 2300); batched, none were, and the loopback round
+        # trip was no longer. A newer command follows in one tick anyway.
+        try:
+            self._wire = JointStateWire(
+                self._session, options.ros2, publish=options.command_key,
+                subscribe=options.state_key, on_payload=self._on_state,
+                on_refused=self._refused, node="gesture_console",
+                domain_id=options.ros_domain)
+        except (ValueError, zenoh.ZError) as exc:
+            self._session.close()
+            raise ValueError(f"the Zenoh link: {exc}") from exc
 
     @property
     def connected(self) -> bool:
         """Someone listens to the commands (the arm's driver, or the bridge on its behalf);
         until then nothing sent would reach an arm."""
-        return not self._closed and self._publisher.matching_status.matching
+        return not self._closed and self._wire.matching
 
     def send(self, command: JointState) -> None:
         if self._closed:
             return
         try:
-            self._publisher.put(encode_joint_state(command))
+            self._wire.put(encode_joint_state(command))
             self.sent += 1
         except zenoh.ZError:
             self.rejected["send_failed"] += 1
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
-        # Zenoh's thread: decode, check, keep the newest. Nothing may raise out of here.
+    def _refused(self, reason: str) -> None:
+        with self._lock:
+            self.rejected[reason] += 1
+            self._last_refusal = reason
+
+    def _on_state(self, payload: bytes) -> None:
+        # Zenoh's thread (via the wire): decode, check, keep the newest.
         try:
-            js = decode_joint_state(sample.payload.to_bytes())
+            js = decode_joint_state(payload)
             js = in_joint_order(js, self.names)
         except ValueError as exc:  # BadMessage, or joints missing
-            reason = str(exc) if isinstance(exc, BadMessage) else f"joint_states {exc}"
-            with self._lock:
-                self.rejected[reason] += 1
-                self._last_refusal = reason
+            self._refused(str(exc) if isinstance(exc, BadMessage) else f"joint_states {exc}")
             return
         with self._lock:
             self._latest = js
@@ -213,6 +237,8 @@ class ZenohLink:
             last_refusal = self._last_refusal
         said = f"zenoh ({self.options.describe()}): {self.state_count} states"
         said += ", none yet" if age is None else f", last {age * 1e3:.0f} ms ago"
+        graph = self._wire.describe()
+        said += f"; {graph}" if graph else ""
         # The newest reason says why a link stays lost (another arm's joints, say).
         return said + (f", {bad} refused (last: {last_refusal})" if bad else "")
 
@@ -221,7 +247,6 @@ class ZenohLink:
             return
         self._closed = True
         try:
-            self._subscriber.undeclare()
-            self._publisher.undeclare()
+            self._wire.close()
         finally:
             self._session.close()

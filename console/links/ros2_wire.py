@@ -1,0 +1,200 @@
+"""JointStates on a Zenoh session, in one of the two ways ROS 2 puts them there.
+
+``bridge``: the key is the topic name (``joint_commands``), the payload is the CDR message
+and nothing else; zenoh-bridge-ros2dds maps it to the DDS topic on the ROS side.
+
+``rmw_zenoh``: ROS 2's own Zenoh middleware (``rmw_zenoh.py`` has the layout): keys carry
+the domain, type and type hash, every sample an attachment, and liveliness tokens put the
+node, its publisher and its subscriber in the ROS graph. What comes in is checked before
+the payload is decoded: a sample without a well-formed attachment, of another type or
+another definition of JointState, of another domain, or older than the newest from the
+same publisher, is refused with the reason. The graph is watched too: how many publish
+the topic we read (two arm drivers on one topic is a fault worth naming) and how many
+read what we publish; a liveliness flood beyond ``MAX_GRAPH_ENTITIES`` is counted, not
+kept.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter, OrderedDict
+from collections.abc import Callable
+from typing import Literal
+
+import zenoh
+
+from console.links import rmw_zenoh as rz
+
+Ros2Wire = Literal["bridge", "rmw_zenoh"]
+JOINT_STATE = "sensor_msgs/msg/JointState"
+MAX_GRAPH_ENTITIES = 1024
+MAX_PUBLISHERS_TRACKED = 64  # sequence numbers kept for this many publisher GIDs
+
+
+class JointStateWire:
+    """One publisher and one subscriber of JointStates on ``session``.
+
+    ``on_payload`` gets the CDR bytes of each sample that passed the wire's checks;
+    ``on_refused`` the reason for each that did not. Both run on Zenoh's threads.
+    """
+
+    def __init__(self, session: zenoh.Session, wire: Ros2Wire, *, publish: str,
+                 subscribe: str, on_payload: Callable[[bytes], None],
+                 on_refused: Callable[[str], None], node: str, domain_id: int = 0,
+                 express: bool = False) -> None:
+        self.wire = wire
+        self.domain_id = domain_id
+        self._on_payload = on_payload
+        self._on_refused = on_refused
+        self._lock = threading.Lock()
+        self._sequence = 0
+        self._last_seq: OrderedDict[bytes, int] = OrderedDict()
+        self._graph: dict[str, rz.GraphEntity] = {}
+        self.graph_refused: Counter[str] = Counter()
+        self._tokens: list[zenoh.LivelinessToken] = []
+        self._graph_sub: zenoh.Subscriber | None = None
+        self._session = session
+        if wire == "bridge":
+            self.publish_key, self.subscribe_key = publish, subscribe
+            self._gid = b""
+            listen_key = subscribe
+        else:
+            self._hash = rz.type_hash(JOINT_STATE)
+            self._type = rz.dds_type_name(JOINT_STATE)
+            self.publish_topic = "/" + publish.strip("/")
+            self.subscribe_topic = "/" + subscribe.strip("/")
+            self.publish_key = rz.topic_key(domain_id, publish, JOINT_STATE, self._hash)
+            self.subscribe_key = rz.topic_key(domain_id, subscribe, JOINT_STATE, self._hash)
+            # Everything on the topic, so that another type or definition is seen and named.
+            listen_key = f"{domain_id}/{subscribe.strip('/')}/**"
+            tokens = rz.NodeTokens(domain_id, str(session.info.zid()), node)
+            pub_token = tokens.endpoint_token(1, "MP", publish, JOINT_STATE, self._hash)
+            self._gid = rz.gid_of(pub_token)
+            self.token_keys = (
+                tokens.node_token(), pub_token,
+                tokens.endpoint_token(2, "MS", subscribe, JOINT_STATE, self._hash))
+        # Drop, never block, when the network backs up: the control loop must not wait.
+        self._publisher = session.declare_publisher(
+            self.publish_key, express=express,
+            congestion_control=zenoh.CongestionControl.DROP)
+        self._subscriber = session.declare_subscriber(listen_key, self._on_sample)
+        if wire == "rmw_zenoh":
+            liveliness = session.liveliness()
+            self._tokens = [liveliness.declare_token(k) for k in self.token_keys]
+            self._graph_sub = liveliness.declare_subscriber(
+                f"{rz.ADMIN_SPACE}/{domain_id}/**", self._on_token, history=True)
+
+    @property
+    def matching(self) -> bool:
+        """Someone subscribes to what we publish (on its exact key)."""
+        return bool(self._publisher.matching_status.matching)
+
+    def put(self, payload: bytes) -> None:
+        if self.wire == "bridge":
+            self._publisher.put(payload)
+            return
+        with self._lock:
+            self._sequence += 1
+            seq = self._sequence
+        self._publisher.put(payload, attachment=rz.Attachment(
+            seq, time.time_ns(), self._gid).encode())
+
+    def _refuse(self, reason: str) -> None:
+        self._on_refused(reason)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        # Zenoh's thread: nothing may raise out of here.
+        try:
+            if self.wire == "rmw_zenoh":
+                reason = self._check(sample)
+                if reason:
+                    self._refuse(reason)
+                    return
+            self._on_payload(sample.payload.to_bytes())
+        except Exception as exc:  # a callback must not raise into Zenoh
+            self._refuse(f"{type(exc).__name__} in the subscriber")
+
+    def _check(self, sample: zenoh.Sample) -> str:
+        """Why ``sample`` is refused, or "" if it is a JointState from an rmw_zenoh
+        publisher of our domain, newer than the last one from that publisher."""
+        key = str(sample.key_expr)
+        rest = key.split("/", 1 + self.subscribe_topic.count("/"))[-1]
+        parts = rest.split("/")
+        if len(parts) != 2:
+            return "a key not in rmw_zenoh's layout"
+        type_name, hash_ = parts
+        if type_name != self._type:
+            return f"a {type_name[:60]} on {self.subscribe_topic}"
+        if hash_ != self._hash:
+            return f"JointState of another definition ({hash_[:15]}...)"
+        try:
+            att = rz.Attachment.decode(
+                None if sample.attachment is None else sample.attachment.to_bytes())
+        except rz.BadAttachment as exc:
+            return str(exc)
+        with self._lock:
+            last = self._last_seq.get(att.gid)
+            if last is not None and att.sequence <= last:
+                return "a sample older than the publisher's last (replayed or reordered)"
+            self._last_seq[att.gid] = att.sequence
+            self._last_seq.move_to_end(att.gid)
+            while len(self._last_seq) > MAX_PUBLISHERS_TRACKED:
+                self._last_seq.popitem(last=False)
+        return ""
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            with self._lock:
+                if sample.kind == zenoh.SampleKind.DELETE:
+                    self._graph.pop(key, None)
+                    return
+                if key in self._graph:
+                    return
+                if len(self._graph) >= MAX_GRAPH_ENTITIES:
+                    self.graph_refused["liveliness flood"] += 1
+                    return
+            entity = rz.parse_token(key, self.domain_id)
+        except ValueError:
+            with self._lock:
+                self.graph_refused["malformed liveliness token"] += 1
+            return
+        except Exception:  # a callback must not raise into Zenoh
+            return
+        with self._lock:
+            self._graph[key] = entity
+
+    def peers(self) -> tuple[list[str], list[str]]:
+        """Nodes (other than ours) publishing the topic we read, and reading the topic we
+        publish, from the ROS graph; empty with the bridge."""
+        if self.wire == "bridge":
+            return [], []
+        with self._lock:
+            entities = list(self._graph.values())
+        pubs = sorted({e.node for e in entities if e.kind == "MP"
+                       and e.topic == self.subscribe_topic})
+        subs = sorted({e.node for e in entities if e.kind == "MS"
+                       and e.topic == self.publish_topic})
+        return pubs, subs
+
+    def describe(self) -> str:
+        if self.wire == "bridge":
+            return ""
+        pubs, subs = self.peers()
+        said = (f"ROS graph: {self.subscribe_topic} from "
+                f"{', '.join(pubs) or 'no publisher'}; {self.publish_topic} to "
+                f"{', '.join(subs) or 'no subscriber'}")
+        if len(pubs) > 1:
+            said += f" ({len(pubs)} publishers of {self.subscribe_topic})"
+        with self._lock:
+            bad = sum(self.graph_refused.values())
+        return said + (f"; {bad} liveliness tokens refused" if bad else "")
+
+    def close(self) -> None:
+        for token in self._tokens:
+            token.undeclare()
+        if self._graph_sub is not None:
+            self._graph_sub.undeclare()
+        self._subscriber.undeclare()
+        self._publisher.undeclare()
