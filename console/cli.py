@@ -119,6 +119,10 @@ def add_console_arguments(p: Any) -> None:
                         "machine, say): pages from http(s)://HOST:PORT may connect "
                         "(repeatable; the address it listens on, and for a loopback address "
                         "localhost, are always accepted)")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="also serve the run live to Foxglove (Foxglove WebSocket protocol) on "
+                        "127.0.0.1:PORT (default 8765): the arm, /tf, joint commands and "
+                        "states, poses, state, events and the parameters (read-only)")
     p.add_argument("--port", type=int, default=8080,
                    help="browser console port (default 8080); a taken port is an error")
     p.add_argument("--settings-name", default="console_settings", metavar="NAME",
@@ -170,7 +174,7 @@ def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptio
         duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
         quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
         web_host=args.host, web_port=args.web_port, web_key=web_key,
-        allow_origins=tuple(args.allow_origin))
+        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove)
     return replace(options, **overrides)
 
 
@@ -284,7 +288,8 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             zenoh=zenoh_options(args),
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=access_token(args),
-            allow_origins=tuple(args.allow_origin)), report=args.report)
+            allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove),
+            report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

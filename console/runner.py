@@ -69,6 +69,7 @@ class RunOptions:
     allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     report: Path | None = None  # on exit, the run's counts as JSON
+    foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -236,10 +237,20 @@ def _finished(loop: ControlLoop) -> bool:
 
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
+    from console.foxglove_live import FoxgloveLive, live_frame
+    from console.ui.ports import ensure_port_free
+
+    if options.foxglove_port is not None:
+        ensure_port_free("127.0.0.1", options.foxglove_port)
     loop = headless_loop(robot, params, options, out)
     print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
           f"link {loop.link.describe()}"
           + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
+    foxglove = None
+    if options.foxglove_port is not None:
+        foxglove = FoxgloveLive(robot, lambda: live_frame(loop.snapshot()),
+                                options.foxglove_port)
+        print(f"foxglove at {foxglove.url}", file=out, flush=True)
     loop.start()
     ended_at: float | None = None
     try:
@@ -255,6 +266,8 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     except KeyboardInterrupt:
         print("interrupted", file=out)
     finally:
+        if foxglove is not None:
+            foxglove.close()
         report = loop.stop()
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)

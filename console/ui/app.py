@@ -27,6 +27,7 @@ from typing import Any
 import pinocchio as pin
 import viser
 
+from console.foxglove_live import FoxgloveLive, LiveFrame, live_frame
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.links.zenoh_link import ZenohOptions
@@ -81,6 +82,7 @@ class UiOptions:
     takeover_after_s: float = TAKEOVER_AFTER_S
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     allow_origins: tuple[str, ...] = ()  # more names the console is reached by
+    foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -91,6 +93,8 @@ class UiOptions:
 class ConsoleApp:
     def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
         ensure_port_free(options.host, options.port)
+        if options.foxglove_port is not None:
+            ensure_port_free("127.0.0.1", options.foxglove_port)
         self.options = options
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -109,6 +113,7 @@ class ConsoleApp:
         self.loop_restarts = 0
         self.drawn_tick_s = -1.0  # the loop time of the newest snapshot drawn
         self.ui_errors = 0  # drawing failures the UI thread caught and went on from
+        self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
         self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
@@ -132,6 +137,15 @@ class ConsoleApp:
                 server.stop()
             viser_guard.release(self.guard)
             raise
+        if options.foxglove_port is not None:
+            try:
+                self.foxglove = FoxgloveLive(self.robot, self._foxglove_frame,
+                                             options.foxglove_port)
+            except BaseException:
+                self.loop.stop()
+                self.server.stop()
+                viser_guard.release(self.guard)
+                raise
         self.guard.attach(self.server, self)
         self.server.on_client_connect(self.sign_in.connected)
         self.server.on_client_disconnect(self._client_disconnected)
@@ -166,6 +180,8 @@ class ConsoleApp:
         """The scene and every signed-in tab's panels, over a loop that runs."""
         self.robot = robot
         self.input_spec = input_spec
+        if self.foxglove is not None and self.foxglove.robot is not robot:
+            self.foxglove.set_robot(robot)
         self.trial_spec = self._trial_override or robot.settings.trial
         self._trial_override = None  # a command-line trial is for the robot it started with
         first = loop.snapshot()
@@ -492,8 +508,15 @@ class ConsoleApp:
         self.draw_count += 1
         self.drawn_tick_s = snap.tick.time_s
 
+    def _foxglove_frame(self) -> LiveFrame | None:
+        with self._lock:  # the loop handle changes on a switch or a restart
+            loop = self.loop
+        return live_frame(loop.snapshot())
+
     def close(self) -> None:
         self._stop.set()
+        if self.foxglove is not None:
+            self.foxglove.close()
         self._ui_thread.join(timeout=2)
         with self._lock:
             self._stop_loop()

@@ -18,6 +18,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from console.foxglove_live import FoxgloveLive, LiveFrame, parameters_of
 from console.params import Params, params_from_dict
 from console.pipeline.controller import TickResult
 from console.pipeline.states import State
@@ -246,7 +247,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="port (default 8080); a taken port is an error")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     p.add_argument("--paused", action="store_true", help="open paused at the start")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                   help="also stream the replay live to Foxglove on 127.0.0.1:PORT (default "
+                        "8765), in step with the viewer's play, pause and seek")
     return p
+
+
+def foxglove_frame(moment: RunMoment | None, params: Params) -> LiveFrame | None:
+    """What the Foxglove server shows of the recording at one moment."""
+    if moment is None:
+        return None
+    return LiveFrame(time_s=moment.time_s, state=moment.state, message=moment.message,
+                     command=moment.command, measured=moment.measured, target=moment.target,
+                     ee=moment.ee, events=moment.events, params=parameters_of(params))
 
 
 def main(argv: list[str]) -> int:
@@ -257,10 +270,17 @@ def main(argv: list[str]) -> int:
         run = RecordedRun.load(args.file)
         robot = load_robot(args.robot or run.metadata.get("robot", "hdt_adroit"), args.urdf,
                            args.robot_settings)
+        if args.foxglove is not None:
+            ensure_port_free("127.0.0.1", args.foxglove)
         viewer = ReplayViewer(run, robot, args.host, args.port, args.speed)
     except (ValueError, FileNotFoundError, PortTaken, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    foxglove = None
+    if args.foxglove is not None:
+        foxglove = FoxgloveLive(robot, lambda: foxglove_frame(viewer.shown, viewer.params),
+                                args.foxglove, name="console-replay")
+        print(f"foxglove at {foxglove.url}", flush=True)
     if args.paused:
         viewer.toggle_play()
     print(f"replay at {viewer.url}: {args.file} ({run.duration_s:.1f} s, robot {robot.name}); "
@@ -274,5 +294,7 @@ def main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if foxglove is not None:
+            foxglove.close()
         viewer.close()
     return 0

@@ -33,6 +33,9 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
               flush=True)
     if options.record is not None:
         print(f"recording to {options.record}", flush=True)
+    if app.foxglove is not None:
+        print(f"foxglove at {app.foxglove.url} (loopback only; Foxglove: Open connection, "
+              "Foxglove WebSocket)", flush=True)
     try:
         while True:
             time.sleep(0.5)  # a loop that goes down is shown in the tabs, with a restart

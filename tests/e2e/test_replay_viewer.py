@@ -3,6 +3,7 @@ played in a real browser with play / pause / seek."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -113,3 +114,36 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         page.close()
     finally:
         viewer.close()
+
+
+def test_replay_streams_the_recording_to_foxglove(recorded, hdt):
+    from tests.foxglove_client import FoxgloveClient
+    from tests.processes import Proc
+
+    port = free_port()
+    replay = Proc(["replay", str(recorded), "--port", str(free_port()), "--foxglove",
+                   str(port), "--speed", "0.5"])
+    try:
+        replay.wait_for(f"foxglove at ws://127.0.0.1:{port}", 30)
+        client = FoxgloveClient.open(port)
+        got = client.collect(["/joint_commands", "/robot_description", "/console/state",
+                              "/console/events"])
+        run = RecordedRun.load(recorded)
+        cmd = client.decode("/joint_commands", got["/joint_commands"][-1])
+        assert tuple(cmd.name) == hdt.joint_names
+        # A command the recording holds (the replay shows recorded moments, not new ones).
+        recorded_q = np.array(run.commands.values)
+        assert np.min(np.max(np.abs(recorded_q - np.array(cmd.position)), axis=1)) < 1e-9
+        assert client.decode("/robot_description", got["/robot_description"][-1]).data == \
+            hdt.settings.urdf.read_text()
+        events = [json.loads(client.decode("/console/events", p).data)
+                  for p in got["/console/events"]]
+        assert all(e in list(run.events.values) for e in events), events  # the recording's
+        state = json.loads(client.decode("/console/state", got["/console/state"][-1]).data)
+        assert state["state"] in {s for s, _ in run.states.values}
+        reply = client.request({"op": "getParameters", "parameterNames": ["alpha"],
+                                "id": "p"}, "parameterValues")
+        assert reply["parameters"][0]["value"] == pytest.approx(0.3)  # as recorded
+        client.close()
+    finally:
+        replay.kill()
