@@ -93,6 +93,10 @@ def add_console_arguments(p: Any) -> None:
                         "default) or 'zenoh' (commands out on --command-key, measured states in on "
                         "--state-key, ROS 2 CDR JointState; `python -m console arm-sim` "
                         "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
+    p.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
+                   help="the embedded simulated arm: 'servo' (each joint a servo model; "
+                        "default) or 'mujoco' (physics: the arm pushed against a buoy or the "
+                        "vehicle stops short, contacts recorded)")
     add_zenoh_arguments(p, "connect")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
     p.add_argument("--preset", choices=list(PRESETS), default="adaptive",
@@ -174,7 +178,7 @@ def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptio
         duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
         quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
         web_host=args.host, web_port=args.web_port, web_key=web_key,
-        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove)
+        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove, sim=args.sim)
     return replace(options, **overrides)
 
 
@@ -285,7 +289,7 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
             settings_name=args.settings_name, record=record_path(args),
-            zenoh=zenoh_options(args),
+            zenoh=zenoh_options(args), sim=args.sim,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=access_token(args),
             allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove),

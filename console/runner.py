@@ -68,6 +68,7 @@ class RunOptions:
     web_open: bool = False  # no key needed (a loopback console without a token)
     allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
+    sim: str = "servo"  # the embedded arm: "servo" (the servo model) or "mujoco" (physics)
     report: Path | None = None  # on exit, the run's counts as JSON
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
 
@@ -114,8 +115,15 @@ def simulated_arm(controller: Controller) -> SimulatedArm:
                         np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
 
 
-def make_link(controller: Controller, zenoh: ZenohOptions | None) -> HardwareLink:
-    """The embedded simulated arm, or the arm at the far end of a Zenoh session."""
+def make_link(controller: Controller, zenoh: ZenohOptions | None,
+              sim: str = "servo") -> HardwareLink:
+    """The embedded simulated arm (the servo model, or MuJoCo), or the arm at the far end
+    of a Zenoh session."""
+    if zenoh is None and sim == "mujoco":
+        from console.links.mujoco_arm import MujocoLink, arm_in_scene
+
+        return MujocoLink(arm_in_scene(controller.robot, np.concatenate(
+            [controller.q_arm, controller.q_hand])))
     if zenoh is None:
         return simulated_arm(controller)
     from console.links.zenoh_link import ZenohLink
@@ -178,13 +186,13 @@ def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSo
         controller.set_keep_out(keep_out)
     if resume is not None:
         controller.resume(resume)  # before the link: the simulated arm starts there
-    link = make_link(controller, options.zenoh)
+    link = make_link(controller, options.zenoh, options.sim)
     recorder = None
     if options.record is not None:
         options.record.parent.mkdir(parents=True, exist_ok=True)
         recorder = McapRecorder(options.record, robot.kinematics.base_frame, metadata={
             "robot": robot.name, "input": options.input_spec, "rate_hz": str(options.rate_hz),
-            "link": "zenoh" if options.zenoh else "sim",
+            "link": "zenoh" if options.zenoh else f"sim ({options.sim})",
             "params": json.dumps(params.to_dict()),
         })
     return ControlLoop(controller, source, link, rate_hz=options.rate_hz, recorder=recorder,

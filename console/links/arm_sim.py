@@ -24,6 +24,7 @@ import zenoh
 
 from console.links.base import JointState
 from console.links.faults import DelayLine, Stall
+from console.links.mujoco_arm import MujocoArm, arm_in_scene
 from console.links.ros2_wire import JointStateWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
@@ -53,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="that arm's settings (see robot_description/*/robot.toml)")
     add_zenoh_arguments(p, "listen")
+    p.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
+                   help="the arm: 'servo' (each joint a servo model; default) or 'mujoco' "
+                        "(physics: pushed against a buoy or the vehicle it stops short)")
     p.add_argument("--rate", type=float, default=120.0,
                    help="joint-state publishing rate, Hz (default 120)")
     p.add_argument("--response-time", type=float, default=0.08, metavar="S",
@@ -79,11 +83,12 @@ class ArmSimProcess:
                  options: ZenohOptions, *, rate_hz: float = 120.0,
                  response_time_s: float = 0.08, latency_s: float = 0.0,
                  jitter_s: float = 0.0, loss: float = 0.0, stall: Stall | None = None,
-                 seed: int | None = None) -> None:
+                 seed: int | None = None, model: ArmModel | MujocoArm | None = None) -> None:
         if rate_hz <= 0:
             raise ValueError("rate must be > 0")
         rng = random.Random(seed)
-        self.model = ArmModel(names, initial, max_velocity, response_time_s)
+        # The servo model, or the arm in MuJoCo (built by the caller: it needs the robot).
+        self.model = model or ArmModel(names, initial, max_velocity, response_time_s)
         self.period_s = 1.0 / rate_hz
         self.stall = stall
         self._incoming: DelayLine[JointState] = DelayLine(latency_s, jitter_s, loss, rng)
@@ -147,6 +152,12 @@ class ArmSimProcess:
                 self.counts["commands_bad"] += 1
         # The servos hold their last goal even while the driver is frozen.
         self.model.advance(now)
+        if isinstance(self.model, MujocoArm):
+            for event in self.model.drain_events():
+                if event["touching"]:
+                    self.counts["contacts"] += 1
+                    print(f"contact: {event['body']} on {event['with']}, "
+                          f"{event['force_n']:.1f} N", flush=True)
         if stalled:
             self.counts["states_stalled"] += 1
         elif self._outgoing.push(encode_joint_state(self.model.state()), now):
@@ -214,13 +225,17 @@ def main(argv: list[str]) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     stall = Stall(args.stall_after, args.stall_for) if args.stall_after is not None else None
+    initial = np.concatenate([robot.initial_joints, robot.hand_initial])
     try:
+        model = None
+        if args.sim == "mujoco":
+            model = arm_in_scene(robot, initial, args.response_time)
         sim = ArmSimProcess(
-            robot.joint_names, np.concatenate([robot.initial_joints, robot.hand_initial]),
+            robot.joint_names, initial,
             np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]), options,
             rate_hz=args.rate, response_time_s=args.response_time,
             latency_s=args.latency_ms / 1e3, jitter_s=args.jitter_ms / 1e3, loss=args.loss,
-            stall=stall, seed=args.seed)
+            stall=stall, seed=args.seed, model=model)
     except (RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -231,7 +246,7 @@ def main(argv: list[str]) -> int:
               f"loss {args.loss:.1%}" if args.loss else "",
               f"stall {args.stall_for:g} s after {args.stall_after:g} s" if stall else ""]
     said = ", ".join(f for f in faults if f) or "no faults"
-    print(f"arm-sim ready: robot {robot.name}, {options.describe()}, commands on "
+    print(f"arm-sim ready: robot {robot.name} ({args.sim}), {options.describe()}, commands on "
           f"{sim.command_key!r}, states on {sim.state_key!r} at {args.rate:g} Hz; "
           f"{said}", flush=True)
     try:

@@ -459,7 +459,13 @@ class ControlLoop:
                     "phase": trial.phase.value, "elapsed_s": trial.elapsed_s,
                     "left_buoy_s": trial.left_buoy_s, "total_s": trial.total_s,
                     "reason": trial.reason}, now_s)
+        drain = getattr(self.link, "drain_events", None)
+        # What the link saw happen (a simulated arm's contacts), drained every tick.
+        link_events: list[dict[str, object]] = drain() if drain is not None else []
         if self.recorder is not None:
+            for event in link_events:
+                detail = {k: v for k, v in event.items() if k != "event"}
+                self.recorder.event(str(event.get("event", "link")), detail, now_s)
             self._record(tick, frames, command if send else None, measured, link)
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
         # figures a few times a second, which is as often as anyone reads them.

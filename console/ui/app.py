@@ -83,6 +83,7 @@ class UiOptions:
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     allow_origins: tuple[str, ...] = ()  # more names the console is reached by
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
+    sim: str = "servo"  # the embedded arm: the servo model or MuJoCo
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -163,7 +164,8 @@ class ConsoleApp:
         trial = self._trial_override or robot.settings.trial
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path,
-                         zenoh=self.options.zenoh, leap_url=self.options.leap_url,
+                         zenoh=self.options.zenoh, sim=self.options.sim,
+                         leap_url=self.options.leap_url,
                          web_host=self.options.host, web_port=self.options.web_port,
                          allow_origins=self.options.allow_origins)
         # A web page drives the arm only with the key of the tab in control (none yet).

@@ -1,0 +1,283 @@
+"""The simulated arm in MuJoCo: physics, obstacles and contacts (``--sim mujoco``).
+
+The arm is loaded from the same URDF as the console's (joints, limits, masses and
+inertias), hanging from the vehicle, in water (its density and viscosity: drag on every
+link), with gravity, which the drives compensate as a real arm's do. Each joint is driven as a real
+servo drive is: the drive's setpoint follows the command as the servo model in ``sim.py``
+does (first-order lag of ``response_time_s``, never faster than the joint's speed limit),
+and a position actuator holds the joint to the setpoint with a limited torque:
+
+    tau = clip(kp (q_set - q) - kv qdot, -tau_max, tau_max)
+
+``kp`` = 300 N m/rad and ``kv`` = 12 N m s/rad for the arm's joints (±40 N m), 5 and 0.2 for
+the fingers (±2 N m); each joint has 0.5 N m s/rad of damping (the water's drag, roughly)
+and 0.01 kg m^2 of armature (the motor's rotor). Free, the arm tracks a command as the
+servo model does; pushed against something it stops short, so the console's tracking
+check has something true to find.
+
+The scene: the vehicle (the robot's keep-out boxes, as solid hulls) and the trial's buoys
+(moored: fixed spheres), both touchable. Each new contact of the arm with them, and each
+one that ends, is reported (``drain_events``: which bodies, the normal force in N).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from console.links.base import JointState
+from console.links.sim import ArmModel
+from console.robots.config import Robot
+from console.robots.paths import resolve_package_uri
+
+TIMESTEP_S = 0.002
+ARM_GAINS = (300.0, 12.0, 40.0)  # kp N m/rad, kv N m s/rad, torque limit N m
+FINGER_GAINS = (5.0, 0.2, 2.0)
+JOINT_DAMPING = 0.5
+ARMATURE = 0.01
+CONTACT_MIN_N = 0.5  # lighter touches than this are not reported
+CONTACT_END_S = 0.25  # a contact ends when it has not been seen for this long
+
+
+class MujocoUnavailable(ValueError):
+    """The URDF cannot be simulated (the reason is the message)."""
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    name: str
+    kind: str  # "box" or "sphere"
+    centre_m: tuple[float, float, float]
+    size_m: tuple[float, ...]  # box: full sizes; sphere: (radius,)
+    ignore_links: tuple[str, ...] = ()  # links mounted in it: never in contact with it
+
+
+def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
+                obstacles: Sequence[Obstacle]) -> Any:
+    """The MuJoCo model of the arm in its scene, with one position actuator per joint of
+    ``names`` (in that order)."""
+    try:
+        spec = mujoco.MjSpec.from_file(str(urdf))
+    except Exception as exc:  # MuJoCo raises a plain ValueError/Exception with its reason
+        raise MujocoUnavailable(f"MuJoCo cannot load {urdf.name}: {exc}") from exc
+    for mesh in spec.meshes:  # example-robot-data's package:// URIs, to its files
+        uri = mesh.file.replace("package:/", "package://", 1) \
+            if mesh.file.startswith("package:/") and not mesh.file.startswith("package://") \
+            else mesh.file
+        path = resolve_package_uri(uri)
+        if path is not None:
+            mesh.file = str(path)
+    # URDF import fuses bodies without joints into their parents: keep the obstacles and
+    # the URDF's fixed links as bodies, so that contacts name them.
+    spec.compiler.fusestatic = False
+    spec.option.timestep = TIMESTEP_S
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.density = 1000.0  # water: MuJoCo's inertia-box drag on every link
+    spec.option.viscosity = 0.0009
+    joints = {j.name: j for j in spec.joints}
+    for name in names:
+        if name not in joints:
+            raise MujocoUnavailable(f"MuJoCo's model of {urdf.name} has no joint {name!r}")
+        j = joints[name]
+        j.damping = [JOINT_DAMPING, 0.0, 0.0]  # MuJoCo 4: linear, then higher orders
+        j.armature = ARMATURE
+        j.actgravcomp = True  # the drive's gravity feed-forward, within its torque limit
+        kp, kv, limit = FINGER_GAINS if name in finger_names else ARM_GAINS
+        act = spec.add_actuator(name=f"drive_{name}", target=name,
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=kv)
+        act.forcelimited = True
+        act.forcerange = [-limit, limit]
+        act.ctrllimited = False
+    for body in spec.bodies:
+        body.gravcomp = 1.0  # compensated (through the drives, above), as a real drive does
+    for ob in obstacles:
+        body = spec.worldbody.add_body(name=ob.name, pos=list(ob.centre_m))
+        if ob.kind == "box":
+            body.add_geom(name=ob.name, type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[s / 2 for s in ob.size_m], rgba=[0.35, 0.38, 0.42, 1])
+        else:
+            body.add_geom(name=ob.name, type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                          size=[ob.size_m[0], 0, 0], rgba=[0.98, 0.78, 0.16, 1])
+        for link in ob.ignore_links:
+            spec.add_exclude(bodyname1=ob.name, bodyname2=link)
+    try:
+        first = spec.compile()
+        # Links a joint connects overlap at the joint (a URDF draws them so): never a
+        # contact, as MuJoCo already treats a body and its parent, except next to the world.
+        for child in range(1, first.nbody):
+            parent = int(first.body_parentid[child])
+            if parent != 0:
+                spec.add_exclude(bodyname1=first.body(parent).name,
+                                 bodyname2=first.body(child).name)
+        return spec.compile()
+    except Exception as exc:
+        raise MujocoUnavailable(f"MuJoCo cannot compile {urdf.name}: {exc}") from exc
+
+
+class MujocoArm:
+    """The arm in MuJoCo, driven like ``ArmModel`` (``command``, ``advance``, ``state``),
+    so that the embedded link and the arm-sim process take either. Not thread-safe."""
+
+    def __init__(self, urdf: Path, names: tuple[str, ...], initial: np.ndarray,
+                 max_velocity: np.ndarray, *, finger_names: Sequence[str] = (),
+                 obstacles: Sequence[Obstacle] = (), response_time_s: float = 0.08) -> None:
+        self.names = names
+        self.model = build_model(urdf, names, finger_names, obstacles)
+        self.data = mujoco.MjData(self.model)
+        self._qadr = np.array([self.model.joint(n).qposadr[0] for n in names])
+        self._vadr = np.array([self.model.joint(n).dofadr[0] for n in names])
+        self.data.qpos[self._qadr] = initial
+        self.data.ctrl[:] = initial
+        mujoco.mj_forward(self.model, self.data)
+        # The drive's setpoint generator: the servo model, advanced with the physics.
+        self.drive = ArmModel(names, np.asarray(initial, float), max_velocity, response_time_s)
+        self.t_s: float | None = None
+        self._sim_t = 0.0
+        self._arm_bodies = {self.model.body(self.model.jnt_bodyid[self.model.joint(n).id]).id
+                            for n in names}
+        self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
+        self._in_contact: dict[tuple[str, str], float] = {}  # pair -> last seen, sim s
+        self._events: list[dict[str, Any]] = []
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self._qadr].copy()
+
+    def command(self, command: JointState) -> None:
+        self.drive.command(command)
+
+    def advance(self, now_s: float) -> None:
+        """Step the physics up to ``now_s`` (the first call only starts the clock)."""
+        if self.t_s is None:
+            self.t_s = now_s
+            self.drive.advance(0.0)
+            return
+        target = self._sim_t + max(0.0, now_s - self.t_s)
+        self.t_s = now_s
+        # Catch up at most 0.5 s (after a stall of our own the physics does not race).
+        target = min(target, self._sim_t + 0.5)
+        while self._sim_t + TIMESTEP_S <= target + 1e-12:
+            self._sim_t += TIMESTEP_S
+            self.drive.advance(self._sim_t)
+            self.data.ctrl[:] = self.drive.q
+            mujoco.mj_step(self.model, self.data)
+        self._watch_contacts()
+
+    def state(self) -> JointState:
+        return JointState(self.t_s or 0.0, self.names, self.q,
+                          self.data.qvel[self._vadr].copy())
+
+    def _body_name(self, body_id: int) -> str:
+        return str(self.model.body(body_id).name)
+
+    def contacts(self) -> dict[tuple[str, str], float]:
+        """Each (arm body, obstacle) pair touching now, with its normal force in N."""
+        m, d = self.model, self.data
+        out: dict[tuple[str, str], float] = {}
+        force = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            if b1 in self._obstacle_bodies:
+                b1, b2 = b2, b1
+            if b2 not in self._obstacle_bodies or b1 in self._obstacle_bodies:
+                continue
+            mujoco.mj_contactForce(m, d, i, force)
+            key = (self._body_name(b1), self._body_name(b2))
+            out[key] = out.get(key, 0.0) + abs(float(force[0]))
+        return out
+
+    def _watch_contacts(self) -> None:
+        t = self._sim_t
+        for key, f in self.contacts().items():
+            if f < CONTACT_MIN_N:
+                continue
+            if key not in self._in_contact:
+                self._events.append({"event": "contact", "body": key[0], "with": key[1],
+                                     "force_n": round(f, 2), "touching": True})
+            self._in_contact[key] = t
+        for key, seen in list(self._in_contact.items()):
+            if t - seen > CONTACT_END_S:  # gone for a while, not one step's chatter
+                del self._in_contact[key]
+                self._events.append({"event": "contact", "body": key[0], "with": key[1],
+                                     "touching": False})
+
+    @property
+    def touching(self) -> tuple[tuple[str, str], ...]:
+        return tuple(sorted(self._in_contact))
+
+    def drain_events(self) -> list[dict[str, Any]]:
+        events, self._events = self._events, []
+        return events
+
+
+def arm_in_scene(robot: Robot, initial: np.ndarray,
+                 response_time_s: float = 0.08) -> MujocoArm:
+    """``robot`` in MuJoCo, in its scene: the vehicle's hulls and the trial's buoys."""
+    trial = robot.settings.trial
+    buoys = [] if trial is None else [(f"buoy_{b.name}", b.centre_m, b.radius_m)
+                                      for b in (trial.left, trial.right)]
+    return MujocoArm(robot.settings.urdf, robot.joint_names, initial,
+                     np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]),
+                     finger_names=robot.hand_names, response_time_s=response_time_s,
+                     obstacles=scene_obstacles(robot.settings.keep_out, buoys))
+
+
+def scene_obstacles(keep_out: Sequence[Any], buoys: Sequence[tuple[str, Sequence[float],
+                                                                    float]]) -> list[Obstacle]:
+    """The vehicle's hulls (keep-out boxes) and the moored buoys, as MuJoCo obstacles."""
+    out = [Obstacle(f"hull_{b.name}", "box", tuple(b.centre_m), tuple(b.size_m),
+                    tuple(b.ignore_links)) for b in keep_out]
+    out += [Obstacle(name, "sphere", (float(c[0]), float(c[1]), float(c[2])), (radius,))
+            for name, c, radius in buoys]
+    return out
+
+
+class MujocoLink:
+    """The embedded link with the arm in MuJoCo (``--sim mujoco``): each ``send`` steps the
+    physics to the command's time, as ``SimulatedArm`` advances its servo model."""
+
+    def __init__(self, arm: MujocoArm) -> None:
+        self.arm = arm
+        self._lock = threading.Lock()
+        self._latest = arm.state()
+        self.connected = True
+        self.state_count = 1  # a driver publishes before any command
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.arm.names
+
+    def send(self, command: JointState) -> None:
+        if command.names != self.arm.names:
+            raise ValueError("command joint names do not match the simulated arm")
+        with self._lock:
+            self.arm.command(command)
+            self.arm.advance(command.stamp_s)
+            self._latest = self.arm.state()
+            self.state_count += 1
+
+    def measured(self) -> JointState | None:
+        return self._latest
+
+    def drain_events(self) -> list[dict[str, Any]]:
+        with self._lock:
+            return self.arm.drain_events()
+
+    def describe(self) -> str:
+        with self._lock:
+            touching = self.arm.touching
+        said = "simulated arm in MuJoCo (in this process)"
+        if touching:
+            said += "; touching " + ", ".join(f"{a} on {b}" for a, b in touching)
+        return said
+
+    def close(self) -> None:
+        pass
