@@ -23,9 +23,15 @@ import numpy as np
 import zenoh
 
 from console.links.base import JointState
+from console.links.camera import (
+    COMPRESSED_IMAGE,
+    CameraFrame,
+    CameraStream,
+    compressed_image_cdr,
+)
 from console.links.faults import DelayLine, Stall
-from console.links.mujoco_arm import MujocoArm, arm_in_scene
-from console.links.ros2_wire import JointStateWire
+from console.links.mujoco_arm import MujocoArm, MujocoCamera, arm_in_scene
+from console.links.ros2_wire import TopicWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
@@ -57,6 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
                    help="the arm: 'servo' (each joint a servo model; default) or 'mujoco' "
                         "(physics: pushed against a buoy or the vehicle it stops short)")
+    p.add_argument("--no-camera", action="store_true",
+                   help="with --sim mujoco: render and publish no camera images")
     p.add_argument("--rate", type=float, default=120.0,
                    help="joint-state publishing rate, Hz (default 120)")
     p.add_argument("--response-time", type=float, default=0.08, metavar="S",
@@ -83,7 +91,8 @@ class ArmSimProcess:
                  options: ZenohOptions, *, rate_hz: float = 120.0,
                  response_time_s: float = 0.08, latency_s: float = 0.0,
                  jitter_s: float = 0.0, loss: float = 0.0, stall: Stall | None = None,
-                 seed: int | None = None, model: ArmModel | MujocoArm | None = None) -> None:
+                 seed: int | None = None, model: ArmModel | MujocoArm | None = None,
+                 camera: bool = True) -> None:
         if rate_hz <= 0:
             raise ValueError("rate must be > 0")
         rng = random.Random(seed)
@@ -100,13 +109,23 @@ class ArmSimProcess:
         self.options = options
         self._session = open_session(options)
         try:
-            self._wire = JointStateWire(
+            self._wire = TopicWire(
                 self._session, options.ros2, publish=options.state_key,
                 subscribe=options.command_key, on_payload=self._on_command,
                 on_refused=self._on_refused, node="arm_sim", domain_id=options.ros_domain)
         except (ValueError, zenoh.ZError):
             self._session.close()
             raise
+        # The vehicle's camera, rendered from the physics, on its own key (MuJoCo only).
+        self._camera_wire: TopicWire | None = None
+        self._camera: MujocoCamera | None = None
+        if camera and isinstance(self.model, MujocoArm) and self.model.camera is not None \
+                and options.camera_key:
+            self._camera_wire = TopicWire(
+                self._session, options.ros2, publish=options.camera_key, subscribe=None,
+                node="arm_sim", domain_id=options.ros_domain, typename=COMPRESSED_IMAGE,
+                entity_ids=(3, 4))
+            self._camera = MujocoCamera(self.model, CameraStream(self._publish_image))
 
     @property
     def command_key(self) -> str:
@@ -116,8 +135,21 @@ class ArmSimProcess:
     def state_key(self) -> str:
         return self._wire.publish_key
 
+    @property
+    def camera_key(self) -> str:
+        return self._camera_wire.publish_key if self._camera_wire is not None else ""
+
     def elapsed_s(self) -> float:
         return time.monotonic() - self._t0
+
+    def _publish_image(self, frame: CameraFrame) -> None:
+        wire = self._camera_wire
+        if wire is None or (self.stall is not None and self.stall.active(self.elapsed_s())):
+            return  # a frozen driver's computer sends no pictures either
+        if wire.matching:
+            wire.put(compressed_image_cdr(frame.jpeg, frame.stamp_s))
+            with self._lock:
+                self.counts["images_published"] += 1
 
     def _on_refused(self, reason: str) -> None:
         with self._lock:
@@ -206,6 +238,10 @@ class ArmSimProcess:
 
     def close(self) -> None:
         try:
+            if self._camera is not None:
+                self._camera.close()
+            if self._camera_wire is not None:
+                self._camera_wire.close()
             self._wire.close()
         finally:
             self._session.close()
@@ -235,7 +271,7 @@ def main(argv: list[str]) -> int:
             np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]), options,
             rate_hz=args.rate, response_time_s=args.response_time,
             latency_s=args.latency_ms / 1e3, jitter_s=args.jitter_ms / 1e3, loss=args.loss,
-            stall=stall, seed=args.seed, model=model)
+            stall=stall, seed=args.seed, model=model, camera=not args.no_camera)
     except (RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -246,8 +282,9 @@ def main(argv: list[str]) -> int:
               f"loss {args.loss:.1%}" if args.loss else "",
               f"stall {args.stall_for:g} s after {args.stall_after:g} s" if stall else ""]
     said = ", ".join(f for f in faults if f) or "no faults"
+    camera = f", camera on {sim.camera_key!r}" if sim.camera_key else ""
     print(f"arm-sim ready: robot {robot.name} ({args.sim}), {options.describe()}, commands on "
-          f"{sim.command_key!r}, states on {sim.state_key!r} at {args.rate:g} Hz; "
+          f"{sim.command_key!r}, states on {sim.state_key!r} at {args.rate:g} Hz{camera}; "
           f"{said}", flush=True)
     try:
         sim.run(args.duration, args.stats)
@@ -256,5 +293,5 @@ def main(argv: list[str]) -> int:
     c = sim.counts
     print(f"arm-sim done: {c['commands_received']} commands received "
           f"({c['commands_lost']} lost by injection), {c['states_published']} states "
-          f"published", flush=True)
+          f"published, {c['images_published']} camera images", flush=True)
     return 0

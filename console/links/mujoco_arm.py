@@ -22,21 +22,32 @@ one that ends, is reported (``drain_events``: which bodies, the normal force in 
 
 from __future__ import annotations
 
+import logging
+import os
 import threading
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import mujoco
-import numpy as np
+# Offscreen rendering on the CPU through Mesa's EGL (Debian's libegl-mesa0); must be chosen
+# before MuJoCo is imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notes on what it lacks
 
-from console.links.base import JointState
-from console.links.sim import ArmModel
-from console.robots.config import Robot
-from console.robots.paths import resolve_package_uri
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from console.links.base import JointState  # noqa: E402
+from console.links.camera import CameraStream, encode_jpeg, look_at_quat  # noqa: E402
+from console.links.sim import ArmModel  # noqa: E402
+from console.robots.config import CameraMount, Robot  # noqa: E402
+from console.robots.paths import resolve_package_uri  # noqa: E402
 
 TIMESTEP_S = 0.002
+CAMERA_NAME = "vehicle_camera"
+CAMERA_FPS = 15.0
 ARM_GAINS = (300.0, 12.0, 40.0)  # kp N m/rad, kv N m s/rad, torque limit N m
 FINGER_GAINS = (5.0, 0.2, 2.0)
 JOINT_DAMPING = 0.5
@@ -59,7 +70,7 @@ class Obstacle:
 
 
 def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
-                obstacles: Sequence[Obstacle]) -> Any:
+                obstacles: Sequence[Obstacle], camera: CameraMount | None = None) -> Any:
     """The MuJoCo model of the arm in its scene, with one position actuator per joint of
     ``names`` (in that order)."""
     try:
@@ -107,6 +118,18 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
                           size=[ob.size_m[0], 0, 0], rgba=[0.98, 0.78, 0.16, 1])
         for link in ob.ignore_links:
             spec.add_exclude(bodyname1=ob.name, bodyname2=link)
+    if camera is not None:
+        spec.worldbody.add_camera(name=CAMERA_NAME, pos=list(camera.position_m),
+                                  quat=look_at_quat(np.array(camera.position_m),
+                                                    np.array(camera.look_at_m)),
+                                  fovy=camera.fovy_deg)
+        # The vehicle's lamp beside the camera, and a dim sky.
+        spec.worldbody.add_light(pos=list(camera.position_m), dir=list(
+            np.subtract(camera.look_at_m, camera.position_m)), diffuse=[0.9, 0.9, 0.85],
+            castshadow=False)
+        spec.visual.headlight.ambient = [0.25, 0.3, 0.35]
+        spec.visual.global_.offwidth = max(camera.width, 640)
+        spec.visual.global_.offheight = max(camera.height, 480)
     try:
         first = spec.compile()
         # Links a joint connects overlap at the joint (a URDF draws them so): never a
@@ -127,10 +150,13 @@ class MujocoArm:
 
     def __init__(self, urdf: Path, names: tuple[str, ...], initial: np.ndarray,
                  max_velocity: np.ndarray, *, finger_names: Sequence[str] = (),
-                 obstacles: Sequence[Obstacle] = (), response_time_s: float = 0.08) -> None:
+                 obstacles: Sequence[Obstacle] = (), response_time_s: float = 0.08,
+                 camera: CameraMount | None = None) -> None:
         self.names = names
-        self.model = build_model(urdf, names, finger_names, obstacles)
+        self.camera = camera
+        self.model = build_model(urdf, names, finger_names, obstacles, camera)
         self.data = mujoco.MjData(self.model)
+        self.lock = threading.Lock()  # the physics against the camera's renderer
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in names])
         self._vadr = np.array([self.model.joint(n).dofadr[0] for n in names])
         self.data.qpos[self._qadr] = initial
@@ -163,12 +189,13 @@ class MujocoArm:
         self.t_s = now_s
         # Catch up at most 0.5 s (after a stall of our own the physics does not race).
         target = min(target, self._sim_t + 0.5)
-        while self._sim_t + TIMESTEP_S <= target + 1e-12:
-            self._sim_t += TIMESTEP_S
-            self.drive.advance(self._sim_t)
-            self.data.ctrl[:] = self.drive.q
-            mujoco.mj_step(self.model, self.data)
-        self._watch_contacts()
+        with self.lock:
+            while self._sim_t + TIMESTEP_S <= target + 1e-12:
+                self._sim_t += TIMESTEP_S
+                self.drive.advance(self._sim_t)
+                self.data.ctrl[:] = self.drive.q
+                mujoco.mj_step(self.model, self.data)
+            self._watch_contacts()
 
     def state(self) -> JointState:
         return JointState(self.t_s or 0.0, self.names, self.q,
@@ -227,7 +254,8 @@ def arm_in_scene(robot: Robot, initial: np.ndarray,
     return MujocoArm(robot.settings.urdf, robot.joint_names, initial,
                      np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]),
                      finger_names=robot.hand_names, response_time_s=response_time_s,
-                     obstacles=scene_obstacles(robot.settings.keep_out, buoys))
+                     obstacles=scene_obstacles(robot.settings.keep_out, buoys),
+                     camera=robot.settings.camera)
 
 
 def scene_obstacles(keep_out: Sequence[Any], buoys: Sequence[tuple[str, Sequence[float],
@@ -240,16 +268,76 @@ def scene_obstacles(keep_out: Sequence[Any], buoys: Sequence[tuple[str, Sequence
     return out
 
 
+class MujocoCamera:
+    """The arm's camera rendered offscreen at ``fps`` on a thread of its own (the GL
+    context is that thread's), each image JPEG-encoded and handed to ``sink``."""
+
+    def __init__(self, arm: MujocoArm, sink: CameraStream, fps: float = CAMERA_FPS) -> None:
+        if arm.camera is None:
+            raise ValueError("the robot has no camera (robot.toml [camera])")
+        self.arm = arm
+        self.sink = sink
+        self.period_s = 1.0 / fps
+        self.error: str | None = None
+        self.render_ms: list[float] = []  # the newest few hundred, for the benchmark
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
+        self._thread.start()
+        self._ready.wait(10.0)
+        if self.error is not None:
+            raise RuntimeError(self.error)
+
+    def _run(self) -> None:
+        mount = self.arm.camera
+        assert mount is not None
+        try:
+            renderer = mujoco.Renderer(self.arm.model, mount.height, mount.width)
+        except Exception as exc:  # no EGL here, or no offscreen buffer
+            self.error = f"the camera cannot render ({type(exc).__name__}: {exc})"
+            self._ready.set()
+            return
+        self._ready.set()
+        next_t = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                t0 = time.perf_counter()
+                with self.arm.lock:
+                    renderer.update_scene(self.arm.data, camera=CAMERA_NAME)
+                    stamp = time.time()
+                jpeg = encode_jpeg(renderer.render())
+                self.render_ms.append((time.perf_counter() - t0) * 1e3)
+                del self.render_ms[:-300]
+                self.sink.offer(jpeg, stamp)
+                next_t = max(next_t + self.period_s, time.monotonic())
+                self._stop.wait(max(0.0, next_t - time.monotonic()))
+        finally:
+            renderer.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+
 class MujocoLink:
     """The embedded link with the arm in MuJoCo (``--sim mujoco``): each ``send`` steps the
-    physics to the command's time, as ``SimulatedArm`` advances its servo model."""
+    physics to the command's time, as ``SimulatedArm`` advances its servo model. With a
+    camera on the robot, its images render on a thread of their own (``camera_frame``)."""
 
-    def __init__(self, arm: MujocoArm) -> None:
+    def __init__(self, arm: MujocoArm, camera: bool = True) -> None:
         self.arm = arm
         self._lock = threading.Lock()
         self._latest = arm.state()
         self.connected = True
         self.state_count = 1  # a driver publishes before any command
+        self.camera = CameraStream() if camera and arm.camera is not None else None
+        self._renderer = MujocoCamera(arm, self.camera) if self.camera is not None else None
+
+    def camera_frame(self) -> Any:
+        return None if self.camera is None else self.camera.latest()
+
+    def camera_status(self) -> str:
+        return "" if self.camera is None else self.camera.describe()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -280,4 +368,5 @@ class MujocoLink:
         return said
 
     def close(self) -> None:
-        pass
+        if self._renderer is not None:
+            self._renderer.close()

@@ -1,4 +1,5 @@
-"""JointStates on a Zenoh session, in one of the two ways ROS 2 puts them there.
+"""ROS 2 messages (JointStates, camera images) on a Zenoh session, in one of the two ways
+ROS 2 puts them there.
 
 ``bridge``: the key is the topic name (``joint_commands``), the payload is the CDR message
 and nothing else; zenoh-bridge-ros2dds maps it to the DDS topic on the ROS side.
@@ -32,21 +33,26 @@ MAX_GRAPH_ENTITIES = 1024
 MAX_PUBLISHERS_TRACKED = 64  # sequence numbers kept for this many publisher GIDs
 
 
-class JointStateWire:
-    """One publisher and one subscriber of JointStates on ``session``.
+class TopicWire:
+    """A publisher and/or a subscriber of one message type (JointState unless told) on
+    ``session``.
 
     ``on_payload`` gets the CDR bytes of each sample that passed the wire's checks;
     ``on_refused`` the reason for each that did not. Both run on Zenoh's threads.
+    ``entity_ids``: the publisher's and the subscriber's ids within the node (a node with
+    two wires gives each its own).
     """
 
-    def __init__(self, session: zenoh.Session, wire: Ros2Wire, *, publish: str,
-                 subscribe: str, on_payload: Callable[[bytes], None],
-                 on_refused: Callable[[str], None], node: str, domain_id: int = 0,
-                 express: bool = False) -> None:
+    def __init__(self, session: zenoh.Session, wire: Ros2Wire, *, publish: str | None,
+                 subscribe: str | None, on_payload: Callable[[bytes], None] | None = None,
+                 on_refused: Callable[[str], None] | None = None, node: str,
+                 domain_id: int = 0, express: bool = False, typename: str = JOINT_STATE,
+                 entity_ids: tuple[int, int] = (1, 2)) -> None:
         self.wire = wire
+        self.typename = typename
         self.domain_id = domain_id
-        self._on_payload = on_payload
-        self._on_refused = on_refused
+        self._on_payload = on_payload or (lambda _payload: None)
+        self._on_refused = on_refused or (lambda _reason: None)
         self._lock = threading.Lock()
         self._sequence = 0
         self._last_seq: OrderedDict[bytes, int] = OrderedDict()
@@ -55,30 +61,38 @@ class JointStateWire:
         self._tokens: list[zenoh.LivelinessToken] = []
         self._graph_sub: zenoh.Subscriber | None = None
         self._session = session
+        self.publish_topic = "/" + publish.strip("/") if publish else ""
+        self.subscribe_topic = "/" + subscribe.strip("/") if subscribe else ""
+        listen_key: str | None
         if wire == "bridge":
-            self.publish_key, self.subscribe_key = publish, subscribe
+            self.publish_key, self.subscribe_key = publish or "", subscribe or ""
             self._gid = b""
             listen_key = subscribe
         else:
-            self._hash = rz.type_hash(JOINT_STATE)
-            self._type = rz.dds_type_name(JOINT_STATE)
-            self.publish_topic = "/" + publish.strip("/")
-            self.subscribe_topic = "/" + subscribe.strip("/")
-            self.publish_key = rz.topic_key(domain_id, publish, JOINT_STATE, self._hash)
-            self.subscribe_key = rz.topic_key(domain_id, subscribe, JOINT_STATE, self._hash)
+            self._hash = rz.type_hash(typename)
+            self._type = rz.dds_type_name(typename)
+            self.publish_key = rz.topic_key(domain_id, publish, typename, self._hash) \
+                if publish else ""
+            self.subscribe_key = rz.topic_key(domain_id, subscribe, typename, self._hash) \
+                if subscribe else ""
             # Everything on the topic, so that another type or definition is seen and named.
-            listen_key = f"{domain_id}/{subscribe.strip('/')}/**"
+            listen_key = f"{domain_id}/{subscribe.strip('/')}/**" if subscribe else None
             tokens = rz.NodeTokens(domain_id, str(session.info.zid()), node)
-            pub_token = tokens.endpoint_token(1, "MP", publish, JOINT_STATE, self._hash)
-            self._gid = rz.gid_of(pub_token)
-            self.token_keys = (
-                tokens.node_token(), pub_token,
-                tokens.endpoint_token(2, "MS", subscribe, JOINT_STATE, self._hash))
+            keys = [tokens.node_token()]
+            if publish:
+                keys.append(tokens.endpoint_token(entity_ids[0], "MP", publish, typename,
+                                                  self._hash))
+            self._gid = rz.gid_of(keys[-1]) if publish else b""
+            if subscribe:
+                keys.append(tokens.endpoint_token(entity_ids[1], "MS", subscribe, typename,
+                                                  self._hash))
+            self.token_keys = tuple(keys)
         # Drop, never block, when the network backs up: the control loop must not wait.
         self._publisher = session.declare_publisher(
             self.publish_key, express=express,
-            congestion_control=zenoh.CongestionControl.DROP)
-        self._subscriber = session.declare_subscriber(listen_key, self._on_sample)
+            congestion_control=zenoh.CongestionControl.DROP) if publish else None
+        self._subscriber = session.declare_subscriber(listen_key, self._on_sample) \
+            if listen_key else None
         if wire == "rmw_zenoh":
             liveliness = session.liveliness()
             self._tokens = [liveliness.declare_token(k) for k in self.token_keys]
@@ -88,9 +102,11 @@ class JointStateWire:
     @property
     def matching(self) -> bool:
         """Someone subscribes to what we publish (on its exact key)."""
-        return bool(self._publisher.matching_status.matching)
+        return self._publisher is not None and bool(self._publisher.matching_status.matching)
 
     def put(self, payload: bytes) -> None:
+        if self._publisher is None:
+            raise ValueError("this wire publishes nothing")
         if self.wire == "bridge":
             self._publisher.put(payload)
             return
@@ -127,7 +143,8 @@ class JointStateWire:
         if type_name != self._type:
             return f"a {type_name[:60]} on {self.subscribe_topic}"
         if hash_ != self._hash:
-            return f"JointState of another definition ({hash_[:15]}...)"
+            name = self.typename.rsplit("/", 1)[-1]
+            return f"{name} of another definition ({hash_[:15]}...)"
         try:
             att = rz.Attachment.decode(
                 None if sample.attachment is None else sample.attachment.to_bytes())
@@ -196,5 +213,7 @@ class JointStateWire:
             token.undeclare()
         if self._graph_sub is not None:
             self._graph_sub.undeclare()
-        self._subscriber.undeclare()
-        self._publisher.undeclare()
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+        if self._publisher is not None:
+            self._publisher.undeclare()

@@ -33,7 +33,15 @@ from typing import Any, Literal
 import zenoh
 
 from console.links.base import JointState, in_joint_order
-from console.links.ros2_wire import JointStateWire, Ros2Wire
+from console.links.camera import (
+    CAMERA_KEY,
+    COMPRESSED_IMAGE,
+    BadImage,
+    CameraFrame,
+    CameraStream,
+    decode_compressed_image,
+)
+from console.links.ros2_wire import Ros2Wire, TopicWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -68,6 +76,7 @@ class ZenohOptions:
     command_key: str = COMMAND_KEY
     state_key: str = STATE_KEY
     config_file: Path | None = None  # a Zenoh configuration (TLS, authentication, ACL)
+    camera_key: str = CAMERA_KEY  # the vehicle camera's CompressedImage ("": none)
     ros2: Ros2Wire = "bridge"  # how the JointStates are put on the wire
     ros_domain: int = 0  # ROS_DOMAIN_ID, with rmw_zenoh
 
@@ -123,6 +132,10 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
     p.add_argument("--state-key", default=STATE_KEY,
                    help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the measured "
                         f"joint states (default {STATE_KEY})")
+    p.add_argument("--camera-key", default=CAMERA_KEY,
+                   help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the vehicle "
+                        f"camera's JPEG images, sensor_msgs/msg/CompressedImage (default "
+                        f"{CAMERA_KEY}; '' for none)")
     p.add_argument("--ros2", choices=["bridge", "rmw_zenoh"], default="bridge",
                    help="how ROS 2 sees the link: 'bridge' (the keys as they are, for "
                         "zenoh-bridge-ros2dds; default) or 'rmw_zenoh' (ROS 2 Jazzy's own "
@@ -154,7 +167,8 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
         raise ValueError("--ros-domain is a ROS_DOMAIN_ID, 0 to 232")
     return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
                         command_key=args.command_key, state_key=args.state_key,
-                        config_file=config_file, ros2=args.ros2, ros_domain=args.ros_domain)
+                        config_file=config_file, ros2=args.ros2, ros_domain=args.ros_domain,
+                        camera_key=args.camera_key)
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
@@ -185,11 +199,17 @@ class ZenohLink:
         # the TX queue was busy (4 in 2300); batched, none were, and the loopback round
         # trip was no longer. A newer command follows in one tick anyway.
         try:
-            self._wire = JointStateWire(
+            self._wire = TopicWire(
                 self._session, options.ros2, publish=options.command_key,
                 subscribe=options.state_key, on_payload=self._on_state,
                 on_refused=self._refused, node="gesture_console",
                 domain_id=options.ros_domain)
+            self.camera = CameraStream()
+            self._camera_wire = TopicWire(
+                self._session, options.ros2, publish=None,
+                subscribe=options.camera_key or None, on_payload=self._on_image,
+                on_refused=self.camera.refuse, node="gesture_console",
+                domain_id=options.ros_domain, typename=COMPRESSED_IMAGE, entity_ids=(3, 4))
         except (ValueError, zenoh.ZError) as exc:
             self._session.close()
             raise ValueError(f"the Zenoh link: {exc}") from exc
@@ -230,6 +250,22 @@ class ZenohLink:
     def measured(self) -> JointState | None:
         return self._latest
 
+    def _on_image(self, payload: bytes) -> None:
+        # Zenoh's thread: decoded and checked whole here, never on the control thread.
+        try:
+            stamp, jpeg = decode_compressed_image(payload)
+        except BadImage as exc:
+            self.camera.refuse(str(exc))
+            return
+        self.camera.offer(jpeg, stamp)
+
+    def camera_frame(self) -> CameraFrame | None:
+        return self.camera.latest()
+
+    def camera_status(self) -> str:
+        c = self.camera
+        return c.describe() if c.accepted or c.dropped else ""
+
     def describe(self) -> str:
         with self._lock:
             age = None if self._received_at is None else time.monotonic() - self._received_at
@@ -247,6 +283,7 @@ class ZenohLink:
             return
         self._closed = True
         try:
+            self._camera_wire.close()
             self._wire.close()
         finally:
             self._session.close()

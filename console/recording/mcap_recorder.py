@@ -1,7 +1,8 @@
 """Write a run to MCAP (ROS 2 encoding) off the control thread, and read /hand back.
 
 Topics: /joint_commands and /joint_states (sensor_msgs/msg/JointState), /target_pose and
-/ee_pose (geometry_msgs/msg/PoseStamped, base frame), /console/state (std_msgs/msg/String,
+/ee_pose (geometry_msgs/msg/PoseStamped, base frame), /camera/image/compressed
+(sensor_msgs/msg/CompressedImage, each new camera frame), /console/state (std_msgs/msg/String,
 state name and message on each change) and /hand (std_msgs/msg/String, the raw frame
 JSON, so that a recording can be replayed). ``record`` only enqueues: a writer thread
 encodes and writes, so a slow disk never delays the control loop.
@@ -93,6 +94,8 @@ class McapRecorder:
             "pose": self._writer.register_msgdef("geometry_msgs/msg/PoseStamped",
                                                  msgdefs.POSE_STAMPED),
             "string": self._writer.register_msgdef("std_msgs/msg/String", msgdefs.STRING),
+            "image": self._writer.register_msgdef("sensor_msgs/msg/CompressedImage",
+                                                  msgdefs.COMPRESSED_IMAGE),
         }
         if metadata:
             self._writer.add_metadata("console", metadata)
@@ -130,6 +133,10 @@ class McapRecorder:
         self._queue.put(("/console/events", "string", json.dumps({"event": kind, **detail}),
                          t_s))
 
+    def camera(self, jpeg: bytes, stamp_wall_s: float, t_s: float) -> None:
+        """A camera frame (JPEG), on /camera/image/compressed; stamped when it was taken."""
+        self._queue.put(("/camera/image/compressed", "image", (jpeg, stamp_wall_s), t_s))
+
     def hand(self, raw: Any, t_s: float) -> None:
         text = raw if isinstance(raw, str) else json.dumps(raw)
         self._queue.put(("/hand", "string", text, t_s))
@@ -139,6 +146,10 @@ class McapRecorder:
             return _joint_state_msg(payload, t_ns)
         if kind == "pose":
             return _pose_msg(payload, self._base_frame, t_ns)
+        if kind == "image":
+            jpeg, stamp_s = payload
+            return {"header": {"stamp": _stamp(round(stamp_s * 1e9)), "frame_id": "camera"},
+                    "format": "jpeg", "data": jpeg}
         return {"data": payload}
 
     def _flush(self) -> None:

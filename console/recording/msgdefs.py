@@ -40,3 +40,10 @@ float64 z
 float64 w"""
 
 STRING = "string data"
+
+COMPRESSED_IMAGE = f"""std_msgs/Header header
+string format
+uint8[] data
+================================================================================
+MSG: std_msgs/Header
+{HEADER}"""

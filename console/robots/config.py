@@ -76,6 +76,7 @@ class RobotSettings:
     keep_out: tuple[KeepOutBox, ...] = ()
     ignore_pairs: tuple[tuple[str, str], ...] = ()
     trial: TrialSpec | None = None  # the buoys of the study's trial, base frame
+    camera: CameraMount | None = None  # the vehicle's camera on the arm's workspace
     # Arm joints' acceleration (rad/s^2) and jerk (rad/s^3) limits: one number for all,
     # or one per joint; None: DEFAULT_MAX_ACCELERATION_RAD_S2, jerk from JERK_RISE_S.
     max_acceleration: tuple[float, ...] | None = None
@@ -118,6 +119,37 @@ def _trial(data: dict[str, Any]) -> TrialSpec | None:
                          Buoy("right", _tuple(t["right"], 3, "trial.right"), radius))
     except KeyError as exc:
         raise ValueError(f"trial needs {exc}") from exc
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """A camera on the vehicle: where it is and what it looks at (base frame, m), its
+    vertical field of view, and the size of its images."""
+
+    position_m: tuple[float, float, float]
+    look_at_m: tuple[float, float, float]
+    fovy_deg: float = 60.0
+    width: int = 320
+    height: int = 240
+
+
+def _camera(data: dict[str, Any]) -> CameraMount | None:
+    c = data.get("camera")
+    if c is None:
+        return None
+    try:
+        mount = CameraMount(_tuple(c["position"], 3, "camera.position"),
+                            _tuple(c["look_at"], 3, "camera.look_at"),
+                            float(c.get("fovy_deg", 60.0)), int(c.get("width", 320)),
+                            int(c.get("height", 240)))
+    except KeyError as exc:
+        raise ValueError(f"camera needs {exc}") from exc
+    if not (5.0 <= mount.fovy_deg <= 170.0 and 32 <= mount.width <= 1920
+            and 32 <= mount.height <= 1080):
+        raise ValueError("camera: fovy_deg 5 to 170, width 32 to 1920, height 32 to 1080")
+    if mount.position_m == mount.look_at_m:
+        raise ValueError("camera: position and look_at must differ")
+    return mount
 
 
 def _limit(data: dict[str, Any], key: str) -> tuple[float, ...] | None:
@@ -181,6 +213,7 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             keep_out=_keep_out(data),
             ignore_pairs=_ignore_pairs(data),
             trial=_trial(data),
+            camera=_camera(data),
             max_acceleration=_limit(data, "max_acceleration"),
             max_jerk=_limit(data, "max_jerk"),
             description=str(data.get("description", "")),

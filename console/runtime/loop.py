@@ -25,6 +25,7 @@ import numpy as np
 
 from console.inputs.base import InputSource
 from console.links.base import HardwareLink, JointState
+from console.links.camera import CameraFrame
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
@@ -126,6 +127,8 @@ class Snapshot:
     refused: dict[str, int] = field(default_factory=dict)  # inbox messages refused, by reason
     resume: ResumePoint | None = None  # for a restarted loop to go on from
     t0_perf: float = 0.0  # the time.perf_counter() reading tick times count from
+    camera: CameraFrame | None = None  # the newest camera frame, when the link has a camera
+    camera_status: str = ""  # what the camera says of itself ("" without one)
 
 
 @dataclass(frozen=True)
@@ -235,6 +238,8 @@ class ControlLoop:
         self._events: tuple[Transition, ...] = ()
         self._events_seen = 0
         self._said = ("", "")  # the input's and the link's own words, refreshed with the stats
+        self._camera_said = ""
+        self._camera_recorded = 0  # the seq of the newest camera frame recorded
         self._input_counts: dict[str, int] = {}
         self._web_page = getattr(source, "page_url", None)
         self._recording = str(recorder.path) if recorder is not None else None
@@ -462,10 +467,15 @@ class ControlLoop:
         drain = getattr(self.link, "drain_events", None)
         # What the link saw happen (a simulated arm's contacts), drained every tick.
         link_events: list[dict[str, object]] = drain() if drain is not None else []
+        camera_frame = getattr(self.link, "camera_frame", None)
+        camera: CameraFrame | None = camera_frame() if camera_frame is not None else None
         if self.recorder is not None:
             for event in link_events:
                 detail = {k: v for k, v in event.items() if k != "event"}
                 self.recorder.event(str(event.get("event", "link")), detail, now_s)
+            if camera is not None and camera.seq != self._camera_recorded:
+                self._camera_recorded = camera.seq
+                self.recorder.camera(camera.jpeg, camera.stamp_s, now_s)
             self._record(tick, frames, command if send else None, measured, link)
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
         # figures a few times a second, which is as often as anyone reads them.
@@ -473,6 +483,8 @@ class ControlLoop:
             self._stats_cache = self._stats()
             self._stats_at = now_s
             self._said = (source_status(self.source), self.link.describe())
+            camera_status = getattr(self.link, "camera_status", None)
+            self._camera_said = camera_status() if camera_status is not None else ""
             counts = getattr(self.source, "counts", None)
             self._input_counts = counts() if callable(counts) else {}
         events = self.controller.states.events
@@ -485,7 +497,8 @@ class ControlLoop:
                         input_counts=self._input_counts,
                         recording=self._recording,
                         events=self._events, refused=dict(self.refused),
-                        resume=self.controller.resume_point(), t0_perf=self.t0_perf)
+                        resume=self.controller.resume_point(), t0_perf=self.t0_perf,
+                        camera=camera, camera_status=self._camera_said)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)

@@ -349,7 +349,8 @@ class ConsoleApp:
             settings_dir=self.options.sessions / "settings",
             settings_name=self.options.settings_name,
             get_keep_out=lambda: self.keep_out,
-            set_keep_out=self.set_keep_out)
+            set_keep_out=self.set_keep_out,
+            set_camera_background=client.scene.set_background_image)
         trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
                                  abort=self.abort_trial, may_act=in_control,
                                  available=self.trial_spec is not None)
@@ -498,7 +499,8 @@ class ConsoleApp:
             p.collision_slow_distance_m - p.collision_stop_distance_m)
         dragging = self.gizmo is not None and self.gizmo.dragging
         self.scene.draw(snap.tick, measured, p.lock_radius_m, dragging, too_close_m)
-        link_said = snap.link_status if self.options.zenoh else ""
+        link_said = snap.link_status if self.options.zenoh or self.options.sim != "servo" \
+            else ""
         for console in self.consoles.values():
             console.panel.input_status = snap.input_status  # escaped by the panel
             console.panel.link_status = link_said

@@ -27,6 +27,7 @@ from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State
 from console.runtime.loop import Snapshot
 from console.ui.alerts import alert_html, set_content
+from console.ui.camera_view import CameraView
 from console.ui.tuning import CHOICES, RANGES, SWITCHES
 from console.web.escape import md
 
@@ -78,6 +79,7 @@ class ControlPanel:
         settings_name: str,
         get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
+        set_camera_background: Callable[[Any], Any] | None = None,
     ) -> None:
         self._send = send
         self._in_control = False
@@ -101,6 +103,8 @@ class ControlPanel:
         self.estop_button = gui.add_button("EMERGENCY STOP (Esc)", color="red",
                                            icon=viser.Icon.HAND_STOP)
         self.action_note = gui.add_markdown("")  # why a control did nothing
+        # The vehicle's camera: what a pilot works from, so near the top.
+        self.camera_view = CameraView(gui, set_camera_background)
         for handle, cmd in ((self.start_button, Command.START),
                             (self.pause_button, Command.TOGGLE_PAUSE),
                             (self.home_button, Command.HOME),
@@ -377,6 +381,7 @@ class ControlPanel:
             lines.append(f"Link: {md(self.link_status)}")
         set_content(self.status, "\n\n".join(lines))
         set_content(self.alert, alert)
+        self.camera_view.draw(snap.camera, snap.camera_status)
         now = time.monotonic()
         target = tick.target_pose.translation if tick.target_pose is not None \
             else tick.ee_pose.translation

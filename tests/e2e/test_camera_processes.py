@@ -1,0 +1,50 @@
+"""The camera end to end with real processes: arm-sim renders the physics' camera and
+publishes JPEGs over Zenoh; the console takes them and records them; the recording is
+read back by independent readers (mcap's own reader and rosbags' CDR decoder)."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+from mcap.reader import make_reader
+from PIL import Image
+from rosbags.typesys import Stores, get_typestore
+
+from console.ui.ports import free_port
+from tests.processes import Proc
+
+
+def test_arm_sim_camera_reaches_the_console_and_its_recording(tmp_path):
+    port = free_port()
+    sim = Proc(["arm-sim", "--sim", "mujoco", "--zenoh-listen", f"tcp/127.0.0.1:{port}",
+                "--duration", "20", "--stats", str(tmp_path / "sim.json")])
+    run = Proc(["--headless", "--input", "demo", "--auto-start", "--quiet", "--link", "zenoh",
+                "--zenoh-connect", f"tcp/127.0.0.1:{port}", "--duration", "9",
+                "--record", str(tmp_path / "run.mcap"), "--report", str(tmp_path / "r.json")])
+    try:
+        sim.wait_for("camera on 'camera/image/compressed'", 30)
+        assert run.finish(60) == 0, "\n".join(run.lines)
+    finally:
+        run.kill()
+        sim.kill()
+    counts = json.loads((tmp_path / "sim.json").read_text())
+    assert counts["images_published"] > 50  # 15 a second
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    images = []
+    with (tmp_path / "run.mcap").open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(
+                topics=["/camera/image/compressed"]):
+            assert schema.name == "sensor_msgs/msg/CompressedImage"
+            assert channel.message_encoding == "cdr"
+            msg = store.deserialize_cdr(message.data, "sensor_msgs/msg/CompressedImage")
+            assert msg.format == "jpeg"
+            images.append(np.asarray(Image.open(io.BytesIO(bytes(msg.data))).convert("L"),
+                                     dtype=float))
+    assert len(images) > 0.8 * 15 * 8, len(images)
+    assert all(im.shape == (240, 320) for im in images)
+    # The demo moves the arm: the pictures change over the run.
+    assert np.mean(np.abs(images[0] - images[-1]) > 25) > 0.005
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["states_refused"] == {}
