@@ -7,9 +7,9 @@ STAMP := $(VENV)/.installed
 VENDOR := web_assets/vendor/.built
 IK_COMPILED := $(VENV)/.ik_compiled
 
-.PHONY: setup browser run headless test quick lint bench clean
+.PHONY: setup gl browser run headless test quick lint bench clean
 
-setup: $(STAMP) $(VENDOR) $(IK_COMPILED)
+setup: $(STAMP) $(VENDOR) $(IK_COMPILED) gl
 
 # Reinstall only when the project's dependency list changes.
 $(STAMP): pyproject.toml
@@ -33,6 +33,13 @@ $(VENDOR): $(STAMP) web_assets/build_vendor.py web_assets/package.json web_asset
 		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm >/dev/null; }
 	$(PY) web_assets/build_vendor.py
 	touch $(VENDOR)
+
+# MuJoCo renders the vehicle's camera offscreen on the CPU through Mesa's EGL (llvmpipe):
+# Debian's libegl1, libegl-mesa0 and libgl1-mesa-dri, installed here when missing.
+gl:
+	@ldconfig -p 2>/dev/null | grep -q libEGL_mesa.so.0 || { apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libegl-mesa0 \
+		libgl1-mesa-dri >/dev/null; }
 
 # Debian's Chromium drives the browser tests (Playwright with executable_path; no browser
 # downloads); openssl makes the certificates of the Zenoh TLS test. Installed here when

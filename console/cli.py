@@ -97,6 +97,8 @@ def add_console_arguments(p: Any) -> None:
                    help="the embedded simulated arm: 'servo' (each joint a servo model; "
                         "default) or 'mujoco' (physics: the arm pushed against a buoy or the "
                         "vehicle stops short, contacts recorded)")
+    p.add_argument("--no-camera", action="store_true",
+                   help="with --sim mujoco: render no camera images")
     add_zenoh_arguments(p, "connect")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
     p.add_argument("--preset", choices=list(PRESETS), default="adaptive",
@@ -178,7 +180,8 @@ def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptio
         duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
         quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
         web_host=args.host, web_port=args.web_port, web_key=web_key,
-        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove, sim=args.sim)
+        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove, sim=args.sim,
+        camera=not args.no_camera)
     return replace(options, **overrides)
 
 
@@ -289,7 +292,7 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             host=args.host, port=args.port, rate_hz=args.rate,
             auto_start=args.input == "demo" or args.auto_start,
             settings_name=args.settings_name, record=record_path(args),
-            zenoh=zenoh_options(args), sim=args.sim,
+            zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=access_token(args),
             allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove),
@@ -326,6 +329,14 @@ def build_bench_parser() -> argparse.ArgumentParser:
     ui.add_argument("--crashes", type=int, default=3,
                     help="loop-process kills, each restarted from the page (default 3)")
     ui.add_argument("--json", action="store_true", help="print one JSON object")
+    ca = sub.add_parser("camera", help="the MuJoCo camera: render-to-browser latency, "
+                                       "frames a second, late ticks with it on and off")
+    ca.add_argument("--robot", default="hdt_adroit")
+    ca.add_argument("--seconds", type=float, default=15.0,
+                    help="each window's measuring time (default 15)")
+    ca.add_argument("--runs", type=int, default=2,
+                    help="windows with the camera off and on, alternating (default 2)")
+    ca.add_argument("--json", action="store_true", help="print one JSON object")
     fi = sub.add_parser("fidelity", help="lag, error, jitter, overshoot and joint "
                                          "acceleration per preset on ground-truth hands")
     fi.add_argument("--robot", default="hdt_adroit")

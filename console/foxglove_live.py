@@ -19,8 +19,9 @@ published protocol) decodes them as it decodes a ROS 2 bag:
 
 It reads what the control loop's snapshot (or, in the replay, the recording) carries,
 through ``LiveFrame``, on a thread of its own at ``RATE_HZ``: the UI's view of the run,
-not every tick (the MCAP recording has every tick). No camera is published: the console
-has none yet. The server listens on loopback only; foxglove-sdk has no client
+not every tick (the MCAP recording has every tick). The camera, when the link has one, on
+``/camera/image/compressed`` (sensor_msgs/CompressedImage, each new frame). The server
+listens on loopback only; foxglove-sdk has no client
 authentication, so the console's token cannot guard it, and a remote Foxglove reaches it
 through an SSH tunnel (``ssh -L 8765:127.0.0.1:8765 <console machine>``).
 """
@@ -54,6 +55,7 @@ from foxglove.websocket import (
 )
 from rosbags.typesys import Stores, get_typestore
 
+from console.links.camera import CameraFrame, compressed_image_cdr
 from console.params import Params
 from console.robots.config import Robot
 from console.robots.paths import example_robot_data_dir, resolve_package_uri
@@ -74,6 +76,7 @@ TOPICS = {
     "/ee_pose": "geometry_msgs/msg/PoseStamped",
     "/console/state": "std_msgs/msg/String",
     "/console/events": "std_msgs/msg/String",
+    "/camera/image/compressed": "sensor_msgs/msg/CompressedImage",
 }
 
 
@@ -90,6 +93,7 @@ class LiveFrame:
     ee: pin.SE3 | None
     events: tuple[dict[str, Any], ...] = ()  # the newest few, newest last
     params: dict[str, Any] = field(default_factory=dict)
+    camera: CameraFrame | None = None  # the newest camera image, if there is a camera
 
 
 def live_frame(snap: Snapshot | None) -> LiveFrame | None:
@@ -104,7 +108,7 @@ def live_frame(snap: Snapshot | None) -> LiveFrame | None:
         events=tuple({"event": "state", "time_s": round(e.time_s, 4), "from": e.before.value,
                       "to": e.after.value, "cause": e.cause, "message": e.message}
                      for e in snap.events),
-        params=parameters_of(snap.params))
+        params=parameters_of(snap.params), camera=snap.camera)
 
 
 def parameters_of(params: Params) -> dict[str, Any]:
@@ -286,6 +290,7 @@ class FoxgloveLive:
             asset_handler=self._asset, supported_encodings=["cdr"])
         self._stop = threading.Event()
         self._seen_events: deque[str] = deque(maxlen=256)
+        self._camera_seq = 0
         self._thread = threading.Thread(target=self._run, name="foxglove-live", daemon=True)
         self._thread.start()
 
@@ -372,6 +377,11 @@ class FoxgloveLive:
             ch["/target_pose"].log(pose_cdr(frame.target, self._base, t_ns), log_time=t_ns)
         if frame.ee is not None:
             ch["/ee_pose"].log(pose_cdr(frame.ee, self._base, t_ns), log_time=t_ns)
+        camera = frame.camera
+        if camera is not None and camera.seq != self._camera_seq:
+            self._camera_seq = camera.seq
+            ch["/camera/image/compressed"].log(
+                compressed_image_cdr(camera.jpeg, camera.stamp_s), log_time=t_ns)
         for event in frame.events:
             text = json.dumps(event, sort_keys=True)
             if text not in self._seen_events:

@@ -69,6 +69,7 @@ class RunOptions:
     allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     sim: str = "servo"  # the embedded arm: "servo" (the servo model) or "mujoco" (physics)
+    camera: bool = True  # with MuJoCo: render the vehicle's camera
     report: Path | None = None  # on exit, the run's counts as JSON
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
 
@@ -116,14 +117,14 @@ def simulated_arm(controller: Controller) -> SimulatedArm:
 
 
 def make_link(controller: Controller, zenoh: ZenohOptions | None,
-              sim: str = "servo") -> HardwareLink:
+              sim: str = "servo", camera: bool = True) -> HardwareLink:
     """The embedded simulated arm (the servo model, or MuJoCo), or the arm at the far end
     of a Zenoh session."""
     if zenoh is None and sim == "mujoco":
         from console.links.mujoco_arm import MujocoLink, arm_in_scene
 
         return MujocoLink(arm_in_scene(controller.robot, np.concatenate(
-            [controller.q_arm, controller.q_hand])))
+            [controller.q_arm, controller.q_hand])), camera=camera)
     if zenoh is None:
         return simulated_arm(controller)
     from console.links.zenoh_link import ZenohLink
@@ -186,7 +187,7 @@ def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSo
         controller.set_keep_out(keep_out)
     if resume is not None:
         controller.resume(resume)  # before the link: the simulated arm starts there
-    link = make_link(controller, options.zenoh, options.sim)
+    link = make_link(controller, options.zenoh, options.sim, options.camera)
     recorder = None
     if options.record is not None:
         options.record.parent.mkdir(parents=True, exist_ok=True)

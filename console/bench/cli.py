@@ -42,6 +42,13 @@ def run_bench(args: argparse.Namespace) -> int:
 
         result = run_fidelity_bench(robot, args.seeds,
                                     args.presets.split(",") if args.presets else None)
+    elif args.bench == "camera":
+        from console.bench.camera_bench import run_camera_bench
+
+        if args.runs < 1:
+            print("error: --runs must be >= 1")
+            return 2
+        result = run_camera_bench(robot, args.seconds, runs=args.runs)
     elif args.bench == "estop":
         from console.bench.estop_bench import run_estop_bench
 

@@ -53,11 +53,12 @@ def machine_stalls(seconds: float, threshold_s: float) -> dict[str, float]:
             "stalls": len(gaps), "longest_ms": round(max(gaps, default=0.0) * 1e3, 2)}
 
 
-def _start_console(robot: Robot, port: int, rate_hz: float,
-                   report: Path) -> tuple[subprocess.Popen, int]:
+def _start_console(robot: Robot, port: int, rate_hz: float, report: Path,
+                   extra: list[str] | None = None) -> tuple[subprocess.Popen, int]:
     """The console process, and its control loop's process id."""
     cmd = [sys.executable, "-m", "console", "--robot", robot.name, "--input", "demo",
-           "--port", str(port), "--rate", str(rate_hz), "--report", str(report)]
+           "--port", str(port), "--rate", str(rate_hz), "--report", str(report),
+           *(extra or [])]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + START_TIMEOUT_S
     assert proc.stdout is not None

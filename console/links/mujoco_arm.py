@@ -331,13 +331,19 @@ class MujocoLink:
         self.connected = True
         self.state_count = 1  # a driver publishes before any command
         self.camera = CameraStream() if camera and arm.camera is not None else None
-        self._renderer = MujocoCamera(arm, self.camera) if self.camera is not None else None
+        self._renderer: MujocoCamera | None = None
+        self.camera_error = ""
+        if self.camera is not None:
+            try:
+                self._renderer = MujocoCamera(arm, self.camera)
+            except RuntimeError as exc:  # no offscreen GL here: the arm runs, without it
+                self.camera, self.camera_error = None, str(exc)
 
     def camera_frame(self) -> Any:
         return None if self.camera is None else self.camera.latest()
 
     def camera_status(self) -> str:
-        return "" if self.camera is None else self.camera.describe()
+        return self.camera_error if self.camera is None else self.camera.describe()
 
     @property
     def names(self) -> tuple[str, ...]:

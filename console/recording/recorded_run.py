@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from console.links.camera import BadImage, CameraFrame, check_jpeg
 from console.recording.mcap_recorder import read_messages
 
 
@@ -58,6 +59,7 @@ class RunMoment:
     target: pin.SE3 | None
     ee: pin.SE3 | None
     events: tuple[dict[str, Any], ...]  # the latest few, newest last
+    camera: CameraFrame | None = None  # the newest camera image by then, if recorded
 
 
 @dataclass
@@ -75,6 +77,7 @@ class RecordedRun:
     hand_frames: int
     wall_start_ns: int = 0
     topics: dict[str, int] = field(default_factory=dict)  # message counts
+    camera: Track = field(default_factory=lambda: _track([]))  # CameraFrames
     cut: bool = False  # the console was killed while recording: read up to its last chunk
 
     @classmethod
@@ -123,8 +126,18 @@ class RecordedRun:
                 continue
             if isinstance(d, dict):
                 events.append((s(t), d))
+        frames = []
+        for t, m in raw.get("/camera/image/compressed", []):
+            try:  # checked whole, as a live frame is: a file is from anywhere
+                width, height = check_jpeg(bytes(m.data))
+            except (BadImage, AttributeError, TypeError):
+                continue
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            frames.append((s(t), CameraFrame(bytes(m.data), width, height, stamp,
+                                             len(frames) + 1)))
         return cls(
             path=path, metadata=metadata, duration_s=s(t_end), joint_names=names,
+            camera=_track(frames),
             commands=joints("/joint_commands"), measured=joints("/joint_states"),
             targets=_track([(s(t), _pose(m)) for t, m in raw.get("/target_pose", [])]),
             ees=_track([(s(t), _pose(m)) for t, m in raw.get("/ee_pose", [])]),
@@ -138,7 +151,8 @@ class RecordedRun:
         i = bisect.bisect_right(self.events.times_s, t_s)
         recent = tuple(self.events.values[max(0, i - n_events): i])
         return RunMoment(t_s, state[0], state[1], self.commands.at(t_s),
-                         self.measured.at(t_s), self.targets.at(t_s), self.ees.at(t_s), recent)
+                         self.measured.at(t_s), self.targets.at(t_s), self.ees.at(t_s), recent,
+                         self.camera.at(t_s))
 
 
 @dataclass

@@ -84,6 +84,7 @@ class UiOptions:
     allow_origins: tuple[str, ...] = ()  # more names the console is reached by
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
     sim: str = "servo"  # the embedded arm: the servo model or MuJoCo
+    camera: bool = True  # with MuJoCo: render the vehicle's camera
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -165,6 +166,7 @@ class ConsoleApp:
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path,
                          zenoh=self.options.zenoh, sim=self.options.sim,
+                         camera=self.options.camera,
                          leap_url=self.options.leap_url,
                          web_host=self.options.host, web_port=self.options.web_port,
                          allow_origins=self.options.allow_origins)

@@ -28,8 +28,10 @@ STALE_S = 1.0  # older than this, the frame is said to be old
 
 class CameraView:
     def __init__(self, gui: viser.GuiApi,
-                 set_background: Callable[[np.ndarray | None], Any] | None = None) -> None:
+                 set_background: Callable[[np.ndarray | None], Any] | None = None,
+                 live: bool = True) -> None:
         self._set_background = set_background
+        self._live = live  # a replay's frames are as old as the recording: no age
         with gui.add_folder("Camera"):
             self.image = gui.add_html("")
             self.age = gui.add_markdown("No camera.")
@@ -57,8 +59,10 @@ class CameraView:
             self._shown_seq = frame.seq
             self.frames_shown += 1
             data = base64.b64encode(frame.jpeg).decode("ascii")
+            # data-stamp: when the image was taken (bench camera measures its way here).
             set_content(self.image, f'<img alt="camera" style="width:100%" '
                                     f'width="{int(frame.width)}" height="{int(frame.height)}" '
+                                    f'data-stamp="{float(frame.stamp_s):.6f}" '
                                     f'src="data:image/jpeg;base64,{data}">')
             if self.large.value and self._set_background is not None:
                 rgb = np.asarray(Image.open(io.BytesIO(frame.jpeg)).convert("RGB"))
@@ -66,6 +70,10 @@ class CameraView:
         if frame.seq == self._shown_seq and now < self._age_at:
             return
         self._age_at = now + AGE_EVERY_S
+        if not self._live:
+            taken = time.strftime("%H:%M:%S", time.localtime(frame.stamp_s))
+            set_content(self.age, f"Camera: {frame.width}x{frame.height}, taken {taken}")
+            return
         age_s = max(0.0, time.time() - frame.stamp_s)
         text = f"Camera: {frame.width}x{frame.height}, {age_s * 1e3:.0f} ms old"
         set_content(self.age, f"**{text}: no new frame**" if age_s > STALE_S else text)

@@ -25,6 +25,7 @@ from console.pipeline.states import State
 from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
 from console.robots.config import Robot, load_robot
 from console.ui.alerts import alert_html, set_content
+from console.ui.camera_view import CameraView
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene
@@ -126,6 +127,7 @@ class ReplayViewer:
         self.speed_dropdown.on_update(
             lambda _e: self.set_speed(float(self.speed_dropdown.value)))
         self.events = gui.add_markdown("")
+        self.camera_view = CameraView(gui, live=False)
         with gui.add_folder("Plots (whole run)"):
             self._add_plots(gui)
 
@@ -210,6 +212,7 @@ class ReplayViewer:
         set_content(self.alert, alert_html(tick.state, moment.message))
         set_content(self.events, "\n".join(f"- {md(e.get('event', '?'), 60)}: " + md(", ".join(
             f"{k} {v}" for k, v in e.items() if k != "event")) for e in moment.events))
+        self.camera_view.draw(moment.camera, "")
         # The slider follows playback only while playing: viser runs a user's slider
         # callback on another thread after it has set the value, so a write from here in
         # between would replace the time the user asked for. Paused, the slider is theirs.
@@ -259,7 +262,8 @@ def foxglove_frame(moment: RunMoment | None, params: Params) -> LiveFrame | None
         return None
     return LiveFrame(time_s=moment.time_s, state=moment.state, message=moment.message,
                      command=moment.command, measured=moment.measured, target=moment.target,
-                     ee=moment.ee, events=moment.events, params=parameters_of(params))
+                     ee=moment.ee, events=moment.events, params=parameters_of(params),
+                     camera=moment.camera)
 
 
 def main(argv: list[str]) -> int:

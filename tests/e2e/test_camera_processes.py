@@ -48,3 +48,11 @@ def test_arm_sim_camera_reaches_the_console_and_its_recording(tmp_path):
     assert np.mean(np.abs(images[0] - images[-1]) > 25) > 0.005
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["states_refused"] == {}
+    # The replay viewer reads them back in step with the rest.
+    from console.recording.recorded_run import RecordedRun
+
+    run_back = RecordedRun.load(tmp_path / "run.mcap")
+    assert len(run_back.camera) == len(images)
+    mid = run_back.at(run_back.duration_s / 2).camera
+    assert mid is not None and (mid.width, mid.height) == (320, 240)
+    assert run_back.at(-1.0).camera is None

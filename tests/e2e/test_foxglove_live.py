@@ -4,11 +4,13 @@ the schema advertised for it alone, read-only parameters, assets, loopback only.
 
 from __future__ import annotations
 
+import io
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from console.foxglove_live import TOPICS, asset_path
 from console.params import Params
@@ -36,7 +38,7 @@ def listening_addresses(port: int) -> set[str]:
 def headless_with_foxglove(tmp_path):
     port = free_port()
     run = Proc(["--headless", "--input", "demo", "--auto-start", "--quiet", "--duration", "60",
-                "--foxglove", str(port)])
+                "--sim", "mujoco", "--foxglove", str(port)])
     run.wait_for("foxglove at ws://127.0.0.1:", 30)
     run.wait_for("-> running", 30)
     yield port
@@ -71,6 +73,9 @@ def test_every_topic_is_advertised_with_a_ros2_schema_and_decodes_with_it(
         assert '"state": "running"' in state
         assert '"to": "running"' in " ".join(
             client.decode("/console/events", p).data for p in got["/console/events"])
+        image = client.decode("/camera/image/compressed", got["/camera/image/compressed"][-1])
+        assert image.format == "jpeg"
+        assert Image.open(io.BytesIO(bytes(image.data))).size == (320, 240)
     finally:
         client.close()
 

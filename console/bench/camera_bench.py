@@ -1,0 +1,102 @@
+"""``bench camera``: the vehicle's camera as an operator gets it, and what it costs.
+
+The browser console runs as a user runs it (``python -m console --sim mujoco``), the demo
+operator driving the arm, with headless Chromium connected. The camera renders in the
+control loop's process, on a thread of its own. Each image shown carries the wall time it
+was taken (``data-stamp`` on the panel's ``<img>``); a MutationObserver in the page reads
+the browser's clock each time the image changes: latency = shown - taken, on this one
+machine's clock, render, JPEG, snapshot, UI process, WebSocket and the browser's own DOM
+update included. Frames a second = images shown / window. The same console with
+``--no-camera``, side by side in one run (alternating windows of ``seconds``), gives the
+loop's late ticks with the camera off against on.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from console.bench.browser import launch
+from console.bench.ui_bench import _late_in, _start_console, _stop
+from console.robots.config import Robot
+
+WATCH = """() => {
+  window.__shown = [];
+  const seen = new Set();
+  const note = () => {
+    const img = document.querySelector('img[alt=camera]');
+    if (!img) return;
+    const stamp = parseFloat(img.dataset.stamp);
+    if (!seen.has(stamp)) { seen.add(stamp); window.__shown.push([Date.now() / 1000, stamp]); }
+  };
+  new MutationObserver(note).observe(document.body, {subtree: true, childList: true,
+                                                     attributes: true});
+}"""
+
+
+def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
+            browser) -> dict:
+    from console.ui.ports import free_port
+
+    port = free_port()
+    report = Path(tempfile.mkdtemp()) / "report.json"
+    extra = ["--sim", "mujoco", "--web-port", str(free_port())]
+    if not camera:
+        extra.append("--no-camera")
+    proc, _ = _start_console(robot, port, rate_hz, report, extra)
+    shown: list[list[float]] = []
+    try:
+        time.sleep(2.0)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(f"http://127.0.0.1:{port}")
+        page.wait_for_timeout(4000)  # connect, load the scene, settle
+        page.evaluate(WATCH)
+        t = time.perf_counter()
+        page.wait_for_timeout(seconds * 1000)
+        w = (t, time.perf_counter())
+        shown = page.evaluate("() => window.__shown")
+        page.close()
+    finally:
+        _stop(proc)
+    data = json.loads(report.read_text())
+    n, late = _late_in(data, w[0] - data["t0_perf"], w[1] - data["t0_perf"])
+    out: dict = {"camera": camera, "seconds": round(w[1] - w[0], 2), "ticks": n,
+                 "late_tick_fraction": round(late / n, 5) if n else None}
+    if camera:
+        lat = np.array([(a - b) * 1e3 for a, b in shown])
+        out.update(frames_shown=len(shown), frames_per_s=round(len(shown) / (w[1] - w[0]), 2),
+                   latency_ms_median=round(float(np.median(lat)), 1) if lat.size else None,
+                   latency_ms_p95=round(float(np.percentile(lat, 95)), 1) if lat.size
+                   else None)
+    return out
+
+
+def run_camera_bench(robot: Robot, seconds: float = 15.0, runs: int = 2,
+                     rate_hz: float = 120.0) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    if robot.settings.camera is None:
+        raise ValueError(f"robot {robot.name} has no camera (robot.toml [camera])")
+    windows = []
+    with sync_playwright() as pw:
+        browser = launch(pw)
+        for _ in range(runs):
+            windows.append(_window(robot, False, seconds, rate_hz, browser))
+            windows.append(_window(robot, True, seconds, rate_hz, browser))
+        browser.close()
+    on = [w for w in windows if w["camera"]]
+    return {
+        "robot": robot.name, "window_s": seconds, "windows": windows,
+        "camera": {"width": robot.settings.camera.width,
+                   "height": robot.settings.camera.height},
+        "latency_ms_median": [w["latency_ms_median"] for w in on],
+        "latency_ms_p95": [w["latency_ms_p95"] for w in on],
+        "frames_per_s": [w["frames_per_s"] for w in on],
+        "late_tick_fraction_camera_on": [w["late_tick_fraction"] for w in on],
+        "late_tick_fraction_camera_off": [w["late_tick_fraction"] for w in windows
+                                          if not w["camera"]],
+    }
