@@ -6,9 +6,10 @@ control loop's process, on a thread of its own. Each image shown carries the wal
 was taken (``data-stamp`` on the panel's ``<img>``); a MutationObserver in the page reads
 the browser's clock each time the image changes: latency = shown - taken, on this one
 machine's clock, render, JPEG, snapshot, UI process, WebSocket and the browser's own DOM
-update included. Frames a second = images shown / window. The same console with
-``--no-camera``, side by side in one run (alternating windows of ``seconds``), gives the
-loop's late ticks with the camera off against on.
+update included; beside it, each frame's age when the UI process sent it to the tab (the
+render's, the loop's and the UI's share). Frames a second = images shown / window. The
+same console with ``--no-camera``, side by side in one run (alternating windows of
+``seconds``), gives the loop's late ticks with the camera off against on.
 """
 
 from __future__ import annotations
@@ -68,9 +69,16 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
                  "late_tick_fraction": round(late / n, 5) if n else None}
     if camera:
         lat = np.array([(a - b) * 1e3 for a, b in shown])
+        sent = np.array(data.get("camera_sent_ages_ms", []))
         out.update(frames_shown=len(shown), frames_per_s=round(len(shown) / (w[1] - w[0]), 2),
                    latency_ms_median=round(float(np.median(lat)), 1) if lat.size else None,
                    latency_ms_p95=round(float(np.percentile(lat, 95)), 1) if lat.size
+                   else None,
+                   # The same frames' age when the UI process sent them to the tab: the
+                   # render, the loop and the UI's share; the rest is viser and the browser.
+                   frames_sent=int(sent.size),
+                   sent_age_ms_median=round(float(np.median(sent)), 1) if sent.size else None,
+                   sent_age_ms_p95=round(float(np.percentile(sent, 95)), 1) if sent.size
                    else None)
     return out
 
@@ -96,6 +104,8 @@ def run_camera_bench(robot: Robot, seconds: float = 15.0, runs: int = 2,
         "latency_ms_median": [w["latency_ms_median"] for w in on],
         "latency_ms_p95": [w["latency_ms_p95"] for w in on],
         "frames_per_s": [w["frames_per_s"] for w in on],
+        "sent_age_ms_median": [w["sent_age_ms_median"] for w in on],
+        "sent_age_ms_p95": [w["sent_age_ms_p95"] for w in on],
         "late_tick_fraction_camera_on": [w["late_tick_fraction"] for w in on],
         "late_tick_fraction_camera_off": [w["late_tick_fraction"] for w in windows
                                           if not w["camera"]],

@@ -116,6 +116,7 @@ class ConsoleApp:
         self.drawn_tick_s = -1.0  # the loop time of the newest snapshot drawn
         self.ui_errors = 0  # drawing failures the UI thread caught and went on from
         self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
+        self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
         self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
@@ -323,7 +324,9 @@ class ConsoleApp:
     def _client_disconnected(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self.sign_in.disconnected(client.client_id)
-            if self.consoles.pop(client.client_id, None) is not None:
+            gone = self.consoles.pop(client.client_id, None)
+            if gone is not None:
+                self.camera_sent_ages_ms += gone.panel.camera_view.sent_ages_ms[-1000:]
                 if self.lease.is_holder(client.client_id):
                     # The operator can no longer see the arm or stop it: hold.
                     self.command(Command.HOLD)

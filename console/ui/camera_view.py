@@ -41,6 +41,9 @@ class CameraView:
         self._shown_seq = -1
         self._age_at = 0.0
         self.frames_shown = 0
+        # Each new frame's age when this tab was sent it (render to UI process), the
+        # newest thousand: bench camera reads them beside the browser's own.
+        self.sent_ages_ms: list[float] = []
 
     def _large_changed(self) -> None:
         if not self.large.value and self._set_background is not None:
@@ -58,6 +61,8 @@ class CameraView:
         if frame.seq != self._shown_seq:
             self._shown_seq = frame.seq
             self.frames_shown += 1
+            self.sent_ages_ms.append((time.time() - frame.stamp_s) * 1e3)
+            del self.sent_ages_ms[:-1000]
             data = base64.b64encode(frame.jpeg).decode("ascii")
             # data-stamp: when the image was taken (bench camera measures its way here).
             set_content(self.image, f'<img alt="camera" style="width:100%" '

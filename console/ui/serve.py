@@ -19,7 +19,9 @@ def write_report(app: ConsoleApp, path: Path) -> None:
     report = app.loop_report
     data: dict[str, Any] = report.as_dict(timing=True) if report is not None else {}
     data.update(draws=app.draw_count, loop_pid=app.loop.pid, ui_pid=os.getpid(),
-                loop_restarts=app.loop_restarts)
+                loop_restarts=app.loop_restarts,
+                camera_sent_ages_ms=app.camera_sent_ages_ms + [
+                    a for c in app.consoles.values() for a in c.panel.camera_view.sent_ages_ms])
     path.write_text(json.dumps(data))
 
 

@@ -38,8 +38,11 @@ def router():
 
 def test_console_and_arm_through_a_router_hold_on_a_stalled_driver_and_resume(
         router, tmp_path):
+    """Through the router with the faults of the bridge's tests: latency, jitter and loss
+    each way, then the driver frozen for 1.5 s."""
     ros = ["--ros2", "rmw_zenoh", "--ros-domain", DOMAIN, "--zenoh-connect", router]
     sim = Proc(["arm-sim", *ros, "--stall-after", "9", "--stall-for", "1.5",
+                "--latency-ms", "20", "--jitter-ms", "10", "--loss", "0.02", "--seed", "3",
                 "--stats", str(tmp_path / "sim.json"), "--duration", "18"])
     sim.wait_for("arm-sim ready", 30)
     assert any("5/joint_commands/sensor_msgs::msg::dds_::JointState_/RIHS01_a13ee3a3" in line
@@ -69,6 +72,7 @@ def test_console_and_arm_through_a_router_hold_on_a_stalled_driver_and_resume(
     counts = json.loads((tmp_path / "sim.json").read_text())
     report = json.loads((tmp_path / "report.json").read_text())
     assert counts["commands_applied"] > 500 and "commands_refused_by_wire" not in counts
+    assert counts["commands_lost"] > 0  # the injected loss, which the console rides out
     assert report["states_received"] > 500 and report["states_refused"] == {}
     run_back = RecordedRun.load(tmp_path / "run.mcap")
     names = list(run_back.states.values)
