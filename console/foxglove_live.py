@@ -241,6 +241,8 @@ class _Listener(ServerListener):
         self.live = live
 
     def on_subscribe(self, client: Client, channel: Any) -> None:
+        if self.live.on_subscribe is not None:
+            self.live.on_subscribe()
         if channel.topic == "/robot_description":
             self.live.resend_description.set()
         elif channel.topic == "/console/events":
@@ -266,8 +268,10 @@ class FoxgloveLive:
     """A Foxglove WebSocket server publishing ``frames()`` of ``robot``'s run."""
 
     def __init__(self, robot: Robot, frames: Callable[[], LiveFrame | None],
-                 port: int = DEFAULT_PORT, *, name: str = "gesture-console") -> None:
+                 port: int = DEFAULT_PORT, *, name: str = "gesture-console",
+                 on_subscribe: Callable[[], None] | None = None) -> None:
         self._frames = frames
+        self.on_subscribe = on_subscribe  # someone watches (a replay starts playing)
         self._lock = threading.Lock()
         self.resend_description = threading.Event()
         self.resend_events = threading.Event()  # a new subscriber gets the recent ones

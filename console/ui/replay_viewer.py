@@ -50,6 +50,30 @@ def recorded_params(run: RecordedRun) -> Params:
         return Params()
 
 
+def describe_event(e: dict) -> str:
+    """A recorded event in words, for the replay's list (the file's own words are
+    escaped by the caller: a recording is from anywhere)."""
+    kind = str(e.get("event", "?"))
+
+    def num(key: str) -> str:
+        v = e.get(key)
+        return f"{v:.2f}" if isinstance(v, (int, float)) else "?"
+
+    if kind == "link":
+        return "link up" if e.get("fresh") else f"link lost (no state for {num('state_age_s')} s)"
+    if kind == "contact":
+        if e.get("touching"):
+            return f"{e.get('body', '?')} touched {e.get('with', '?')} ({num('force_n')} N)"
+        return f"{e.get('body', '?')} left {e.get('with', '?')}"
+    if kind == "trial":
+        return f"trial: {e.get('phase', '?')}" + (f" ({e['reason']})" if e.get("reason") else "")
+    if kind in ("collision_hold", "collision_clear"):
+        held = "collision guard holds" if kind == "collision_hold" else "collision guard lets go"
+        return held + (f": {e['notice']}" if e.get("notice") else "")
+    rest = ", ".join(f"{k} {v}" for k, v in e.items() if k != "event")
+    return f"{kind}: {rest}" if rest else kind
+
+
 def tick_of(moment: RunMoment, robot: Robot) -> TickResult:
     """What the scene draws, from the recording at one moment."""
     n = len(robot.joint_names)
@@ -93,9 +117,12 @@ class ReplayViewer:
         position, look_at = operator_view(robot)
         self.server.initial_camera.position = position
         self.server.initial_camera.look_at = look_at
-        self.scene = ConsoleScene(self.server, robot, gizmo_is_input=False)
-        self.clock = PlaybackClock(run.duration_s, speed=speed)
-        self.clock.play(time.monotonic())
+        self.scene = ConsoleScene(self.server, robot, gizmo_is_input=False,
+                                  draggable_target=False)
+        # Paused until someone opens the page: a replay nobody watches does not run out.
+        self.clock = PlaybackClock(run.duration_s, speed=speed, playing=False)
+        self.autoplay = True  # start on the first tab (--paused: stay paused)
+        self.server.on_client_connect(lambda _client: self.first_viewer())
         self._lock = threading.Lock()
         self._jumped = False
         self._slider_written = 0.0  # the last value the UI thread put on the time slider
@@ -104,6 +131,14 @@ class ReplayViewer:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._ui_loop, name="replay-ui", daemon=True)
         self._thread.start()
+
+    def first_viewer(self) -> None:
+        """Someone opened the page (or subscribed in Foxglove): play, unless --paused."""
+        with self._lock:
+            start = self.autoplay and not self.clock.playing
+            self.autoplay = False
+        if start:
+            self.toggle_play()
 
     def _build_gui(self, speed: float) -> None:
         gui = self.server.gui
@@ -117,9 +152,10 @@ class ReplayViewer:
                          f"Nothing here moves an arm.{cut}")
         self.alert = gui.add_html("")
         self.status = gui.add_markdown("")
-        self.play_button = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+        self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.play_button.on_click(lambda _e: self.toggle_play())
-        self.time_slider = gui.add_slider("Time (s)", min=0.0, max=max(run.duration_s, 0.01),
+        self.time_slider = gui.add_slider("Time (s)", min=0.0,
+                                          max=round(max(run.duration_s, 0.01), 2),
                                           step=0.01, initial_value=0.0)
         self.time_slider.on_update(self._slider_moved)
         initial = f"{speed:g}" if f"{speed:g}" in SPEEDS else "1"
@@ -210,8 +246,8 @@ class ReplayViewer:
                  f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
         set_content(self.status, "\n\n".join(lines))
         set_content(self.alert, alert_html(tick.state, moment.message))
-        set_content(self.events, "\n".join(f"- {md(e.get('event', '?'), 60)}: " + md(", ".join(
-            f"{k} {v}" for k, v in e.items() if k != "event")) for e in moment.events))
+        set_content(self.events, "\n".join(f"- {md(describe_event(e), 200)}"
+                                           for e in moment.events))
         self.camera_view.draw(moment.camera, "")
         # The slider follows playback only while playing: viser runs a user's slider
         # callback on another thread after it has set the value, so a write from here in
@@ -283,10 +319,11 @@ def main(argv: list[str]) -> int:
     foxglove = None
     if args.foxglove is not None:
         foxglove = FoxgloveLive(robot, lambda: foxglove_frame(viewer.shown, viewer.params),
-                                args.foxglove, name="console-replay")
+                                args.foxglove, name="console-replay",
+                                on_subscribe=viewer.first_viewer)
         print(f"foxglove at {foxglove.url}", flush=True)
     if args.paused:
-        viewer.toggle_play()
+        viewer.autoplay = False
     print(f"replay at {viewer.url}: {args.file} ({run.duration_s:.1f} s, robot {robot.name}); "
           "Ctrl-C stops", flush=True)
     if run.cut:

@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections import deque
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -75,7 +76,8 @@ def operator_view(robot: Robot, distance_m: float = 1.3,
 
 
 class ConsoleScene:
-    def __init__(self, server: viser.ViserServer, robot: Robot, gizmo_is_input: bool) -> None:
+    def __init__(self, server: viser.ViserServer, robot: Robot, gizmo_is_input: bool,
+                 draggable_target: bool = True) -> None:
         self.server = server
         self.robot = robot
         scene = server.scene
@@ -94,9 +96,12 @@ class ConsoleScene:
         self.tip = scene.add_frame("/base/tip", axes_length=0.08, axes_radius=0.003)
         init = robot.initial_pose
         self.gizmo_is_input = gizmo_is_input
-        self.gizmo = scene.add_transform_controls(
+        # Where nothing can drag it (a replay), the target is axes, with no handles.
+        self.gizmo: Any = scene.add_transform_controls(
             "/base/target", scale=0.25, wxyz=_wxyz(init.rotation), position=init.translation,
-            opacity=1.0 if gizmo_is_input else 0.6)
+            opacity=1.0 if gizmo_is_input else 0.6) if draggable_target or gizmo_is_input \
+            else scene.add_frame("/base/target", axes_length=0.08, axes_radius=0.004,
+                                 wxyz=_wxyz(init.rotation), position=init.translation)
         self.lock_sphere = scene.add_icosphere("/base/lock", radius=0.07, color=LOCK_RGB,
                                                opacity=0.6, visible=False)
         self._lock_radius = 0.07

@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+import viser
 
 from console.recording.recorded_run import PlaybackClock, RecordedRun
 from console.robots.paths import REPO_ROOT
@@ -84,9 +86,14 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
     run = RecordedRun.load(recorded)
     viewer = ReplayViewer(run, hdt, port=free_port(), speed=1.0)
     try:
+        time.sleep(1.0)  # nobody has opened the page: the replay waits at its start
+        assert not viewer.clock.playing and viewer.position_s() == 0.0
         page = browser.new_page(viewport=VIEW)
         page.goto(viewer.url)
         page.get_by_text("Nothing here moves an arm").wait_for(timeout=30_000)
+        # Nothing to drag in a replay: the target is axes, not a gizmo with handles.
+        assert isinstance(viewer.scene.gizmo, viser.FrameHandle)
+        assert viewer.time_slider.max == round(run.duration_s, 2)
         # Playing: time goes on and the arm drawn is the one recorded at that time.
         wait_for(page, lambda: viewer.shown is not None and viewer.shown.time_s > 2.0, 15)
         page.get_by_role("button", name="Pause").click()
@@ -111,6 +118,9 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         page.get_by_text("WAITING", exact=True).wait_for(timeout=5000)
         page.get_by_role("button", name="Play").click()
         wait_for(page, lambda: viewer.position_s() > 0.5)
+        # Events in words, not the recording's raw fields.
+        page.get_by_text("link up").first.wait_for(timeout=5000)
+        assert page.get_by_text("fresh True").count() == 0
         page.close()
     finally:
         viewer.close()
