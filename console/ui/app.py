@@ -196,6 +196,10 @@ class ConsoleApp:
         position, look_at = operator_view(robot)
         self.server.initial_camera.position = position
         self.server.initial_camera.look_at = look_at
+        for console in self.consoles.values():  # after a switch: each open tab reframed
+            # (position first: viser moves the look-at point along with the position)
+            console.client.camera.position = position
+            console.client.camera.look_at = look_at
         self.scene = ConsoleScene(self.server, robot, gizmo_is_input=input_spec == "gizmo")
         self.scene.show_buoys(self.trial_spec)
         self.scene.show_keep_out(self.keep_out)

@@ -4,6 +4,7 @@ the status label, the tool's trail, the base and tip axes, the keep-out volumes
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from functools import partial
 from pathlib import Path
@@ -56,11 +57,11 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
     return np.array([q.w, q.x, q.y, q.z])
 
 
-def operator_view(robot: Robot, distance_m: float = 1.3,
-                  height_m: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+def operator_view(robot: Robot, fov_deg: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
     """A camera where the operator sits (on the tracker's +z side, which the axis map
-    says is which way on the robot), looking at the arm: moving the hand right moves the
-    tool right on the screen."""
+    says is which way on the robot, a little above), looking at the arm: moving the hand
+    right moves the tool right on the screen. Framed on the subject: the base, the tool
+    and the trial's buoys, all in view whatever the robot's size."""
     am = robot.settings.axis_map
 
     def robot_dir(leap_axis: str) -> np.ndarray:
@@ -68,11 +69,18 @@ def operator_view(robot: Robot, distance_m: float = 1.3,
         return np.eye(3)[i] * am.position_sign[i]
 
     root_M_base = robot.kinematics.root_M_base
-    tool = root_M_base.act(robot.initial_pose.translation)
-    look_at = 0.5 * (tool + root_M_base.translation)
+    points = [root_M_base.translation, root_M_base.act(robot.initial_pose.translation)]
+    trial = robot.settings.trial
+    if trial is not None:
+        points += [root_M_base.act(np.array(b.centre_m)) for b in (trial.left, trial.right)]
+    pts = np.array(points)
+    look_at = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    radius = float(np.max(np.linalg.norm(pts - look_at, axis=1))) + 0.15  # and the hand
+    distance = max(0.9, 1.15 * radius / math.tan(math.radians(fov_deg) / 2))
     back = root_M_base.rotation @ robot_dir("z")
     up = root_M_base.rotation @ robot_dir("y")
-    return look_at + back * distance_m + up * height_m, look_at
+    direction = back + 0.3 * up
+    return look_at + direction / np.linalg.norm(direction) * distance, look_at
 
 
 class ConsoleScene:

@@ -159,6 +159,14 @@ def test_switching_robots_reloads_the_scene(console):
              if isinstance(m.get("name"), str)}
     assert any("panda_link" in n for n in names)
     assert page.get_by_role("button", name="Start (S)").count() == 1
+    # The open tab is reframed on the new robot (from where the operator sits), not left
+    # where the old robot was.
+    from console.ui.scene import operator_view
+
+    position, look_at = operator_view(load_robot("panda"))
+    client = next(iter(app.server.get_clients().values()))
+    wait_for(page, lambda: np.allclose(client.camera.position, position, atol=0.02)
+             and np.allclose(client.camera.look_at, look_at, atol=0.02), 10)
 
 
 def test_dragging_the_gizmo_moves_the_arm(console):
