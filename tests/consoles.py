@@ -27,11 +27,12 @@ def eventually(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
 
 
 @contextmanager
-def running_console(tmp: Path, input_spec: str = "gizmo", **options) -> Iterator[ConsoleApp]:
+def running_console(tmp: Path, input_spec: str = "gizmo", robot: str = "hdt_adroit",
+                    **options) -> Iterator[ConsoleApp]:
     options.setdefault("port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("auto_start", False)
     options.setdefault("sessions", tmp / "sessions")
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), input_spec, UiOptions(**options))
+    app = ConsoleApp(load_robot(robot), Params(), input_spec, UiOptions(**options))
     try:
         eventually(lambda: app.loop.snapshot() is not None)
         yield app

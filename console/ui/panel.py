@@ -22,7 +22,7 @@ import viser.uplot as uplot
 
 from console.inputs.replay import bundled_recordings
 from console.params import PRESETS, Params, load_params, preset_name, save_params
-from console.pipeline.collision import KeepOutBox
+from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State
 from console.runtime.loop import Snapshot
@@ -409,8 +409,13 @@ class ControlPanel:
             s = snap.stats
             rejected = md(", ".join(f"{k}: {v}" for k, v in sorted(s.rejections.items()))
                           or "none")
-            clearance = md(tick.clearance.describe()) if tick.clearance is not None \
-                else "collision check off"
+            c = tick.clearance
+            clearance = md(c.describe()) if c is not None else "collision check off"
+            others = [] if c is None else sorted(
+                (d, a.removeprefix(KEEP_OUT_PREFIX), b.removeprefix(KEEP_OUT_PREFIX))
+                for a, b, d in c.close if c.pair is None or {a, b} != set(c.pair))
+            also = md(", ".join(f"{a} and {b} {d * 1000:.0f} mm" for d, a, b in others[:4])
+                      or "none")
             lag = "-" if s.lag_ms is None else f"{s.lag_ms:.0f} ms"
             jitter = "-" if s.jitter_mm_s is None else f"{s.jitter_mm_s:.1f} mm/s"
             hands = md(", ".join(f"{k}: {v}" for k, v in sorted(s.hand_choices.items()))
@@ -426,6 +431,7 @@ class ControlPanel:
                 f"| tool jitter, hand still | {jitter} |",
                 f"| hands seen | {hands} |",
                 f"| condition number | {tick.condition_number:.0f} |",
-                f"| nearest contact | {clearance} |",
+                f"| nearest contact (red when close) | {clearance} |",
+                f"| also close | {also} |",
                 f"| rejected frames | {rejected} |",
             ])

@@ -34,6 +34,8 @@ BUOY_TOUCHED_RGB = (40, 200, 90)
 LARGE_VOLUME_M = 0.5
 LOCK_RGB = (30, 210, 60)
 TRAIL_POINTS = 150
+# A part shown too close stays red until it is this much further than the threshold.
+TOO_CLOSE_HYSTERESIS_M = 0.003
 # The measured arm is drawn when it differs from the command by more than this.
 GHOST_THRESHOLD_RAD = 0.01
 
@@ -208,16 +210,27 @@ class ConsoleScene:
         return self._shown_close
 
     def _draw_too_close(self, tick: TickResult, too_close_m: float) -> None:
-        """Red: the parts of the pair that slowed or stopped this step, and of any pair
-        closer than too_close_m."""
+        """Red: the pair the collision guard answers to (the closest), while it is closer
+        than too_close_m or slowed or stopped this step; and a keep-out volume closer than
+        that. A part once red stays red until it is TOO_CLOSE_HYSTERESIS_M further off, so
+        a distance hovering at the threshold does not flicker. Other close pairs are
+        listed in the panel's figures, not coloured: the figures and the colours agree."""
         c = tick.clearance
         names: set[str] = set()
         if c is not None:
-            names = {n for a, b, d in c.close if d < too_close_m for n in (a, b)}
-            if c.pair is not None and (tick.collision_held or tick.collision_scale < 1.0):
-                names.update(c.pair)
-        links = frozenset(n for n in names if not n.startswith(KEEP_OUT_PREFIX)) \
-            & self._link_meshes.keys()
+            shown = set(self._shown_close) | {KEEP_OUT_PREFIX + v for v in self._keep_out_close}
+            if c.pair is not None:
+                limit = too_close_m + (TOO_CLOSE_HYSTERESIS_M if set(c.pair) <= shown else 0.0)
+                if c.distance_m < limit or tick.collision_held or tick.collision_scale < 1.0:
+                    names.update(c.pair)
+            for a, b, d in c.close:  # keep-out volumes near any part
+                for n, other in ((a, b), (b, a)):
+                    if n.startswith(KEEP_OUT_PREFIX):
+                        near = too_close_m + (TOO_CLOSE_HYSTERESIS_M if n in shown else 0.0)
+                        if d < near:
+                            names.update((n, other))
+        links = frozenset(n for n in names if not n.startswith(KEEP_OUT_PREFIX)
+                          and n in self._link_meshes)
         volumes = frozenset(n.removeprefix(KEEP_OUT_PREFIX) for n in names
                             if n.startswith(KEEP_OUT_PREFIX))
         if links:
