@@ -29,6 +29,9 @@ KEEP_OUT_RGB = (70, 130, 200)
 OPERATOR_KEEP_OUT_RGB = (230, 170, 40)
 CLOSE_KEEP_OUT_RGB = (230, 50, 40)
 KEEP_OUT_OPACITY = 0.18
+HULL_RGB = (120, 128, 138)  # the vehicle, quiet until the arm nears it
+HULL_OPACITY = 0.45
+HULL_THICKNESS_M = 0.02
 BUOY_RGB = (250, 200, 40)
 BUOY_TOUCHED_RGB = (40, 200, 90)
 LARGE_VOLUME_M = 0.5
@@ -57,6 +60,20 @@ def load_urdf(path: Path, collision: bool = False) -> yourdfpy.URDF:
 def _wxyz(R: np.ndarray) -> np.ndarray:
     q = pin.Quaternion(R)
     return np.array([q.w, q.x, q.y, q.z])
+
+
+def hull_face(box: KeepOutBox, tool_m: np.ndarray) -> tuple[np.ndarray, tuple[float, ...]]:
+    """The face of ``box`` that the tool works beyond (the vehicle's belly, for an arm
+    hanging below it), as a thin plate: (centre, dimensions)."""
+    centre, size = np.array(box.centre_m), np.array(box.size_m)
+    outside = (np.asarray(tool_m) - centre) / (size / 2)
+    axis = int(np.argmax(np.abs(outside)))
+    side = 1.0 if outside[axis] >= 0 else -1.0
+    plate_centre = centre.copy()
+    plate_centre[axis] += side * (size[axis] / 2 - HULL_THICKNESS_M / 2)
+    plate = size.copy()
+    plate[axis] = HULL_THICKNESS_M
+    return plate_centre, tuple(float(x) for x in plate)
 
 
 def operator_view(robot: Robot, fov_deg: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
@@ -141,6 +158,7 @@ class ConsoleScene:
             mesh.visible = False
         self._shown_close: frozenset[str] = frozenset()
         self._keep_out: dict[str, tuple[viser.BoxHandle, viser.BoxHandle]] = {}
+        self._hulls: dict[str, viser.BoxHandle] = {}
         self._keep_out_close: frozenset[str] = frozenset()
         self.show_keep_out(robot.collision.keep_out)
         self._buoys: dict[str, viser.IcosphereHandle] = {}
@@ -178,27 +196,40 @@ class ConsoleScene:
             self.buoy_label.visible = counting
 
     def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
-        """Draw these keep-out volumes (and no others), in the base frame: edges always,
-        translucent faces for small volumes, and for large ones (the vehicle) while a part
-        of the arm is near them (a software renderer pays for every translucent pixel)."""
+        """Draw these keep-out volumes (and no others), in the base frame: small ones as
+        edges and translucent faces. A large one (the vehicle) is drawn as what it is to
+        the operator, the face of the hull the arm works below (a grey plate), its whole
+        box only while a part of the arm is near it (red then); a box the size of the
+        vehicle would fill the view and hide the arm (and a software renderer pays for
+        every translucent pixel)."""
         for edges, faces in self._keep_out.values():
             faces.remove()  # the child first: removing the edges takes it along
             edges.remove()
+        for hull in self._hulls.values():
+            hull.remove()
         self._keep_out = {}
+        self._hulls = {}
         self._keep_out_ops = {box.name: box.added_by_operator for box in volumes}
         self._keep_out_large = {box.name for box in volumes if max(box.size_m) > LARGE_VOLUME_M}
+        tool = self.robot.initial_pose.translation
         for box in volumes:
+            large = box.name in self._keep_out_large
             colour = self._keep_out_colour(box.name, near=False)
             common = {"dimensions": box.size_m, "position": box.centre_m, "color": colour,
                       "cast_shadow": False, "receive_shadow": False}
             self._keep_out[box.name] = (
                 self.server.scene.add_box(f"/base/keep_out/{box.name}", wireframe=True,
-                                          **common),
+                                          visible=not large, **common),
                 self.server.scene.add_box(f"/base/keep_out/{box.name}/faces",
-                                          opacity=KEEP_OUT_OPACITY,
-                                          visible=box.name not in self._keep_out_large,
+                                          opacity=KEEP_OUT_OPACITY, visible=not large,
                                           **common | {"position": (0.0, 0.0, 0.0)}),
             )
+            if large:
+                centre, size = hull_face(box, tool)
+                self._hulls[box.name] = self.server.scene.add_box(
+                    f"/base/hull/{box.name}", dimensions=size, position=centre,
+                    color=HULL_RGB, opacity=HULL_OPACITY, cast_shadow=False,
+                    receive_shadow=False)
         self._keep_out_close = frozenset()
 
     def _keep_out_colour(self, name: str, near: bool) -> tuple[int, int, int]:
@@ -246,7 +277,7 @@ class ConsoleScene:
                     near = name in volumes
                     edges, faces = self._keep_out[name]
                     edges.color = faces.color = self._keep_out_colour(name, near)
-                    faces.visible = near or name not in self._keep_out_large
+                    faces.visible = edges.visible = near or name not in self._keep_out_large
             self._keep_out_close = volumes
 
     def clear_trail(self) -> None:
@@ -291,8 +322,9 @@ class ConsoleScene:
                 self.lock_sphere.position = tick.last_valid_ee_m
             if self.lock_sphere.visible != locked:
                 self.lock_sphere.visible = locked
-            self.label.text = f"{tick.state.value.upper()}: {tick.message}"
-            self.label.position = ee.translation + np.array([0.0, 0.0, 0.2])
+            # The state's name only (its message is in the panel), above the base, clear of
+            # the tool and the target.
+            self.label.text = tick.state.value.replace("_", " ").upper()
             if not self._trail or np.linalg.norm(ee.translation - self._trail[-1]) > 0.002:
                 self._trail.append(ee.translation.copy())
                 self.trail.points = np.array(self._trail)

@@ -273,8 +273,12 @@ def test_keep_out_volumes_are_drawn_and_the_operator_can_add_and_remove_one(cons
 
 def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(console):
     app, page, recorder = console
+    # The vehicle drawn as its hull's belly, its whole box only when the arm nears it.
+    edges, faces = app.scene._keep_out["vehicle"]
+    assert not edges.visible and not faces.visible and "vehicle" in app.scene._hulls
     page.get_by_role("button", name="Start (S)").click()
     wait_for(page, lambda: state(app) is State.RUNNING)
+    assert app.scene.label.text == "RUNNING"  # the state's name: its message is in the panel
     here = app.gizmo_target
     recorder.take()
     app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
@@ -286,10 +290,12 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
              and m.get("visible") is True}
     assert shown, "no collision geometry was shown in red"
     assert any(m.get("name") == "/base/keep_out/vehicle" and "color" in str(m) for m in msgs)
+    assert edges.visible and faces.visible
     # Back down: the hold ends and the red goes.
     app.move_gizmo(here)
     wait_for(page, lambda: not app.loop.snapshot().tick.collision_held, 10)
     wait_for(page, lambda: not app.scene.links_shown_too_close(), 30)
+    wait_for(page, lambda: not edges.visible, 10)
 
 
 def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_path):
