@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_KEY = "camera/image/compressed"
-MAX_JPEG_BYTES = 200_000  # a snapshot carries the frame: a 320x240 JPEG is some 15 kB
+MAX_JPEG_BYTES = 150_000  # a snapshot (a 256 kB slot) carries the frame: 320x240 is ~6 kB
 MAX_SIDE = 1920
 _STORE = get_typestore(Stores.ROS2_HUMBLE)
 

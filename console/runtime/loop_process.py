@@ -21,6 +21,7 @@ stops cleanly: an arm is never left running unattended.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import multiprocessing as mp
 import os
 import signal
@@ -32,7 +33,12 @@ from typing import Any
 from console.pipeline.controller import Command
 from console.runtime import inbox
 from console.runtime.loop import LoopReport, Snapshot
-from console.runtime.snapshot_channel import SnapshotReader, SnapshotWriter, buffer_size
+from console.runtime.snapshot_channel import (
+    SnapshotReader,
+    SnapshotTooLarge,
+    SnapshotWriter,
+    buffer_size,
+)
 
 START_TIMEOUT_S = 90.0  # a cold machine: imports, the robot's models, the IK's compiled code
 STALE_S = 0.4  # no new snapshot for this long: the loop is stuck (or gone)
@@ -60,7 +66,15 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
         results_out.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
     writer = SnapshotWriter(buffer)
-    loop.on_tick = writer.publish
+
+    def publish(snap: Snapshot) -> None:
+        try:
+            writer.publish(snap)
+        except SnapshotTooLarge:  # the camera's frame: the tick goes through without it
+            writer.publish(dataclasses.replace(snap, camera=None,
+                                               camera_status="camera frame too large"))
+
+    loop.on_tick = publish
     loop.start()
     orphaned_at: float | None = None
     try:
