@@ -76,6 +76,13 @@ class ControlLease:
             return f"the operator in control disconnected; you can take over in {left:.0f} s"
         return "another tab is in control: ask them to release it"
 
+    def takeover_in(self, now_s: float) -> float | None:
+        """Seconds until another tab may take over from a holder whose tab is gone (0 once
+        it may); None while the holder is connected, or nobody holds control."""
+        if self.holder is None or self._gone_at is None:
+            return None
+        return max(0.0, self.takeover_after_s - (now_s - self._gone_at))
+
     def take(self, client: int, now_s: float) -> HandOver | None:
         """Take control if allowed (see ``why_not``); the hand-over, or None."""
         if self.why_not(client, now_s) is not None or self.holder == client:

@@ -117,6 +117,7 @@ class ConsoleApp:
         self.ui_errors = 0  # drawing failures the UI thread caught and went on from
         self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
+        self._countdown_at = 0.0  # when the take-over countdown is next redrawn
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
         self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
@@ -410,7 +411,7 @@ class ConsoleApp:
             self.loop.post(inbox.WebKey(web_key_in_control(self.consoles, self.lease.holder)))
 
     def _show_control(self) -> None:
-        show_control(self.consoles, self.lease.holder, self.web_page, self.input_spec)
+        show_control(self.consoles, self.lease, self._now(), self.web_page, self.input_spec)
         self._route_web_input()
 
     # Entry points from the GUI (viser's threads) -----------------------------------------
@@ -485,6 +486,10 @@ class ConsoleApp:
                 with self._lock:
                     self._watch_loop()
                     self._draw()
+                    now = self._now()
+                    if self.lease.takeover_in(now) is not None and now >= self._countdown_at:
+                        self._countdown_at = now + 0.25
+                        self._show_control()  # the take-over countdown, and its button
             except Exception as exc:  # a drawing bug must not leave a dead page
                 self.ui_errors += 1
                 if self.ui_errors <= UI_ERRORS_LOGGED:

@@ -7,6 +7,7 @@ page, the control loop's health, and its panels enabled only for the tab in cont
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -14,6 +15,7 @@ from typing import Any
 
 import viser
 
+from console.runtime.control_lease import ControlLease
 from console.ui.alerts import loop_down_html, set_content
 from console.ui.panel import ControlPanel
 from console.ui.trial_panel import TrialPanel
@@ -60,22 +62,40 @@ class ClientConsole:
         return self.control.loop_banner
 
 
-def show_control(consoles: Mapping[int, ClientConsole], holder: int | None,
+def control_note(mine: bool, holder: int | None, takeover_in_s: float | None) -> str:
+    """What a tab is told of who is in control; one sentence, agreeing with its buttons."""
+    if mine:
+        return "**You are in control.**"
+    if holder is None:
+        return "Nobody is in control: take control to drive the arm."
+    if takeover_in_s is not None:
+        if takeover_in_s > 0:
+            return (f"The operator in control has left (their tab closed): you can take "
+                    f"over in {math.ceil(takeover_in_s)} s.")
+        return "The operator in control has left: take control to drive the arm."
+    return "Watching: another tab is in control (ask them to release it)."
+
+
+def show_control(consoles: Mapping[int, ClientConsole], lease: ControlLease, now_s: float,
                  web_page: str | None, input_kind: str) -> None:
-    """Tell every tab who is in control, and enable what each may use."""
+    """Tell every tab who is in control, and enable what each may use: Take control only
+    where it would work now."""
+    holder = lease.holder
+    takeover_in = lease.takeover_in(now_s)
     for cid, console in consoles.items():
         mine = cid == holder
         c = console.control
-        c.note.content = ("**You are in control.**" if mine else
-                          "Watching: another tab is in control." if holder is not None
-                          else "Nobody is in control: take control to drive the arm.")
-        c.take.disabled = mine
-        c.release.disabled = not mine
+        set_content(c.note, control_note(mine, holder, takeover_in))
+        take_disabled = mine or lease.why_not(cid, now_s) is not None
+        if c.take.disabled != take_disabled:
+            c.take.disabled = take_disabled
+        if c.release.disabled != (not mine):
+            c.release.disabled = not mine
         console.panel.set_in_control(mine)
         console.trial_panel.set_in_control(mine)
         if web_page is not None:
             page = f"{web_page}?key={console.web_key}"
-            c.web_link.content = f"Your {input_kind} page: [{page}]({page})"
+            set_content(c.web_link, f"Your {input_kind} page: [{page}]({page})")
 
 
 def web_key_in_control(consoles: Mapping[int, ClientConsole], holder: int | None) -> str | None:

@@ -119,8 +119,10 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         b.wait_for_timeout(300)
         assert np.allclose(app.gizmo_target.translation, target.translation)
         assert np.allclose(app.scene.gizmo.position, target.translation, atol=1e-6)
-        # Take control is refused while the holder is there.
-        b.get_by_role("button", name="Take control").click()
+        # Take control would be refused while the holder is there: it is disabled, and a
+        # click that reaches the backend anyway (a forged one) is refused, with the reason.
+        assert b.get_by_role("button", name="Take control").is_disabled()
+        app.take_control(cid_b)
         wait_for(b, lambda: b.get_by_text("Cannot take control").count() > 0)
         assert app.lease.holder == cid_a
         # Emergency stop works from every signed-in tab.
@@ -133,7 +135,7 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
 
 def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(browser,
                                                                                 make_console):
-    app = make_console(takeover_after_s=1.5)
+    app = make_console(takeover_after_s=3.0)
     ctx_a, a, cid_a = open_tab(browser, app)
     ctx_b, b, cid_b = open_tab(browser, app)
     try:
@@ -165,11 +167,22 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         ctx_b.close()
         wait_for(a, lambda: cid_b not in app.consoles)
         wait_for(a, lambda: state(app) is State.PAUSED)
-        a.get_by_role("button", name="Take control").click()
+        take = a.get_by_role("button", name="Take control")
         wait_for(a, lambda: a.get_by_text("you can take over in").count() > 0)
-        assert app.lease.holder == cid_b
-        a.wait_for_timeout(1600)
-        a.get_by_role("button", name="Take control").click()
+        assert take.is_disabled() and app.lease.holder == cid_b  # it would be refused
+        assert a.get_by_text("another tab is in control").count() == 0  # one story told
+        counts = set()
+
+        def counted_down() -> bool:  # the note counts down, then Take becomes usable
+            note = a.get_by_text("The operator in control has left")
+            if note.count():
+                counts.add(note.inner_text())
+            return take.is_enabled()
+
+        wait_for(a, counted_down, 10)
+        assert len([c for c in counts if "take over in" in c]) >= 2, counts
+        assert a.get_by_text("take control to drive the arm").count() > 0
+        take.click()
         wait_for(a, lambda: app.lease.holder == cid_a)
         assert [e.cause for e in app.lease.events] == ["first", "released", "taken",
                                                        "taken_after_disconnect"]
