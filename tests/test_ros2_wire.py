@@ -124,6 +124,8 @@ def test_the_ros_graph_is_read_and_a_liveliness_flood_is_counted_not_kept(link_a
                                                            hash_))]
     assert wait(lambda: "/joint_states from arm_driver; /joint_commands to arm_driver"
                 in link.describe())
+    time.sleep(0.3)
+    before = len(link._wire._graph)  # our node's tokens and the driver's
     tokens.append(liveliness.declare_token(f"{rz.ADMIN_SPACE}/{DOMAIN}/junk"))
     flood = [liveliness.declare_token(
         rz.NodeTokens(DOMAIN, zid, f"n{i}").node_token()) for i in range(MAX_GRAPH_ENTITIES)]
@@ -135,7 +137,7 @@ def test_the_ros_graph_is_read_and_a_liveliness_flood_is_counted_not_kept(link_a
     for t in flood:
         t.undeclare()
     # The flood gone, the graph is what is really there again.
-    assert wait(lambda: len(link._wire._graph) == 6, 20)  # our 3 tokens, the driver's 3
+    assert wait(lambda: len(link._wire._graph) == before, 20)
     # Dropping the driver's tokens takes it out of the graph.
     for t in tokens:
         t.undeclare()

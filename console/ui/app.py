@@ -332,6 +332,7 @@ class ConsoleApp:
             gone = self.consoles.pop(client.client_id, None)
             if gone is not None:
                 self.camera_sent_ages_ms += gone.panel.camera_view.sent_ages_ms[-1000:]
+                del self.camera_sent_ages_ms[:-5000]
                 if self.lease.is_holder(client.client_id):
                     # The operator can no longer see the arm or stop it: hold.
                     self.command(Command.HOLD)
