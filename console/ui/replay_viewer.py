@@ -122,12 +122,14 @@ class ReplayViewer:
         # Paused until someone opens the page: a replay nobody watches does not run out.
         self.clock = PlaybackClock(run.duration_s, speed=speed, playing=False)
         self.autoplay = True  # start on the first tab (--paused: stay paused)
-        self.server.on_client_connect(lambda _client: self.first_viewer())
         self._lock = threading.Lock()
         self._jumped = False
         self._slider_written = 0.0  # the last value the UI thread put on the time slider
         self.shown: RunMoment | None = None
         self._build_gui(speed)
+        self.server.on_client_connect(lambda _client: self.first_viewer())
+        if self.server.get_clients():  # a tab that came while the panel was being built
+            self.first_viewer()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._ui_loop, name="replay-ui", daemon=True)
         self._thread.start()
