@@ -87,7 +87,7 @@ def test_the_console_sees_the_arm_stopped_by_a_buoy_and_holds(hdt):
     stops the arm some 0.15 rad short, under the default tolerance of 0.3 rad: an
     operator who wants contact caught sooner sets a tighter one, as here.)"""
     d = Driver(hdt, Params(tracking_tolerance_rad=0.08)).started()
-    link = MujocoLink(arm_in_scene(hdt, initial(hdt)))
+    link = MujocoLink(arm_in_scene(hdt, initial(hdt)), camera=False)
     measured = None
     r = d.results[-1]
     for k in range(round(6.0 / DT)):

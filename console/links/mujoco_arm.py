@@ -22,6 +22,7 @@ one that ends, is reported (``drain_events``: which bodies, the normal force in 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import threading
@@ -311,8 +312,12 @@ class MujocoCamera:
                 self.sink.offer(jpeg, stamp)
                 next_t = max(next_t + self.period_s, time.monotonic())
                 self._stop.wait(max(0.0, next_t - time.monotonic()))
+        except Exception as exc:  # the GL context lost (the process ending): stop, say why
+            self.error = f"the camera stopped ({type(exc).__name__}: {exc})"
+            self.sink.refuse(self.error)
         finally:
-            renderer.close()
+            with contextlib.suppress(Exception):
+                renderer.close()
 
     def close(self) -> None:
         self._stop.set()
