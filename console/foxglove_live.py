@@ -55,7 +55,9 @@ from foxglove.websocket import (
 )
 from rosbags.typesys import Stores, get_typestore
 
+from console.links.base import JointState
 from console.links.camera import CameraFrame, compressed_image_cdr
+from console.links.ros_cdr import encode_joint_state
 from console.params import Params
 from console.robots.config import Robot
 from console.robots.paths import example_robot_data_dir, resolve_package_uri
@@ -141,11 +143,9 @@ def string_cdr(text: str) -> bytes:
 
 
 def joint_state_cdr(names: tuple[str, ...], position: np.ndarray, t_ns: int) -> bytes:
-    typename = "sensor_msgs/msg/JointState"
-    return _cdr(_STORE.types[typename](
-        header=_header(t_ns, ""), name=list(names),
-        position=np.asarray(position, dtype=np.float64), velocity=np.zeros(0),
-        effort=np.zeros(0)), typename)
+    """The link's own JointState encoding (no velocities: what is shown is positions)."""
+    return encode_joint_state(JointState(0.0, names, np.asarray(position, dtype=np.float64),
+                                         np.zeros(0)), stamp_wall_s=t_ns * 1e-9)
 
 
 def _vec3(p: np.ndarray, kind: str) -> Any:

@@ -156,6 +156,3 @@ def look_at_quat(position: np.ndarray, target: np.ndarray) -> list[float]:
     q = pin.Quaternion(np.column_stack([right, cam_up, -forward]))
     return [q.w, q.x, q.y, q.z]
 
-
-def rgb_of(renderer: Any) -> np.ndarray:
-    return np.asarray(renderer.render())
