@@ -52,3 +52,40 @@ def test_an_unknown_viser_is_refused(monkeypatch):
     monkeypatch.setattr(viser, "__version__", "9.9.9")
     with pytest.raises(RuntimeError, match="pin that version"):
         viser_guard.install()
+
+
+def test_the_page_sets_the_browser_cookie_and_the_socket_is_known_by_it():
+    guard = viser_guard.protect("127.0.0.1", port := free_port())
+    server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)
+    guard.attach(server, None)
+    try:
+        import urllib.request
+
+        def get(path: str, cookie: str | None = None):
+            request = urllib.request.Request(f"http://127.0.0.1:{port}{path}")
+            if cookie is not None:
+                request.add_header("Cookie", cookie)
+            return urllib.request.urlopen(request, timeout=5)
+
+        page = get("/")
+        set_cookie = page.headers.get("Set-Cookie")
+        assert set_cookie is not None and "HttpOnly" in set_cookie
+        cookie = set_cookie.split(";", 1)[0]
+        assert get("/", cookie).headers.get("Set-Cookie") is None  # already has one
+        assert get("/", cookie.replace(".", ".0")).headers.get("Set-Cookie") is not None
+        before = set(server.get_clients())
+        wire = ViserWire(f"http://127.0.0.1:{port}", headers={"Cookie": cookie})
+        anonymous = ViserWire(f"http://127.0.0.1:{port}")
+        try:
+            deadline = time.monotonic() + 5
+            while len(set(server.get_clients()) - before) < 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            browsers = {guard.browser_of(cid) for cid in set(server.get_clients()) - before}
+            assert guard.browsers is not None
+            assert browsers == {None, guard.browsers.browser_of([cookie])}
+        finally:
+            wire.close()
+            anonymous.close()
+    finally:
+        server.stop()
+        viser_guard.release(guard)

@@ -1,11 +1,56 @@
 // The socket a page sends hand data on: to the console that served it, reconnecting
 // when the console restarts. The page's ?key= (from the tab that opened it) goes along.
-export function handSocket() {
+// The console answers with the page's status (driving or not, and why; the arm's state),
+// shown in the element given (as text: nothing from the socket is read as HTML).
+export function handSocket(pageInput, pairing) {
   const holder = { socket: null };
-  const connect = () => {
-    holder.socket = new WebSocket(`ws://${location.host}/hand${location.search}`);
-    holder.socket.onclose = () => setTimeout(connect, 1000);
+  const status = { connected: false, driving: false, why: "", state: "" };
+  window.consolePairing = status;
+  const show = () => {
+    if (!pairing) return;
+    let text;
+    let colour;
+    if (!status.connected) {
+      text = "Not connected to the console (retrying every second)";
+      colour = "#b00020";
+    } else if (status.input && status.input !== pageInput) {
+      text = `Not driving: this console takes ${status.input} input, not ${pageInput}; ` +
+        `open its ${status.input} page from the console's tab`;
+      colour = "#b00020";
+    } else if (!status.driving) {
+      text = `Not driving: ${status.why}`;
+      colour = "#b00020";
+    } else {
+      text = "Driving the arm" + (status.message ? ` (${status.message})` : "");
+      colour = "#1b6e20";
+    }
+    pairing.textContent = text;
+    pairing.style.color = colour;
   };
+  const connect = () => {
+    const scheme = location.protocol === "https:" ? "wss" : "ws";
+    const socket = new WebSocket(`${scheme}://${location.host}/hand${location.search}`);
+    holder.socket = socket;
+    socket.onopen = () => { status.connected = true; show(); };
+    socket.onmessage = (event) => {
+      let msg;
+      try { msg = JSON.parse(event.data); } catch { return; }
+      if (!msg || msg.kind !== "status") return;
+      Object.assign(status, {
+        driving: msg.driving === true, why: String(msg.why || ""),
+        input: String(msg.input || ""), state: String(msg.state || ""),
+        message: String(msg.message || ""),
+      });
+      show();
+    };
+    socket.onclose = () => {
+      status.connected = false;
+      status.driving = false;
+      show();
+      setTimeout(connect, 1000);
+    };
+  };
+  show();
   connect();
   return {
     send(message) {

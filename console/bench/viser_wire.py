@@ -31,10 +31,12 @@ def encode(message: vm.Message) -> bytes:
 class ViserWire:
     """One connection to a viser server. ``origin``: the page it claims to be from
     ("auto": the server's own; None: none at all). ``source_address``: the local address
-    to connect from (127.0.0.2, say: another machine, as far as the server can tell)."""
+    to connect from (127.0.0.2, say: another machine, as far as the server can tell);
+    ``headers``: more handshake headers (a browser's cookie, say)."""
 
     def __init__(self, url: str, origin: str | None = "auto", timeout_s: float = 10.0,
-                 hello: bool = True, source_address: str | None = None) -> None:
+                 hello: bool = True, source_address: str | None = None,
+                 headers: dict[str, str] | None = None) -> None:
         parts = urlsplit(url)
         if origin == "auto":
             origin = f"http://{parts.netloc}"
@@ -45,6 +47,7 @@ class ViserWire:
                                             source_address=(source_address, 0))
         self.ws: ClientConnection = connect(
             ws_url, origin=origin, sock=sock,  # type: ignore[arg-type]
+            additional_headers=headers,
             subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
             open_timeout=timeout_s, max_size=None, compression=None)
         self.timeout_s = timeout_s

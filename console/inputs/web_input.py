@@ -14,6 +14,12 @@ and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``). O
 kind the console was started with drives the arm; the other kind, and anything malformed,
 is dropped and counted by reason. A page that stops sending, or closes, is a hand lost.
 
+Each page is told, on its socket, whether it is driving and why not, and the arm's state,
+whenever that changes (``page_status``):
+
+    {"kind": "status", "driving": true, "why": "", "input": "webcam",
+     "state": "running", "message": "Running: the arm follows your right hand"}
+
 Who may drive the arm: only pages of this server's own origin (``console.web.origin``:
 a page on any other site is refused at the handshake), and, unless the source is open
 (a headless console on loopback), only a page opened with the key in force
@@ -52,6 +58,7 @@ PAGES = {"webcam": "webcam.html", "gamepad": "gamepad.html"}
 MESSAGE_KIND = {"webcam": "landmarks", "gamepad": "gamepad"}
 SERVED = {".html", ".js", ".mjs", ".wasm", ".task", ".css", ".png"}
 QUEUE_FRAMES = 256
+STATUS_EVERY_S = 0.25  # how often each page's status is looked at (sent when it changed)
 mimetypes.add_type("text/javascript", ".mjs")
 mimetypes.add_type("application/wasm", ".wasm")
 
@@ -94,6 +101,7 @@ class BrowserHandSource:
         self.last_error = ""
         self._clients = 0
         self._frames = 0
+        self._state = ("", "")  # the arm's state and its message (``tell_state``)
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -144,7 +152,10 @@ class BrowserHandSource:
         note = f", {dropped} messages dropped ({self.last_error or 'see counts'})" \
             if dropped else ""
         if clients == 0:
-            return f"open {self.page_url} in a browser{note}"
+            if self.open_access:
+                return f"open {self.page_url} in a browser{note}"
+            # The bare address drives nothing: the link that works carries a key.
+            return f"open your {self.kind} page (the link under Control){note}"
         if self.kind == "gamepad":
             return f"gamepad page connected ({frames} frames{note}); hold LB to move the arm"
         return f"webcam page connected ({frames} frames{note})"
@@ -187,11 +198,47 @@ class BrowserHandSource:
                            ("Cache-Control", "no-cache")])
         return Response(HTTPStatus.OK.value, "OK", headers, body)
 
+    def tell_state(self, state: str, message: str) -> None:
+        """The arm's state, for the pages (the control loop calls this a few times a
+        second)."""
+        self._state = (state, message)
+
+    def page_status(self, key: str) -> dict[str, Any]:
+        """What a page opened with ``key`` is told: whether its hands drive the arm now,
+        and if not, why (one sentence an operator can act on)."""
+        if self.key_accepted(key):
+            why = ""
+        elif not key:
+            why = ("this page has no key: open it from the link under Control in the "
+                   "console's tab")
+        elif self.accept_key is None:
+            why = "nobody is in control: take control in the console's tab"
+        else:
+            why = ("the console tab this page was opened from is not in control (another "
+                   "tab is, or the key is old): take control there and reload this page")
+        state, message = self._state
+        return {"kind": "status", "driving": not why, "why": why, "input": self.kind,
+                "state": state, "message": message}
+
+    async def _tell(self, ws: ServerConnection, key: str) -> None:
+        """Keep one page told of its status (sent when it changes)."""
+        said: dict[str, Any] | None = None
+        try:
+            while True:
+                status = self.page_status(key)
+                if status != said:
+                    await ws.send(json.dumps(status))
+                    said = status
+                await asyncio.sleep(STATUS_EVERY_S)
+        except ConnectionClosed:
+            return
+
     async def _handler(self, ws: ServerConnection) -> None:
         query = parse_qs(urlsplit(ws.request.path if ws.request else "").query)
         key = query.get("key", [""])[0]
         with self._lock:
             self._clients += 1
+        teller = asyncio.create_task(self._tell(ws, key))
         try:
             async for message in ws:
                 try:
@@ -202,6 +249,7 @@ class BrowserHandSource:
         except ConnectionClosed:
             pass
         finally:
+            teller.cancel()
             with self._lock:
                 self._clients -= 1
 

@@ -6,6 +6,11 @@ than ``takeover_after_s`` (a dropped laptop must not leave the arm without an op
 ever, and a flaky tab must not lose it to the first bystander). Every hand-over is an
 event with its cause, for everyone to see and for the recording. Emergency stop is not
 governed here: every authenticated tab may always press it.
+
+The same operator reloading their tab is not a bystander: a tab of the browser whose tab
+held control (``console.web.browser_id``) gets it back as soon as it has signed in, while
+the holder's tab is gone and nobody else has taken over ("resumed"). A tab of another
+browser, or one without the console's cookie, waits out the take-over time as before.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ class HandOver:
     time_s: float
     before: int | None  # client ids; None: nobody
     after: int | None
-    cause: str  # "first", "released", "taken", "taken_after_disconnect"
+    cause: str  # "first", "released", "taken", "taken_after_disconnect", "resumed"
 
     def describe(self, name: dict[int, str] | None = None) -> str:
         def who(c: int | None) -> str:
@@ -34,29 +39,48 @@ class ControlLease:
     takeover_after_s: float = TAKEOVER_AFTER_S
     holder: int | None = None
     _connected: set[int] = field(default_factory=set)
+    _browsers: dict[int, str] = field(default_factory=dict)  # connected tabs' browsers
+    _holder_browser: str | None = None
     _gone_at: float | None = None  # when the holder disconnected
     events: list[HandOver] = field(default_factory=list)
 
     def _hand(self, now_s: float, to: int | None, cause: str) -> HandOver:
         ev = HandOver(now_s, self.holder, to, cause)
         self.holder = to
+        self._holder_browser = self._browsers.get(to) if to is not None else None
         self._gone_at = None
         self.events.append(ev)
         return ev
 
-    def connect(self, client: int, now_s: float) -> HandOver | None:
-        """An authenticated tab arrived; it gets control if nobody has it."""
+    def connect(self, client: int, now_s: float, browser: str | None = None) -> HandOver | None:
+        """An authenticated tab arrived (in ``browser``, if known); it gets control if
+        nobody has it, or if it is the holder's browser and the holder's tab is gone."""
         self._connected.add(client)
+        if browser is not None:
+            self._browsers[client] = browser
         if self.holder is None:
             return self._hand(now_s, client, "first")
         if client == self.holder:
             self._gone_at = None
+        elif self._same_operator(client):
+            return self._hand(now_s, client, "resumed")
         return None
 
-    def disconnect(self, client: int, now_s: float) -> None:
+    def disconnect(self, client: int, now_s: float) -> HandOver | None:
+        """A tab went away. If it held control and another tab of its browser is open
+        (a reload whose new tab arrived first), control goes there; the hand-over, or None."""
         self._connected.discard(client)
-        if client == self.holder:
-            self._gone_at = now_s
+        self._browsers.pop(client, None)
+        if client != self.holder:
+            return None
+        self._gone_at = now_s
+        same = [c for c in self._connected if self._same_operator(c)]
+        return self._hand(now_s, max(same), "resumed") if same else None
+
+    def _same_operator(self, client: int) -> bool:
+        """Whether a connected tab is in the browser of a holder whose tab is gone."""
+        return self._gone_at is not None and self._holder_browser is not None \
+            and self._browsers.get(client) == self._holder_browser
 
     def release(self, client: int, now_s: float) -> HandOver | None:
         if client != self.holder:
@@ -68,6 +92,8 @@ class ControlLease:
         if client not in self._connected:
             return "this tab is not signed in"
         if self.holder is None or self.holder == client:
+            return None
+        if self._same_operator(client):
             return None
         if self._gone_at is not None:
             left = self.takeover_after_s - (now_s - self._gone_at)
@@ -89,6 +115,8 @@ class ControlLease:
             return None
         if self.holder is None:
             return self._hand(now_s, client, "taken")
+        if self._same_operator(client):
+            return self._hand(now_s, client, "resumed")
         return self._hand(now_s, client, "taken_after_disconnect")
 
     def is_holder(self, client: int) -> bool:

@@ -487,6 +487,10 @@ class ControlLoop:
             self._camera_said = camera_status() if camera_status is not None else ""
             counts = getattr(self.source, "counts", None)
             self._input_counts = counts() if callable(counts) else {}
+            # A web page shows the operator the arm's state beside its own pairing.
+            tell_state = getattr(self.source, "tell_state", None)
+            if callable(tell_state):
+                tell_state(tick.state.value, self.controller.states.message)
         events = self.controller.states.events
         if len(events) != self._events_seen:
             self._events_seen = len(events)

@@ -118,6 +118,7 @@ class ConsoleApp:
         self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
         self._countdown_at = 0.0  # when the take-over countdown is next redrawn
+        self.web_page: str | None = None  # the webcam or gamepad page's address, if any
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
         self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
@@ -193,6 +194,9 @@ class ConsoleApp:
         first = loop.snapshot()
         assert first is not None
         self.keep_out = first.keep_out
+        if first.web_page is not None and first.web_page != self.web_page:
+            print(f"{input_spec} page: {first.web_page} (open it from the link under Control "
+                  "in the tab in control: that link carries the browser's key)", flush=True)
         self.web_page = first.web_page
         position, look_at = operator_view(robot)
         self.server.initial_camera.position = position
@@ -320,8 +324,9 @@ class ConsoleApp:
         return self.sign_in.allow(client_id, message)
 
     def _signed_in(self, client: viser.ClientHandle) -> None:
-        handover = self.lease.connect(client.client_id, self._now())
-        self._open_console(client)
+        browser = self.guard.browser_of(client.client_id)
+        handover = self.lease.connect(client.client_id, self._now(), browser)
+        self._open_console(client, browser)
         if handover is not None:
             self._handed_over(handover)
         self._show_control()
@@ -336,13 +341,21 @@ class ConsoleApp:
                 if self.lease.is_holder(client.client_id):
                     # The operator can no longer see the arm or stop it: hold.
                     self.command(Command.HOLD)
-                self.lease.disconnect(client.client_id, self._now())
+                handover = self.lease.disconnect(client.client_id, self._now())
+                if handover is not None:  # to the same operator's newer tab
+                    self._handed_over(handover)
                 self._show_control()
 
-    def _open_console(self, client: viser.ClientHandle) -> None:
+    def _open_console(self, client: viser.ClientHandle, browser: str | None = None) -> None:
         cid = client.client_id
         gui = client.gui
-        key = self.consoles[cid].web_key if cid in self.consoles else secrets.token_hex(8)
+        # The web page's key: the browser's own (the same after a reload), else the tab's.
+        if cid in self.consoles:
+            key = self.consoles[cid].web_key
+        elif browser is not None and self.guard.browsers is not None:
+            key = self.guard.browsers.web_key(browser)
+        else:
+            key = secrets.token_hex(8)
         control = add_control_folder(gui)
         control.take.on_click(lambda _e: self.take_control(cid))
         control.release.on_click(lambda _e: self.release_control(cid))

@@ -95,7 +95,8 @@ def show_control(consoles: Mapping[int, ClientConsole], lease: ControlLease, now
         console.trial_panel.set_in_control(mine)
         if web_page is not None:
             page = f"{web_page}?key={console.web_key}"
-            set_content(c.web_link, f"Your {input_kind} page: [{page}]({page})")
+            set_content(c.web_link, f"Your {input_kind} page (it drives the arm while this "
+                        f"tab is in control, and says so): [{page}]({page})")
 
 
 def web_key_in_control(consoles: Mapping[int, ClientConsole], holder: int | None) -> str | None:

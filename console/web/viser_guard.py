@@ -8,6 +8,8 @@ process, the console's own web-input server included, keeps the real ``websocket
 - the handshake: every HTTP request must name this server in ``Host``, and every
   WebSocket must come from one of its own origins (``console.web.origin``); new WebSockets
   are limited per address. A refused request gets 403 before any GUI or scene is sent.
+  The page carries the browser's signed cookie (``console.web.browser_id``), and each
+  WebSocket's handshake is read for it: which browser a client is in.
 - each message: a token bucket per connection (a flood is dropped, then the connection
   closed), malformed messages close the connection, message types the console never
   accepts are dropped for everyone (``ShareUrlRequest``: the console must never open a
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import weakref
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,6 +40,7 @@ import websockets.exceptions
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
+from console.web.browser_id import BrowserIds
 from console.web.limits import TokenBucket
 from console.web.origin import OriginPolicy
 
@@ -65,12 +69,15 @@ class ServerGuard:
     """The checks of one viser server (one port), and what they refused."""
 
     policy: OriginPolicy
+    browsers: BrowserIds | None = None
     gate: Gate | None = None
     server: viser.ViserServer | None = None
     refused_requests: Counter[str] = field(default_factory=Counter)
     dropped_messages: Counter[str] = field(default_factory=Counter)
     closed_connections: int = 0
     _connections: dict[str, TokenBucket] = field(default_factory=dict)
+    _browser_of: weakref.WeakKeyDictionary[ServerConnection, str] = field(
+        default_factory=weakref.WeakKeyDictionary)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def attach(self, server: viser.ViserServer, gate: Gate | None) -> None:
@@ -94,6 +101,37 @@ class ServerGuard:
         conn = self.server._websock_server._live_connections.get(client_id)
         address = conn.remote_address if conn is not None else None
         return str(address[0]) if address else "?"
+
+    def browser_of(self, client_id: int) -> str | None:
+        """The browser a connected client is in (its handshake's signed cookie), or None
+        (no cookie of ours: a client that is not a browser, cookies off, or gone)."""
+        if self.server is None:
+            return None
+        conn = self.server._websock_server._live_connections.get(client_id)
+        if conn is None:
+            return None
+        with self._lock:
+            return self._browser_of.get(conn)
+
+    def note_browser(self, connection: ServerConnection, request: Request) -> None:
+        """Remember which browser a WebSocket's handshake proved it is in."""
+        if self.browsers is None:
+            return
+        browser = self.browsers.browser_of(request.headers.get_all("Cookie"))
+        if browser is not None:
+            with self._lock:
+                self._browser_of[connection] = browser
+
+    def mark_page(self, request: Request, response: Any) -> None:
+        """Give a browser without our cookie one, with the page (HTML only: not every
+        script and image)."""
+        if self.browsers is None or not isinstance(response, Response) \
+                or response.status_code != HTTPStatus.OK \
+                or not response.headers.get("Content-Type", "").startswith("text/html"):
+            return
+        if self.browsers.browser_of(request.headers.get_all("Cookie")) is None:
+            response.headers["Set-Cookie"] = self.browsers.set_cookie(
+                self.browsers.new_cookie())
 
     def _count(self, table: Counter[str], key: str) -> None:
         with self._lock:
@@ -133,7 +171,7 @@ def protect(host: str, port: int, extra_names: tuple[str, ...] = ()) -> ServerGu
     ``viser.ViserServer``). A server started without one gets the strict default: its
     own origins, no gate."""
     install()
-    guard = ServerGuard(OriginPolicy.for_server(host, port, extra_names))
+    guard = ServerGuard(OriginPolicy.for_server(host, port, extra_names), BrowserIds(port))
     with _guards_lock:
         _guards[port] = guard
     return guard
@@ -163,7 +201,11 @@ def _guarded_serve(real_serve: Callable[..., Any]) -> Callable[..., Any]:
             refused = guard.check_request(connection, request)
             if refused is not None:
                 return refused
-            return inner(connection, request) if inner is not None else None
+            if (request.headers.get("Upgrade") or "").lower() == "websocket":
+                guard.note_browser(connection, request)
+            response = inner(connection, request) if inner is not None else None
+            guard.mark_page(request, response)
+            return response
 
         kwargs["process_request"] = process_request
         kwargs["max_size"] = min(int(kwargs.get("max_size") or MAX_MESSAGE_BYTES),

@@ -254,3 +254,71 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
         ctx_b.close()
     finally:
         app.close()
+
+
+def test_the_operators_reload_keeps_control_and_another_browser_still_waits(browser,
+                                                                            make_console):
+    """A reload in the holder's browser (same cookies) gets control back at once, with
+    the same webcam key; another browser's tab waits out the take-over time as before."""
+    app = make_console(takeover_after_s=30.0)
+    ctx_a, a, cid_a = open_tab(browser, app)
+    ctx_b, b, _ = open_tab(browser, app)
+    try:
+        assert app.lease.holder == cid_a
+        key_a = app.consoles[cid_a].web_key
+        before = set(app.server.get_clients())
+        a.reload()
+        wait_for(a, lambda: len(set(app.server.get_clients()) - before) == 1, 20)
+        (cid_new,) = set(app.server.get_clients()) - before
+        wait_for(a, lambda: app.lease.holder == cid_new, 20)
+        assert app.lease.events[-1].cause == "resumed"
+        wait_for(a, lambda: a.get_by_text("You are in control").count() > 0, 20)
+        assert app.consoles[cid_new].web_key == key_a
+        assert b.get_by_role("button", name="Take control").is_disabled()
+        # The watcher's browser is another one: its reload gives it nothing.
+        b.reload()
+        wait_for(b, lambda: b.get_by_text("Watching: another tab is in control").count() > 0,
+                 20)
+        assert app.lease.holder == cid_new
+        # The state was held across the reload: nothing moved the arm meanwhile.
+        assert state(app) is State.WAITING
+    finally:
+        ctx_a.close()
+        ctx_b.close()
+
+
+def test_the_web_page_says_whether_it_drives_and_why_not(browser, tmp_path):
+    """The gamepad page opened from the link in the holder's tab says it drives the arm;
+    the watcher's says why it does not, and changes when control changes hands; a page
+    with no key says where to open it from."""
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gamepad",
+                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+                               web_port=free_port()))
+    try:
+        ctx_a, a, _ = open_tab(browser, app)
+        ctx_b, b, _ = open_tab(browser, app)
+        for tab in (a, b):
+            wait_for(tab, lambda tab=tab: tab.get_by_text("Your gamepad page").count() > 0)
+        links = [tab.locator("a", has_text="key=").first.get_attribute("href")
+                 for tab in (a, b)]
+        pages = [ctx.new_page() for ctx in (ctx_a, ctx_b)]
+        for page, link in zip(pages, links, strict=True):
+            page.goto(link)
+        pairing_a, pairing_b = (p.locator("#pairing") for p in pages)
+        wait_for(a, lambda: "Driving the arm" in pairing_a.inner_text())
+        wait_for(b, lambda: "Not driving: the console tab this page was opened from is not "
+                 "in control" in pairing_b.inner_text())
+        a.get_by_role("button", name="Release control").click()
+        wait_for(a, lambda: "Not driving: nobody is in control" in pairing_a.inner_text())
+        b.get_by_role("button", name="Take control").click()
+        wait_for(b, lambda: "Driving the arm" in pairing_b.inner_text())
+        wait_for(a, lambda: "Not driving" in pairing_a.inner_text())
+        keyless = ctx_b.new_page()
+        keyless.goto(f"http://127.0.0.1:{app.options.web_port}/gamepad.html")
+        wait_for(b, lambda: "this page has no key" in keyless.locator("#pairing").inner_text())
+        # The panel's input line never offers the keyless address.
+        assert app.loop.snapshot().input_status.startswith("gamepad page connected")
+        ctx_a.close()
+        ctx_b.close()
+    finally:
+        app.close()
