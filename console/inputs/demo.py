@@ -4,7 +4,9 @@ It emits Leap protocol v6 frames (the same JSON a real service sends, so the who
 pipeline runs), about 110 per second, with a physiological tremor (an 8-12 Hz
 oscillation of a few tenths of a millimetre plus noise). The script: hold still over the
 sensor, move to the left buoy, stay in contact 10 s with the fingers closing, move to the
-right buoy, hold, come back to the middle, and repeat.
+right buoy, hold, come back to the middle, and repeat. A trial started from the console
+restarts the script (``restart``), so that every trial times the same moves: the hand
+goes back home in the settling time, smoothly, from wherever it was.
 """
 
 from __future__ import annotations
@@ -86,6 +88,8 @@ class ScriptedOperator:
         self._frame_id = 1
         self._phase_offset = self._rng.uniform(0, 2 * math.pi, size=3)
         self.hand_type = "right"  # the operating hand (the pipeline's operating_hand)
+        self._script_t0 = 0.0  # when the script (re)started, in the caller's clock
+        self._return_from: tuple[np.ndarray, float] | None = None  # (travel, grab) then
 
     @property
     def finished(self) -> bool:
@@ -94,12 +98,26 @@ class ScriptedOperator:
     def close(self) -> None:
         pass
 
-    def frame_at(self, t_s: float) -> str:
-        phase, s = phase_at(t_s)
+    def _pose_at(self, t_s: float) -> tuple[np.ndarray, float]:
+        """The palm's travel from home (mm) and the grab, at time t of the run."""
+        script_t = t_s - self._script_t0
+        phase, s = phase_at(script_t)
         k = min_jerk(s)
+        if self._return_from is not None and script_t < SCRIPT[0].duration_s:
+            # Restarted: the settling time brings the hand home from where it was.
+            travel, grab = self._return_from
+            return travel * (1.0 - k), grab * (1.0 - k)
         start, end = self._at[phase.start], self._at[phase.end]
-        travel = start + (end - start) * k
-        grab = phase.grab_from + (phase.grab_to - phase.grab_from) * k
+        return start + (end - start) * k, phase.grab_from + (phase.grab_to - phase.grab_from) * k
+
+    def restart(self, now_s: float) -> None:
+        """Start the script again at ``now_s`` (a trial begins): the hand returns home
+        over the settling phase, then does the trial's moves from the start."""
+        self._return_from = self._pose_at(now_s)
+        self._script_t0 = now_s
+
+    def frame_at(self, t_s: float) -> str:
+        travel, grab = self._pose_at(t_s)
         tremor = TREMOR_MM * np.sin(2 * math.pi * TREMOR_HZ * t_s + self._phase_offset)
         palm = PALM_HOME_MM + travel + tremor + self._rng.normal(0.0, NOISE_MM, 3)
         wobble = 0.004 * math.sin(2 * math.pi * 7.0 * t_s)

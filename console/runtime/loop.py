@@ -299,6 +299,10 @@ class ControlLoop:
         elif isinstance(message, _TrialReady):
             self._trial, self._touch = message.trial, message.sensor
             self._trial.start(now_s)
+            # A scripted operator starts its moves again: every trial times the same ones.
+            restart = getattr(self.source, "restart", None)
+            if callable(restart):
+                restart(now_s)
         elif isinstance(message, inbox.AbortTrial) and self._trial is not None:
             self._trial.abort(now_s)
         elif isinstance(message, inbox.GizmoTarget):

@@ -28,31 +28,64 @@ def _s(v: float | None) -> str:
     return "-" if v is None else f"{v:.1f}"
 
 
+# Short column names for the questionnaire's items (the full question on hover).
+QUESTION_LABELS = {"intuitive": "intuitive", "easy_break": "break", "tired_or_sore": "tired",
+                   "precise": "precise", "in_control": "control"}
+
+
+def _question_header(name: str) -> str:
+    return f'<abbr title="{QUESTIONS[name]}">{QUESTION_LABELS[name]}</abbr>'
+
+
 def results_table(records: tuple[TrialRecord, ...]) -> str:
-    rows = ["| operator | input | robot | settings | left (s) | right (s) | total (s) "
-            "| outcome | answers |", "|---|---|---|---|---|---|---|---|---|"]
+    """The newest trials, narrow enough for the panel: who and with what in one cell (the
+    robot and settings small under it), the study's three times and the outcome."""
+    rows = ["| operator, input | left (s) | right (s) | total (s) | outcome |",
+            "|---|---|---|---|---|"]
     for r in records[-RECENT_ROWS:][::-1]:
-        answers = "yes" if r.questionnaire else "-"
-        rows.append(f"| {md(r.operator, 60)} | {md(r.input, 80)} | {md(r.robot, 40)} | "
-                    f"{md(r.preset, 40)} | "
-                    f"{_s(r.left_buoy_s)} | {_s(r.right_buoy_s)} | {_s(r.total_s)} | "
-                    f"{r.outcome} | {answers} |")
+        rated = ", rated" if r.questionnaire else ""
+        rows.append(f"| {md(r.operator, 60)}, {md(r.input, 80)}<br><small>{md(r.robot, 40)}"
+                    f" · {md(r.preset, 40)}</small> | {_s(r.left_buoy_s)} | "
+                    f"{_s(r.right_buoy_s)} | {_s(r.total_s)} | {r.outcome}{rated} |")
     if not records:
-        rows.append("| no trials yet | | | | | | | | |")
+        rows.append("| no trials yet | | | | |")
     return "\n".join(rows)
 
 
 def comparison_table(summaries: list[InputSummary]) -> str:
-    head = ("| input | trials | completed | total mean ± sd (s) | left mean (s) | "
-            + " | ".join(QUESTIONS) + " |")
-    rows = [head, "|" + "---|" * (5 + len(QUESTIONS))]
-    for s in summaries:
+    """Per input (numbered as on the plot): the times, then the mean ratings (1-5)."""
+    times = ["| input | trials | done | total (s) | left (s) |", "|---|---|---|---|---|"]
+    ratings = ["| input | " + " | ".join(_question_header(q) for q in QUESTIONS) + " |",
+               "|" + "---|" * (1 + len(QUESTIONS))]
+    for i, s in enumerate(summaries, start=1):
         spread = "-" if s.total_mean_s is None else f"{s.total_mean_s:.1f} ± {s.total_sd_s:.1f}"
-        answers = " | ".join(f"{s.questionnaire_means[q]:.1f}" if q in s.questionnaire_means
-                             else "-" for q in QUESTIONS)
-        rows.append(f"| {md(s.input, 80)} | {s.trials} | {s.completion_rate:.0%} | {spread} | "
-                    f"{_s(s.left_mean_s)} | {answers} |")
-    return "\n".join(rows)
+        times.append(f"| #{i} | {s.trials} | {s.completion_rate:.0%} | {spread} | "
+                     f"{_s(s.left_mean_s)} |")
+        ratings.append(f"| #{i} | " + " | ".join(
+            f"{s.questionnaire_means[q]:.1f}" if q in s.questionnaire_means else "-"
+            for q in QUESTIONS) + " |")
+    if not summaries:
+        return "No completed or failed trials yet."
+    names = "  \n".join(f"#{i}: {md(s.input, 80)}" for i, s in enumerate(summaries, start=1))
+    return "\n".join(times) + "\n\n" + names + "\n\nMean ratings (1 low, 5 high):\n\n" \
+        + "\n".join(ratings)
+
+
+def plot_layout(summaries: list[InputSummary]) -> tuple[dict[str, uplot.Scale],
+                                                          tuple[uplot.Axis, ...]]:
+    """The comparison plot's scales and axes for these inputs: one tick per input (#1,
+    #2, ...) with room either side, and the times' axis from 0 to above the highest
+    mean + sd (uPlot's own range would clip the top point)."""
+    n = max(1, len(summaries))
+    top = max([(s.total_mean_s or 0.0) + (s.total_sd_s or 0.0) for s in summaries] + [1.0])
+    scales = {"x": uplot.Scale(time=False, range=(0.5, n + 0.5)),
+              "y": uplot.Scale(range=(0.0, round(top * 1.15 + 0.5))),
+              "pct": uplot.Scale(range=(0.0, 105.0))}
+    axes = (uplot.Axis(scale="x", label="input", splits=tuple(float(i) for i in range(1, n + 1)),
+                       values=tuple(f"#{i}" for i in range(1, n + 1))),
+            uplot.Axis(scale="y", label="total time (s)"),
+            uplot.Axis(scale="pct", side=1, label="completed (%)", grid={"show": False}))
+    return scales, axes
 
 
 class TrialPanel:
@@ -94,9 +127,9 @@ class TrialPanel:
                                    points={"show": True, "size": 6}),
                       uplot.Series(label="completed (%)", stroke="#3aa657", width=0,
                                    scale="pct", points={"show": True, "size": 10}))
+            scales, axes = plot_layout([])
             self.plot = gui.add_uplot((np.zeros(1),) * 5, series, title="Per input",
-                                      aspect=1.6, scales={"x": uplot.Scale(time=False),
-                                                          "pct": uplot.Scale(range=(0, 100))})
+                                      aspect=1.3, scales=scales, axes=axes)
             self.compare = gui.add_markdown("")
         self.show_results()
 
@@ -115,9 +148,9 @@ class TrialPanel:
         records = self.results.records
         self.table.content = results_table(records)
         summaries = compare_inputs(records)
-        self.compare.content = comparison_table(summaries) + "\n\n" + "  \n".join(
-            f"input #{i + 1}: {md(s.input, 80)}" for i, s in enumerate(summaries))
+        self.compare.content = comparison_table(summaries)
         if summaries:
+            self.plot.scales, self.plot.axes = plot_layout(summaries)
             x = np.arange(1, len(summaries) + 1, dtype=float)
             mean = np.array([np.nan if s.total_mean_s is None else s.total_mean_s
                              for s in summaries])

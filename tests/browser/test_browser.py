@@ -346,3 +346,56 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
     finally:
         page.close()
         app.close()
+
+
+def test_the_trial_tables_fit_the_panel_and_the_comparison_plot_is_labelled(browser,
+                                                                             tmp_path):
+    """Kept trials of two inputs, with a long operator name: the results and comparison
+    tables fit inside the panel (nothing cut off), ratings have words for headers, and
+    the plot has one tick per input and its axes named."""
+    from console.recording.trial_results import TrialRecord
+
+    results = TrialResults(tmp_path)
+    for k, (who, inp, total) in enumerate([("Ann Longname-Operator", "demo", 21.0),
+                                           ("bo", "demo", 23.5), ("cy", "gizmo", 30.0)]):
+        results.add(TrialRecord(id=f"t{k}", started_at="2026-12-15T10:00:00Z", operator=who,
+                                input=inp, robot="hdt_adroit", preset="study",
+                                outcome="completed", left_buoy_s=5.0, right_buoy_s=total - 15,
+                                total_s=total, elapsed_s=total,
+                                questionnaire=dict.fromkeys(QUESTIONS, 4)))
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path))
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(app.url)
+        wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+        page.get_by_text("Buoy trial").click()
+        page.get_by_text("Compare inputs").click()
+        wait_for(page, lambda: page.locator("table").count() >= 3, 10)
+        wait_for(page, lambda: page.get_by_text("#2: gizmo").count() > 0, 10)
+        page.wait_for_timeout(500)
+        # Each table against the panel's column it sits in.
+        overflow = page.evaluate("""() => [...document.querySelectorAll('table')].map(t => {
+            let box = t.parentElement;
+            while (box && box.clientWidth >= t.scrollWidth && box.parentElement
+                   && !box.matches('.mantine-Paper-root')) box = box.parentElement;
+            const panel = t.closest('.mantine-Paper-root') || document.body;
+            return [t.getBoundingClientRect().right,
+                    panel.getBoundingClientRect().right, t.innerText.slice(0, 40)];
+        })""")
+        for right, panel_right, text in overflow:
+            assert right <= panel_right + 1, (text, right, panel_right)
+        assert page.locator("abbr[title='How easy was it to take a break?']").count() > 0
+        assert page.get_by_text("easy_break").count() == 0
+        # The plot as sent: a tick per input, named, and the top point inside the range.
+        (console,) = app.consoles.values()
+        plot = console.trial_panel.plot
+        assert plot.axes[0]["values"] == ("#1", "#2") and plot.axes[0]["label"] == "input"
+        assert plot.scales["x"]["range"] == (0.5, 2.5)
+        assert plot.scales["y"]["range"][1] > max(np.nanmax(plot.data[3]), 30.0)
+        page.get_by_text("Mean ratings").scroll_into_view_if_needed()
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(tmp_path / "trial_panel.png"))
+    finally:
+        page.close()
+        app.close()
