@@ -33,6 +33,7 @@ from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Controller, ResumePoint
 from console.pipeline.mapping import palm_offset_mm
+from console.pipeline.states import input_kind
 from console.pipeline.trial import TrialSpec
 from console.recording.mcap_recorder import McapRecorder
 from console.recording.trial_results import TrialRecord, TrialResults
@@ -183,6 +184,7 @@ def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSo
               *, keep_out: tuple[KeepOutBox, ...] | None = None,
               resume: ResumePoint | None = None) -> ControlLoop:
     controller = Controller(robot, params)
+    controller.states.set_input(input_kind(options.input_spec))
     if keep_out is not None:
         controller.set_keep_out(keep_out)
     if resume is not None:

@@ -88,3 +88,44 @@ def test_the_panels_enabled_commands_are_the_ones_that_act(state):
     assert acts(lambda sm: sm.toggle_pause(1.0)) == (state in PAUSES)
     assert acts(lambda sm: sm.home(1.0)) == (state in HOMES)
     assert acts(lambda sm: sm.reset(1.0)) == (state in RESETS)
+
+
+def test_each_input_is_spoken_of_in_its_own_words():
+    from console.pipeline.states import INPUT_KINDS, input_kind
+
+    assert input_kind("demo") == input_kind("leap") == input_kind("replay:x.json") == "hand"
+    assert input_kind("gamepad") == "gamepad"
+    for kind in INPUT_KINDS:
+        sm = OperatorStateMachine()
+        sm.set_input(kind)
+        words = [sm.message]
+        words.append(sm.start(0.5, hand_present=False).message)
+        sm.start(1.0, hand_present=True)
+        words.append(sm.message)
+        sm.toggle_pause(2.0)
+        words.append(sm.toggle_pause(3.0).message)  # locked
+        sm.lock_check(3.5, 0.0, 0.07)
+        words.append(sm.hand_missing_for(4.0, 1.0, 0.5).message)
+        said = " ".join(words)
+        if kind in ("gizmo", "gamepad"):
+            assert "hand" not in said.replace("the arm is holding", ""), said
+            assert "sensor" not in said and "camera" not in said
+            assert kind in said
+        elif kind == "webcam":
+            assert "camera" in said and "sensor" not in said
+        else:
+            assert "sensor" in said
+    with pytest.raises(ValueError, match="unknown input kind"):
+        OperatorStateMachine().set_input("telepathy")
+
+
+def test_rewording_keeps_a_special_message_and_names_the_operating_hand():
+    sm = OperatorStateMachine()
+    sm.hand = "left"
+    sm.start(0.0, hand_present=False)
+    special = sm.message
+    sm.set_input("webcam")
+    assert sm.message == special  # said for a reason: not replaced
+    sm.start(1.0, hand_present=True)
+    sm.hand_missing_for(2.0, 1.0, 0.5)
+    assert "left hand back in front of the camera" in sm.message

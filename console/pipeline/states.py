@@ -51,6 +51,45 @@ MESSAGES: dict[State, str] = {
                          "where it is",
 }
 
+# What the operator drives with changes what they are told: a hand over the Leap (the
+# messages above), a hand in front of a webcam, the gizmo in the scene, or a gamepad. Only
+# the sentences that name the hand differ; "start_without_hand" is S pressed with none.
+INPUT_KINDS = ("hand", "webcam", "gizmo", "gamepad")
+INPUT_MESSAGES: dict[str, dict[State | str, str]] = {
+    "hand": {"start_without_hand": "No right hand seen: place your right hand over the "
+                                   "sensor, then press S"},
+    "webcam": {
+        State.WAITING: "Hold your right hand up in front of the camera and press S to start",
+        State.HAND_LOST: "Hand lost: the arm is holding; bring your right hand back in front "
+                         "of the camera",
+        "start_without_hand": "No right hand seen: hold your right hand up in front of the "
+                              "camera, then press S",
+    },
+    "gizmo": {
+        State.WAITING: "Press S to start, then drag the gizmo: the arm follows it",
+        State.RUNNING: "Running: the arm follows the gizmo",
+        State.LOCKED: "Program is locked: drag the gizmo into the sphere to unlock",
+        State.HAND_LOST: "No gizmo pose: the arm is holding",
+        "start_without_hand": "No gizmo pose yet: press S again in a moment",
+    },
+    "gamepad": {
+        State.WAITING: "Press S to start, then hold LB and use the sticks: the arm follows",
+        State.RUNNING: "Running: hold LB and use the sticks to move the arm",
+        State.LOCKED: "Program is locked: hold LB and jog the tool into the sphere to unlock",
+        State.HAND_LOST: "LB released or the gamepad page stopped: the arm is holding; hold "
+                         "LB to go on",
+        "start_without_hand": "Nothing from the gamepad yet: open its page (the link under "
+                              "Control), hold LB, then press S",
+    },
+}
+
+
+def input_kind(input_spec: str) -> str:
+    """The words to use for an input (``--input``): a Leap, a replay of one or the demo's
+    synthetic hand are all "hand"."""
+    return input_spec if input_spec in INPUT_KINDS else "hand"
+
+
 FOLLOWING = frozenset({State.RUNNING, State.UNREACHABLE})
 HOLDING = frozenset(
     {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP,
@@ -80,6 +119,7 @@ class OperatorStateMachine:
     def __init__(self, now_s: float = 0.0) -> None:
         self.state = State.WAITING
         self.hand = "right"  # the operating hand, which the messages name
+        self.input = "hand"  # what the operator drives with (``INPUT_KINDS``)
         self.message = MESSAGES[State.WAITING]
         self.started = False  # a baseline exists
         self.linked = False  # measured states have come at least once
@@ -87,8 +127,23 @@ class OperatorStateMachine:
             Transition(now_s, State.WAITING, State.WAITING, "init", self.message)
         ]
 
+    def words(self, key: State | str) -> str:
+        """The sentence for a state (or a special case) in the words of the input in use."""
+        text = INPUT_MESSAGES[self.input].get(key) or MESSAGES[key]  # type: ignore[index]
+        return text.replace("right hand", f"{self.hand} hand")
+
+    def set_input(self, kind: str) -> None:
+        """Speak of this input from now on (``INPUT_KINDS``; ValueError otherwise); the
+        message in force is reworded when it is a state's plain one."""
+        if kind not in INPUT_KINDS:
+            raise ValueError(f"unknown input kind {kind!r}: {', '.join(INPUT_KINDS)}")
+        plain = self.message == self.words(self.state)
+        self.input = kind
+        if plain:
+            self.message = self.words(self.state)
+
     def _go(self, after: State, now_s: float, cause: str, message: str | None = None) -> Transition:
-        text = (message or MESSAGES[after]).replace("right hand", f"{self.hand} hand")
+        text = (message or self.words(after)).replace("right hand", f"{self.hand} hand")
         t = Transition(now_s, self.state, after, cause, text)
         self.state = after
         self.message = t.message
@@ -103,8 +158,7 @@ class OperatorStateMachine:
         if not hand_present:
             # Stay waiting, but say why S did nothing.
             return self._go(State.WAITING, now_s, "start_without_hand",
-                            "No right hand seen: place your right hand over the sensor, "
-                            "then press S")
+                            self.words("start_without_hand"))
         self.started = True
         return self._go(State.RUNNING, now_s, "start")
 

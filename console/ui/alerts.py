@@ -14,13 +14,21 @@ _STYLE = ("background:#c62828;color:#ffffff;padding:8px 12px;border-radius:6px;"
           "font-weight:600;font-family:sans-serif;font-size:0.95em")
 
 
+# Each state's name in words, for headings and the scene's label.
+STATE_TITLES: dict[State, str] = {
+    State.WAITING: "Waiting", State.RUNNING: "Running", State.PAUSED: "Paused",
+    State.LOCKED: "Locked", State.UNREACHABLE: "Out of reach", State.HAND_LOST: "Hand lost",
+    State.LINK_LOST: "Link lost", State.TRACKING_FAULT: "Not following",
+    State.ESTOP: "Emergency stop", State.HOMING: "Homing", State.POSE_MISMATCH: "Pose mismatch",
+}
+
+
 def alert_html(state: State, message: str) -> str:
-    """A red banner naming the fault, or "" when there is none."""
+    """A red banner with the fault's message (each says what happened: it is the heading
+    too), or "" when there is none."""
     if state not in ALERT_STATES:
         return ""
-    title = state.value.replace("_", " ").upper()
-    return (f'<div class="console-alert" style="{_STYLE}">{html.escape(title)}: '
-            f"{html.escape(message)}</div>")
+    return f'<div class="console-alert" style="{_STYLE}">{html.escape(message)}</div>'
 
 
 def loop_down_html(reason: str | None) -> str:

@@ -374,10 +374,12 @@ class ConsoleApp:
             settings_name=self.options.settings_name,
             get_keep_out=lambda: self.keep_out,
             set_keep_out=self.set_keep_out,
-            set_camera_background=client.scene.set_background_image)
+            set_camera_background=client.scene.set_background_image,
+            auto_start=self.options.auto_start)
         trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
                                  abort=self.abort_trial, may_act=in_control,
-                                 available=self.trial_spec is not None)
+                                 available=self.trial_spec is not None,
+                                 order=panel.trial_order)
         self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key)
         show_loop_down(self.consoles[cid], self.loop_down)
         self._show_control()

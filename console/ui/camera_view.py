@@ -32,7 +32,8 @@ class CameraView:
                  live: bool = True) -> None:
         self._set_background = set_background
         self._live = live  # a replay's frames are as old as the recording: no age
-        with gui.add_folder("Camera"):
+        self.folder = gui.add_folder("Camera")
+        with self.folder:
             self.image = gui.add_html("")
             self.age = gui.add_markdown("No camera.")
             self.large = gui.add_checkbox("Camera large (behind the 3D view)", False,

@@ -24,11 +24,11 @@ from console.inputs.replay import bundled_recordings
 from console.params import PRESETS, Params, load_params, preset_name, save_params
 from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import Command
-from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State
+from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State, input_kind
 from console.runtime.loop import Snapshot
-from console.ui.alerts import alert_html, set_content
+from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_view import CameraView
-from console.ui.tuning import CHOICES, RANGES, SWITCHES
+from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES
 from console.web.escape import md
 
 PLOT_SECONDS = 6.0
@@ -59,6 +59,40 @@ def input_choices(current: str) -> list[str]:
     return choices
 
 
+def add_control(gui: viser.GuiApi, name: str, p: Params) -> Any:
+    """The slider, switch or picker of one parameter, showing its value in ``p``."""
+    value = getattr(p, name)
+    if name in SWITCHES:
+        return gui.add_checkbox(SWITCHES[name], initial_value=value)
+    if name in CHOICES:
+        label, options = CHOICES[name]
+        return gui.add_dropdown(label, options, initial_value=value.value)
+    r = RANGES[name]
+    is_int = isinstance(value, int)
+    return gui.add_slider(r.label, min=int(r.low) if is_int else r.low,
+                          max=int(r.high) if is_int else r.high,
+                          step=int(r.step) if is_int else r.step, initial_value=value)
+
+
+def input_note(input_spec: str, auto_start: bool) -> str:
+    """One line under the input picker: what this input is and what the operator does."""
+    kind = input_kind(input_spec)
+    if input_spec == "demo":
+        return ("The demo operator is a scripted right hand repeating the buoy trial"
+                + (": it starts the arm by itself (as if S were pressed once its hand is "
+                   "seen)." if auto_start else "; press S to start."))
+    if input_spec.startswith("replay:"):
+        return "A recorded hand, played once; then the arm holds (hand lost)."
+    if kind == "gizmo":
+        return "Drag the gizmo in the scene (in the tab in control): the arm follows it."
+    if kind == "gamepad":
+        return "Open your gamepad page (the link under Control); hold LB to move the arm."
+    if kind == "webcam":
+        return ("Open your webcam page (the link under Control) and hold your hand up in "
+                "front of the camera.")
+    return "A Leap Motion controller, through its service: hold your hand over it."
+
+
 class ControlPanel:
     def __init__(
         self,
@@ -80,6 +114,7 @@ class ControlPanel:
         get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
         set_camera_background: Callable[[Any], Any] | None = None,
+        auto_start: bool = False,
     ) -> None:
         self._send = send
         self._in_control = False
@@ -90,6 +125,7 @@ class ControlPanel:
         self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
         self.input_status = ""  # what a live input says of itself (connection, device)
+        self._hand_input = input_kind(input_spec) in ("hand", "webcam")  # a tracked hand
         self.link_status = ""  # what the link says of itself (endpoints, states coming)
         self.joint_names = joint_names
 
@@ -105,6 +141,8 @@ class ControlPanel:
         self.action_note = gui.add_markdown("")  # why a control did nothing
         # The vehicle's camera: what a pilot works from, so near the top.
         self.camera_view = CameraView(gui, set_camera_background)
+        # Where the trial's folders go: right after the camera, above the tuning.
+        self.trial_order = float(self.camera_view.folder.order) + 0.5
         for handle, cmd in ((self.start_button, Command.START),
                             (self.pause_button, Command.TOGGLE_PAUSE),
                             (self.home_button, Command.HOME),
@@ -127,6 +165,7 @@ class ControlPanel:
         with gui.add_folder("Robot and input"):
             self.robot_dropdown = gui.add_dropdown("Robot", robots, initial_value=robot)
             self.input_dropdown = gui.add_dropdown("Input", inputs, initial_value=input_spec)
+            self.input_note = gui.add_markdown(md(input_note(input_spec, auto_start)))
             apply = self.switch_button = gui.add_button("Switch")
             apply.on_click(self._acting(lambda: on_switch(self.robot_dropdown.value,
                                                           self.input_dropdown.value)))
@@ -140,19 +179,12 @@ class ControlPanel:
                                            initial_value=preset_name(p))
             self.preset_button = gui.add_button("Apply preset")
             self.preset_button.on_click(self._acting(self._apply_preset))
-            for name, r in RANGES.items():
-                value = getattr(p, name)
-                is_int = isinstance(value, int)
-                h = gui.add_slider(r.label, min=int(r.low) if is_int else r.low,
-                                   max=int(r.high) if is_int else r.high,
-                                   step=int(r.step) if is_int else r.step,
-                                   initial_value=value)
-                self.controls[name] = h
-            for name, label in SWITCHES.items():
-                self.controls[name] = gui.add_checkbox(label, initial_value=getattr(p, name))
-            for name, (label, options) in CHOICES.items():
-                self.controls[name] = gui.add_dropdown(
-                    label, options, initial_value=getattr(p, name).value)
+            for name in FIRST:
+                self.controls[name] = add_control(gui, name, p)
+            for group, names in GROUPS.items():
+                with gui.add_folder(group, expand_by_default=False):
+                    for name in names:
+                        self.controls[name] = add_control(gui, name, p)
             for name, h in self.controls.items():
                 h.on_update(self._acting(lambda n=name: self._control_changed(n),
                                          refused=lambda: self.show_params(get_params())))
@@ -366,15 +398,14 @@ class ControlPanel:
         confidence = f"{tick.hand_confidence:.2f}" if seen else "no hand"
         # Messages name keep-out volumes and joints, which operators and files name.
         alert = alert_html(tick.state, tick.message)
-        # A fault's message is in its red banner: said once.
-        lines = [f"### {tick.state.value.replace('_', ' ').upper()}"]
-        if not alert:
-            lines.append(md(tick.message))
+        # A fault's message is in its red banner, which is its heading too: said once.
+        lines = [] if alert else [f"### {STATE_TITLES[tick.state]}", md(tick.message)]
         if tick.state is State.UNREACHABLE and "not reachable" not in tick.message:
             lines.append("**Position not reachable**")
         if tick.notice:
             lines.append(f"*{md(tick.notice)}*")
-        lines.append(f"Hand confidence: {confidence}")
+        if self._hand_input:  # the gizmo's and the gamepad's hands are always sure
+            lines.append(f"Hand confidence: {confidence}")
         if self.input_status:
             lines.append(f"Input: {md(self.input_status)}")
         if self.link_status:

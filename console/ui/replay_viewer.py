@@ -24,7 +24,7 @@ from console.pipeline.controller import TickResult
 from console.pipeline.states import State
 from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
 from console.robots.config import Robot, load_robot
-from console.ui.alerts import alert_html, set_content
+from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_view import CameraView
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
@@ -244,10 +244,11 @@ class ReplayViewer:
         measured = moment.measured if moment.measured is not None \
             and len(moment.measured) == len(self.robot.joint_names) else None
         self.scene.draw(tick, measured, self.params.lock_radius_m, dragging=False)
-        lines = [f"### {tick.state.value.replace('_', ' ').upper()}", md(moment.message or ""),
-                 f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
+        alert = alert_html(tick.state, moment.message)
+        lines = ([] if alert else [f"### {STATE_TITLES[tick.state]}", md(moment.message or "")]) \
+            + [f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
         set_content(self.status, "\n\n".join(lines))
-        set_content(self.alert, alert_html(tick.state, moment.message))
+        set_content(self.alert, alert)
         set_content(self.events, "\n".join(f"- {md(describe_event(e), 200)}"
                                            for e in moment.events))
         self.camera_view.draw(moment.camera, "")

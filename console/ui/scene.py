@@ -22,6 +22,7 @@ from console.pipeline.states import State
 from console.pipeline.trial import TrialPhase, TrialSpec, TrialStatus
 from console.robots.config import Robot
 from console.robots.paths import resolve_package_uri
+from console.ui.alerts import STATE_TITLES
 
 GHOST_RGBA = (0.35, 0.65, 1.0, 0.35)
 TOO_CLOSE_RGBA = (0.95, 0.12, 0.1, 0.6)
@@ -324,7 +325,7 @@ class ConsoleScene:
                 self.lock_sphere.visible = locked
             # The state's name only (its message is in the panel), above the base, clear of
             # the tool and the target.
-            self.label.text = tick.state.value.replace("_", " ").upper()
+            self.label.text = STATE_TITLES[tick.state].upper()
             if not self._trail or np.linalg.norm(ee.translation - self._trail[-1]) > 0.002:
                 self._trail.append(ee.translation.copy())
                 self.trail.points = np.array(self._trail)

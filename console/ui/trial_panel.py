@@ -91,7 +91,9 @@ def plot_layout(summaries: list[InputSummary]) -> tuple[dict[str, uplot.Scale],
 class TrialPanel:
     def __init__(self, gui: viser.GuiApi, results: TrialResults, *,
                  start: Callable[[str], None], abort: Callable[[], None],
-                 may_act: Callable[[], bool], available: bool) -> None:
+                 may_act: Callable[[], bool], available: bool,
+                 order: float | None = None) -> None:
+        """``order``: where in the panel its folders go (viser's order; None: last)."""
         self.results = results
         self._may_act = may_act
         self._available = available
@@ -99,7 +101,10 @@ class TrialPanel:
         self._start = start
         self._abort = abort
         self.answer_for: str | None = None  # the trial the questionnaire is about
-        with gui.add_folder("Buoy trial", expand_by_default=False):
+        def place(k: int) -> float | None:
+            return None if order is None else order + 0.01 * k
+
+        with gui.add_folder("Buoy trial", order=place(0), expand_by_default=False):
             self.status = gui.add_markdown("Trial ready: press Start trial" if available else
                                            "This robot has no buoys in its settings")
             self.operator = gui.add_text("Operator", initial_value="anonymous")
@@ -111,13 +116,13 @@ class TrialPanel:
             export = gui.add_button("Export CSV")
             export.on_click(self._acting(self._export))
             self.note = gui.add_markdown(md(results.note))
-        with gui.add_folder("Questionnaire", expand_by_default=False):
+        with gui.add_folder("Questionnaire", order=place(1), expand_by_default=False):
             self.question_note = gui.add_markdown("Finish a trial, then rate it here.")
             self.ratings = {name: gui.add_slider(text, min=1, max=5, step=1, initial_value=3)
                             for name, text in QUESTIONS.items()}
             self.save_answers = gui.add_button("Save answers", disabled=True)
             self.save_answers.on_click(self._acting(lambda _e: self._save_answers()))
-        with gui.add_folder("Compare inputs", expand_by_default=False):
+        with gui.add_folder("Compare inputs", order=place(2), expand_by_default=False):
             series = (uplot.Series(label="input #"),
                       uplot.Series(label="total mean (s)", stroke="#3b6fd9", width=0,
                                    points={"show": True, "size": 12}),

@@ -67,6 +67,43 @@ SWITCHES = {"one_euro": "One Euro filter", "position_only": "Position only IK",
             "collision_check": "Collision check"}
 
 
+# How the panel lays the parameters out: the preset and the scale first (what an operator
+# changes first), then one folder per stage of the pipeline, collapsed.
+FIRST = ("scale_m_per_mm",)
+GROUPS: dict[str, tuple[str, ...]] = {
+    "Hand input filters": (
+        "operating_hand", "min_confidence", "max_palm_speed_m_s", "hand_lost_timeout_s",
+        "deadband_position_m", "deadband_orientation_rad", "mean_window", "one_euro",
+        "one_euro_min_cutoff_hz", "one_euro_beta", "one_euro_d_cutoff_hz",
+        "one_euro_rot_min_cutoff_hz", "one_euro_rot_beta", "one_euro_noise_floor",
+        "play_noise_sigmas", "play_position_m", "play_orientation_rad", "prediction_s"),
+    "Inverse kinematics": (
+        "solve_mode", "position_only", "follow_nearest", "ik_budget_s",
+        "ik_budget_unreachable_s", "ik_tolerance", "singularity_slow_cond",
+        "singularity_stop_cond"),
+    "Output smoothing": (
+        "output_limit", "alpha", "beta", "sample_time_s", "median_window",
+        "velocity_limit_rad_s", "acceleration_limit_rad_s2", "jerk_limit_rad_s3",
+        "jump_threshold_rad", "jump_speed_fraction"),
+    "Safety": (
+        "lock_radius_m", "collision_check", "collision_slow_distance_m",
+        "collision_stop_distance_m", "link_timeout_s", "tracking_tolerance_rad",
+        "tracking_fault_s", "pose_mismatch_rad"),
+}
+
+
+def group_of(name: str) -> str | None:
+    """The folder a parameter's control is in (None: at the top of Tuning)."""
+    return next((g for g, names in GROUPS.items() if name in names), None)
+
+
+def panel_order() -> tuple[str, ...]:
+    """Every parameter, in the order the panel adds its control."""
+    return FIRST + tuple(n for names in GROUPS.values() for n in names)
+
+
 def all_controls_cover_params() -> bool:
     names = set(Params().to_dict())
-    return names == set(RANGES) | set(CHOICES) | set(SWITCHES)
+    order = panel_order()
+    return names == set(RANGES) | set(CHOICES) | set(SWITCHES) == set(order) \
+        and len(order) == len(set(order))

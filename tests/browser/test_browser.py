@@ -26,7 +26,7 @@ from console.robots import load_robot
 from console.runner import TrialOptions
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
-from console.ui.tuning import RANGES
+from console.ui.tuning import RANGES, group_of
 from tests.browser_tabs import VIEW, drag_gizmo, wait_for
 
 pytest.importorskip("playwright.sync_api")
@@ -53,6 +53,18 @@ def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]
 
 def state(app: ConsoleApp) -> State:
     return app.loop.snapshot().tick.state
+
+
+def slider(page, name: str):
+    """A parameter's slider thumb, its folder in the Tuning folder opened."""
+    row = page.locator("div", has=page.get_by_text(RANGES[name].label, exact=True)).filter(
+        has=page.locator('[role="slider"]')).last  # the innermost: the control's own row
+    thumb = row.locator('[role="slider"]')
+    group = group_of(name)
+    if group is not None and not thumb.is_visible():
+        page.get_by_text(group, exact=True).click()
+        wait_for(page, thumb.is_visible)
+    return thumb
 
 
 def screenshot(page) -> np.ndarray:
@@ -101,8 +113,7 @@ def test_keys_s_space_and_escape(console):
 
 def test_a_slider_change_reaches_the_running_pipeline(console):
     app, page, _ = console
-    index = list(RANGES).index("velocity_limit_rad_s")
-    thumb = page.locator('[role="slider"]').nth(index)
+    thumb = slider(page, "velocity_limit_rad_s")
     assert thumb.get_attribute("aria-valuenow") == "0.5"
     thumb.focus()
     page.keyboard.press("ArrowRight")
@@ -115,7 +126,7 @@ def test_a_slider_change_reaches_the_running_pipeline(console):
 
 def test_settings_save_reset_and_load_from_the_panel(console):
     app, page, _ = console
-    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("velocity_limit_rad_s"))
+    thumb = slider(page, "velocity_limit_rad_s")
     thumb.focus()
     page.keyboard.press("ArrowRight")
     wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
@@ -137,7 +148,7 @@ def test_the_study_preset_is_one_click_away(console):
     page.get_by_role("option", name="study", exact=True).click()
     page.get_by_role("button", name="Apply preset").click()
     wait_for(page, lambda: app.loop.snapshot().params == PRESETS["study"])
-    thumb = page.locator('[role="slider"]').nth(list(RANGES).index("alpha"))
+    thumb = slider(page, "alpha")
     wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.4")  # the study's
     page.get_by_role("combobox", name="Preset").click()
     page.get_by_role("option", name="adaptive", exact=True).click()
@@ -399,3 +410,41 @@ def test_the_trial_tables_fit_the_panel_and_the_comparison_plot_is_labelled(brow
     finally:
         page.close()
         app.close()
+
+
+def test_the_panel_speaks_of_the_gizmo_and_says_an_emergency_stop_once(console):
+    """With the gizmo as input nothing speaks of a hand over a sensor; in an e-stop its
+    sentence is in the page once (the red banner), and the scene's label names the state."""
+    app, page, _ = console
+    wait_for(page, lambda: page.get_by_text("drag the gizmo: the arm follows it").count() > 0)
+    for words in ("over the sensor", "your right hand", "Hand confidence"):
+        assert page.get_by_text(words).count() == 0, words
+    page.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
+    wait_for(page, lambda: state(app) is State.ESTOP)
+    sentence = "the arm is stopped; reset to continue"
+    wait_for(page, lambda: page.get_by_text(sentence).count() == 1)
+    page.wait_for_timeout(500)
+    assert page.locator("body").inner_text().count(sentence) == 1
+    assert app.scene.label.text == "EMERGENCY STOP"
+    page.get_by_role("button", name="Reset after emergency stop").click()
+    wait_for(page, lambda: page.get_by_role("heading", name="Waiting").count() == 1)
+
+
+def test_the_panel_puts_what_an_operator_needs_first(console):
+    """Status, camera and trial above the tuning; the tuning's preset and scale in view,
+    its stages in folders that start closed; the input's note under its picker."""
+    _, page, _ = console
+
+    def top(text: str) -> float:
+        return page.get_by_text(text, exact=True).first.bounding_box()["y"]
+
+    assert top("Camera") < top("Buoy trial") < top("Robot and input") < top("Tuning")
+    assert top("Tuning") < top("Hand input filters") < top("Inverse kinematics") \
+        < top("Output smoothing") < top("Safety")
+    assert page.get_by_text("Scale (m per mm)", exact=True).is_visible()
+    for label in ("Alpha", "Lock radius (m)", "IK time budget (s)", "Mean window"):
+        assert not page.get_by_text(label, exact=True).is_visible(), label
+    assert page.get_by_text("Drag the gizmo in the scene").count() == 1
+    page.get_by_text("Safety", exact=True).click()
+    wait_for(page, lambda: page.get_by_text("Lock radius (m)", exact=True).is_visible())
+    assert page.locator("body").inner_text().count("Gesture teleoperation console") == 1

@@ -111,11 +111,11 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         wait_for(page, lambda: viewer.position_s() > run.duration_s - 0.02)
         wait_for(page, lambda: viewer.shown is not None
                  and viewer.shown.time_s > run.duration_s - 0.02)
-        page.get_by_text("RUNNING", exact=True).wait_for(timeout=5000)
+        page.get_by_text("Running", exact=True).wait_for(timeout=5000)
         assert np.array_equal(viewer.scene._last_q, run.commands.values[-1])
         page.keyboard.press("Home")
         wait_for(page, lambda: viewer.position_s() < 0.02)
-        page.get_by_text("WAITING", exact=True).wait_for(timeout=5000)
+        page.get_by_text("Waiting", exact=True).wait_for(timeout=5000)
         page.get_by_role("button", name="Play").click()
         wait_for(page, lambda: viewer.position_s() > 0.5)
         # Events in words, not the recording's raw fields.
