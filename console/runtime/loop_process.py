@@ -63,7 +63,10 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     try:
         loop = build_loop(spec)
     except BaseException as exc:  # told to the UI, which shows it
-        results_out.send(("failed", f"{type(exc).__name__}: {exc}"))
+        # A bad input, robot or port says what is wrong itself; anything else names its kind.
+        said = str(exc) if isinstance(exc, ValueError | OSError) and str(exc) \
+            else f"{type(exc).__name__}: {exc}"
+        results_out.send(("failed", said))
         return
     writer = SnapshotWriter(buffer)
 

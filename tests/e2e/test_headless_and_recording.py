@@ -133,7 +133,8 @@ def test_a_browser_console_whose_input_cannot_start_says_why_in_one_line(tmp_pat
     try:
         cases = [(["--input", "webcam", "--web-port", str(blocker.getsockname()[1])],
                   "address already in use"),
-                 (["--input", "replay:/no/such/file.json.gz"], "no such recording")]
+                 (["--input", "replay:/no/such/file.json.gz"], "no such recording"),
+                 (["--input", "bogus"], "use demo, leap, webcam, gamepad, gizmo or replay")]
         for args, reason in cases:
             proc = run_console(*args, "--port", str(free_port()), "--sessions",
                                str(tmp_path))
@@ -141,6 +142,7 @@ def test_a_browser_console_whose_input_cannot_start_says_why_in_one_line(tmp_pat
             lines = [line for line in proc.stderr.splitlines() if line.strip()]
             assert len(lines) == 1 and lines[0].startswith("error:") and reason in lines[0]
             assert "viser" not in proc.stdout and "Traceback" not in proc.stderr
+            assert "Error:" not in lines[0]  # the reason, not the exception's class
     finally:
         blocker.close()
 
