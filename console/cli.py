@@ -20,6 +20,7 @@ from console.params import PRESETS, Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
 from console.runner import RunOptions, TrialOptions
+from console.web.tls import TlsError, TlsFiles, certificate_for
 
 
 def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
@@ -69,7 +70,9 @@ def add_console_arguments(p: Any) -> None:
                    help="hand source: 'demo' (scripted operator, default), 'leap' (the Leap "
                         "Motion service, see --leap-url), 'webcam' (hand tracking in a "
                         "browser tab, MediaPipe), 'gamepad' (jog with a gamepad in a browser "
-                        "tab), 'gizmo' (drag the target in the browser) or 'replay:FILE' (a "
+                        "tab), 'xr' (hand tracking in a VR/AR headset's browser, WebXR; "
+                        "see --tls), 'gizmo' (drag the target in the browser) or "
+                        "'replay:FILE' (a "
                         "Leap .json.gz recording or a console .mcap; replay:grab, replay:wave "
                         "... the recordings that come with the console)")
     p.add_argument("--web-port", type=int, default=WEB_PORT,
@@ -125,6 +128,15 @@ def add_console_arguments(p: Any) -> None:
                         "machine, say): pages from http(s)://HOST:PORT may connect "
                         "(repeatable; the address it listens on, and for a loopback address "
                         "localhost, are always accepted)")
+    p.add_argument("--tls", action="store_true",
+                   help="serve the web pages (webcam, gamepad, headset) over HTTPS: WebXR "
+                        "needs it from another machine. A self-signed certificate is made at "
+                        "first start in the --sessions folder's tls/ (its fingerprint "
+                        "printed), or give --tls-cert and --tls-key")
+    p.add_argument("--tls-cert", type=Path, metavar="PEM",
+                   help="with --tls: the certificate (chain) to serve")
+    p.add_argument("--tls-key", type=Path, metavar="PEM",
+                   help="with --tls: its private key")
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
                    help="also serve the run live to Foxglove (Foxglove WebSocket protocol) on "
                         "127.0.0.1:PORT (default 8765): the arm, /tf, joint commands and "
@@ -172,6 +184,22 @@ def record_path(args: argparse.Namespace) -> Path | None:
     return session_recording_path(args.sessions)
 
 
+def web_tls(args: argparse.Namespace) -> TlsFiles | None:
+    """The web pages' certificate (--tls), made or checked now, before anything starts;
+    its fingerprint printed. TlsError (a ValueError) when it cannot be used."""
+    if not args.tls:
+        if args.tls_cert is not None or args.tls_key is not None:
+            raise TlsError("--tls-cert and --tls-key need --tls")
+        return None
+    from console.web.origin import server_names
+
+    names = tuple(sorted(server_names(args.host, args.allow_origin)))
+    files, made = certificate_for(args.sessions, names, args.tls_cert, args.tls_key)
+    print(f"web pages over HTTPS with {files.cert}" + (" (made now)" if made else "")
+          + f"; SHA-256 fingerprint {files.fingerprint()}", flush=True)
+    return files
+
+
 def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptions | None,
                 **overrides: Any) -> RunOptions:
     """The run the command line asks for (headless, or a trial's), written once."""
@@ -181,7 +209,7 @@ def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptio
         quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
         web_host=args.host, web_port=args.web_port, web_key=web_key,
         allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove, sim=args.sim,
-        camera=not args.no_camera)
+        camera=not args.no_camera, web_tls=web_tls(args))
     return replace(options, **overrides)
 
 
@@ -253,8 +281,12 @@ def run_trial_command(argv: list[str]) -> int:
         return 2
     from console.runner import run_trial_headless
 
-    options = run_options(args, web_key, zenoh, quiet=args.quiet or args.json,
-                          auto_start=False, duration_s=None, report=None)
+    try:
+        options = run_options(args, web_key, zenoh, quiet=args.quiet or args.json,
+                              auto_start=False, duration_s=None, report=None)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
@@ -295,8 +327,8 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=access_token(args),
-            allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove),
-            report=args.report)
+            allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove,
+            web_tls=web_tls(args)), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

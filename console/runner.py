@@ -42,6 +42,7 @@ from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
 from console.runtime.trials import TrialKeeper, operator_name
 from console.web.origin import is_loopback
+from console.web.tls import TlsFiles
 
 if TYPE_CHECKING:
     from console.links.zenoh_link import ZenohOptions
@@ -67,6 +68,7 @@ class RunOptions:
     # None: on loopback any page of the console's own origin drives the arm, elsewhere none.
     web_key: str | None = None
     web_open: bool = False  # no key needed (a loopback console without a token)
+    web_tls: TlsFiles | None = None  # serve the web pages over HTTPS with these
     allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
     sim: str = "servo"  # the embedded arm: "servo" (the servo model) or "mujoco" (physics)
@@ -88,26 +90,29 @@ def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> Scr
 def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
                 leap_url: str = LEAP_URL, web_host: str = "127.0.0.1",
                 web_port: int = WEB_PORT, web_key: str | None = None,
-                web_open: bool = False, allow_origins: tuple[str, ...] = ()) -> InputSource:
-    """``demo``, ``leap`` (the Leap service at leap_url), ``webcam`` or ``gamepad`` (the
-    console's web pages, served on web_host:web_port: only a page with ``web_key`` drives
+                web_open: bool = False, allow_origins: tuple[str, ...] = (),
+                web_tls: TlsFiles | None = None) -> InputSource:
+    """``demo``, ``leap`` (the Leap service at leap_url), ``webcam``, ``gamepad`` or
+    ``xr`` (the console's web pages, served on web_host:web_port, over HTTPS with
+    ``web_tls``: only a page with ``web_key`` drives
     the arm, or any page of their origin when ``web_open``) or ``replay:FILE`` (a Leap
     .json.gz recording or a console .mcap; a bundled recording by its name)."""
     if spec == "demo":
         return demo or ScriptedOperator()
     if spec == "leap":
         return LeapServiceSource(leap_url)
-    if spec in ("webcam", "gamepad"):
+    if spec in ("webcam", "gamepad", "xr"):
         return BrowserHandSource(spec, web_host, web_port, accept_key=web_key,
-                                 open_access=web_open, allow_origins=allow_origins)
+                                 open_access=web_open, allow_origins=allow_origins,
+                                 tls=web_tls)
     if spec.startswith("replay:"):
         path = recording_path(spec[len("replay:"):])
         if not path.is_file():
             raise ValueError(f"no such recording: {path} (the bundled ones: "
                              f"{', '.join(bundled_recordings())})")
         return ReplaySource.from_file(path, speed)
-    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad, gizmo or "
-                     "replay:FILE")
+    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad, xr, gizmo "
+                     "or replay:FILE")
 
 
 def simulated_arm(controller: Controller) -> SimulatedArm:
@@ -160,7 +165,7 @@ def loop_source(robot: Robot, spec: LoopSpec, out: TextIO | None = None) -> Inpu
         if o.input_spec == "demo" and spec.trial is not None else None
     source = make_source(o.input_spec, o.speed, demo, o.leap_url, o.web_host, o.web_port,
                          web_key=o.web_key, web_open=o.web_open,
-                         allow_origins=o.allow_origins)
+                         allow_origins=o.allow_origins, web_tls=o.web_tls)
     if out is not None and isinstance(source, BrowserHandSource):
         key = f"?key={o.web_key}" if o.web_key else ""
         print(f"{source.kind} page: {source.page_url}{key}", file=out, flush=True)

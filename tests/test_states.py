@@ -113,6 +113,8 @@ def test_each_input_is_spoken_of_in_its_own_words():
             assert kind in said
         elif kind == "webcam":
             assert "camera" in said and "sensor" not in said
+        elif kind == "xr":
+            assert "headset" in said and "sensor" not in said
         else:
             assert "sensor" in said
     with pytest.raises(ValueError, match="unknown input kind"):

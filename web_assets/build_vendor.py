@@ -3,6 +3,10 @@ time only: nothing is downloaded at run time).
 
 - MediaPipe's vision tasks (``@mediapipe/tasks-vision`` from npm): the JS bundle and the
   wasm files, from ``web_assets/package.json`` / ``package-lock.json``.
+- three.js (``three`` from npm): the headset page's scene (``three.module.js`` and the
+  ``three.core.js`` it imports).
+- IWER (``iwer``, Meta's WebXR emulation runtime) stays in ``node_modules/``: the tests put
+  it into the headset page; the console never serves it.
 - The hand-landmarker model: npm ships none, but the PyPI ``mediapipe`` 0.10.21 wheel has
   ``palm_detection_full.tflite`` and ``hand_landmark_full.tflite``; stored uncompressed in
   one zip as ``hand_detector.tflite`` and ``hand_landmarks_detector.tflite`` they are the
@@ -40,6 +44,14 @@ def vision_tasks() -> None:
         shutil.copy2(f, out / "wasm" / f.name)
 
 
+def three() -> None:
+    package = HERE / "node_modules" / "three" / "build"
+    out = VENDOR / "three"
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("three.module.js", "three.core.js"):
+        shutil.copy2(package / name, out / name)
+
+
 def hand_model() -> None:
     wheels = BUILD / "wheels"
     wheels.mkdir(parents=True, exist_ok=True)
@@ -59,5 +71,6 @@ def hand_model() -> None:
 if __name__ == "__main__":
     VENDOR.mkdir(exist_ok=True)
     vision_tasks()
+    three()
     hand_model()
     print(f"built {VENDOR}")

@@ -36,10 +36,14 @@ export function handSocket(pageInput, pairing) {
       let msg;
       try { msg = JSON.parse(event.data); } catch { return; }
       if (!msg || msg.kind !== "status") return;
+      const lock = msg.lock;
+      const number = (v) => typeof v === "number" && Number.isFinite(v);
       Object.assign(status, {
         driving: msg.driving === true, why: String(msg.why || ""),
         input: String(msg.input || ""), state: String(msg.state || ""),
         message: String(msg.message || ""),
+        lock: lock && Array.isArray(lock.offset_mm) && lock.offset_mm.length === 3
+          && lock.offset_mm.every(number) && number(lock.radius_mm) ? lock : null,
       });
       show();
     };

@@ -97,39 +97,52 @@ def landmarks_to_frame(world_m: Any, image: Any, handedness: str, score: float, 
     # Tracker frame, mm, relative to the nominal point over the device.
     points = (CAMERA_TO_LEAP @ (world + translation).T).T * 1000.0
     points += np.array([0.0, PALM_HEIGHT_MM, -camera.depth_m * 1000.0])
-    palm = points[list(PALM)].mean(axis=0)
+    return hand_frame(points, label, score, t_s, frame_id, hand_id)
+
+
+def hand_frame(points_mm: np.ndarray, label: str, confidence: float, t_s: float,
+               frame_id: int, hand_id: int = 1,
+               metacarpals_mm: np.ndarray | None = None) -> dict[str, Any]:
+    """A Leap v6 frame of one hand from its 21 joints in MediaPipe's order, in the
+    tracker's frame (mm); ``metacarpals_mm`` (4 x 3, index to pinky), where a tracker
+    gives the metacarpals' bases (the Leap's carpPosition; else the wrist)."""
+    palm = points_mm[list(PALM)].mean(axis=0)
     sign = 1.0 if label == "right" else -1.0
-    normal = _unit(sign * np.cross(points[5] - points[WRIST], points[17] - points[WRIST]))
-    direction = _unit(points[9] - points[WRIST])
+    normal = _unit(sign * np.cross(points_mm[5] - points_mm[WRIST],
+                                   points_mm[17] - points_mm[WRIST]))
+    direction = _unit(points_mm[9] - points_mm[WRIST])
     direction = _unit(direction - normal * float(direction @ normal))
     pointables = []
     curls = []
     for kind, (carp, mcp, pip, dip, tip) in FINGERS:
-        bones = points[[mcp, pip, dip, tip]]
+        bones = points_mm[[mcp, pip, dip, tip]]
         length = float(np.sum(np.linalg.norm(np.diff(bones, axis=0), axis=1)))
-        reach = _unit(points[tip] - points[mcp]) if length > 1e-6 else direction
+        reach = _unit(points_mm[tip] - points_mm[mcp]) if length > 1e-6 else direction
         if kind > 0:
             curls.append(math.acos(max(-1.0, min(1.0, float(reach @ direction)))))
+        base = metacarpals_mm[kind - 1] if metacarpals_mm is not None and kind > 0 \
+            else points_mm[carp]
         pointables.append({
             "id": hand_id * 10 + kind, "handId": hand_id, "type": kind, "tool": False,
-            "carpPosition": points[carp].round(3).tolist(),
-            "mcpPosition": points[mcp].round(3).tolist(),
-            "pipPosition": points[pip].round(3).tolist(),
-            "dipPosition": points[dip].round(3).tolist(),
-            "tipPosition": points[tip].round(3).tolist(),
-            "direction": _unit(points[tip] - points[dip]).round(6).tolist(),
+            "carpPosition": base.round(3).tolist(),
+            "mcpPosition": points_mm[mcp].round(3).tolist(),
+            "pipPosition": points_mm[pip].round(3).tolist(),
+            "dipPosition": points_mm[dip].round(3).tolist(),
+            "tipPosition": points_mm[tip].round(3).tolist(),
+            "direction": _unit(points_mm[tip] - points_mm[dip]).round(6).tolist(),
             "length": round(length, 3), "width": 18.0,
             "extended": bool(float(reach @ direction) > 0.5),
         })
     # Grab: how far the four fingers curl (a fist bends each about 3 pi / 4 back);
     # pinch: thumb tip to index tip, 20 mm (touching) to 80 mm (apart).
     grab = min(1.0, max(0.0, float(np.mean(curls)) / (0.75 * math.pi)))
-    pinch_mm = float(np.linalg.norm(points[4] - points[8]))
+    pinch_mm = float(np.linalg.norm(points_mm[4] - points_mm[8]))
     pinch = min(1.0, max(0.0, 1.0 - (pinch_mm - 20.0) / 60.0))
     return {
         "id": frame_id, "timestamp": round(t_s * 1e6),
         "hands": [{
-            "id": hand_id, "type": label, "confidence": float(min(1.0, max(0.0, score))),
+            "id": hand_id, "type": label,
+            "confidence": float(min(1.0, max(0.0, confidence))),
             "palmPosition": palm.round(3).tolist(), "palmNormal": normal.round(6).tolist(),
             "direction": direction.round(6).tolist(), "grabStrength": round(grab, 4),
             "pinchStrength": round(pinch, 4),

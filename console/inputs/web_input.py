@@ -1,4 +1,5 @@
-"""Hands from the browser: the webcam page (MediaPipe) and the gamepad page.
+"""Hands from the browser: the webcam page (MediaPipe), the gamepad page and the headset
+page (WebXR hands).
 
 viser serves no custom routes, so this is a small server of its own on another port
 (default 8090): it serves ``web_assets/`` (the two pages, MediaPipe's wasm files and the
@@ -9,8 +10,13 @@ the pages' messages on ``/hand``:
      "hands": [{"world": [[x, y, z] x 21], "image": [[x, y, z] x 21],
                 "handedness": "Left", "score": 0.97}]}
     {"kind": "gamepad", "t": ms, "axes": [...], "buttons": [...]}
+    {"kind": "xrhands", "t": ms, "origin": [x, y, z], "yaw": rad,
+     "hands": [{"handedness": "right", "joints": [[x, y, z, qx, qy, qz, qw] x 25]}]}
 
-and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``). Only the
+and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``,
+``inputs.xr_hands``). Each connection may send ``MESSAGES_PER_S`` messages a second
+(bursts of ``MESSAGES_BURST``; a headset sends one per displayed frame, 72-120 Hz); the
+rest are dropped and counted as a flood. Only the
 kind the console was started with drives the arm; the other kind, and anything malformed,
 is dropped and counted by reason. A page that stops sending, or closes, is a hand lost.
 
@@ -18,7 +24,12 @@ Each page is told, on its socket, whether it is driving and why not, and the arm
 whenever that changes (``page_status``):
 
     {"kind": "status", "driving": true, "why": "", "input": "webcam",
-     "state": "running", "message": "Running: the arm follows your right hand"}
+     "state": "running", "message": "Running: the arm follows your right hand",
+     "lock": null}
+
+``lock``, while the arm is locked: where the operator's hand must go to unlock it, from
+where it is now, in the tracker's axes, {"offset_mm": [x, y, z], "radius_mm": r} (the
+headset page draws the sphere there).
 
 Who may drive the arm: only pages of this server's own origin (``console.web.origin``:
 a page on any other site is refused at the handshake), and, unless the source is open
@@ -49,15 +60,20 @@ from websockets.http11 import Request, Response
 from console.inputs.base import FrameQueue
 from console.inputs.gamepad import GamepadJog
 from console.inputs.landmarks import CameraModel, landmarks_to_frame
+from console.inputs.xr_hands import xr_frame
 from console.robots.paths import REPO_ROOT
+from console.web.limits import TokenBucket
 from console.web.origin import OriginPolicy
+from console.web.tls import TlsFiles
 
 WEB_ASSETS = REPO_ROOT / "web_assets"
 DEFAULT_PORT = 8090
-PAGES = {"webcam": "webcam.html", "gamepad": "gamepad.html"}
-MESSAGE_KIND = {"webcam": "landmarks", "gamepad": "gamepad"}
+PAGES = {"webcam": "webcam.html", "gamepad": "gamepad.html", "xr": "xr.html"}
+MESSAGE_KIND = {"webcam": "landmarks", "gamepad": "gamepad", "xr": "xrhands"}
 SERVED = {".html", ".js", ".mjs", ".wasm", ".task", ".css", ".png"}
 QUEUE_FRAMES = 256
+MESSAGES_BURST = 480
+MESSAGES_PER_S = 240.0
 STATUS_EVERY_S = 0.25  # how often each page's status is looked at (sent when it changed)
 mimetypes.add_type("text/javascript", ".mjs")
 mimetypes.add_type("application/wasm", ".wasm")
@@ -80,14 +96,18 @@ class BrowserHandSource:
     def __init__(self, kind: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  assets: Path = WEB_ASSETS, camera: CameraModel | None = None, *,
                  accept_key: str | None = None, open_access: bool = False,
-                 allow_origins: tuple[str, ...] = ()) -> None:
+                 allow_origins: tuple[str, ...] = (), tls: TlsFiles | None = None) -> None:
         if kind not in PAGES:
             raise ValueError(f"unknown browser input {kind!r}: {', '.join(PAGES)}")
         self.kind = kind
         self.host, self.port = host, port
         self.assets = assets
         self.camera = camera
-        self.page_url = f"http://{host}:{port}/{PAGES[kind]}"
+        # HTTPS with tls (WebXR needs a secure context off this machine); the context is
+        # made here so that a bad certificate is said before anything is served.
+        self._ssl = tls.context() if tls is not None else None
+        scheme = "https" if tls is not None else "http"
+        self.page_url = f"{scheme}://{host}:{port}/{PAGES[kind]}"
         self.policy = OriginPolicy.for_server(host, port, allow_origins)
         self.rejections: Counter[str] = Counter()
         # Only a page opened with ?key=<accept_key> drives the arm; None: no page does.
@@ -102,6 +122,7 @@ class BrowserHandSource:
         self._clients = 0
         self._frames = 0
         self._state = ("", "")  # the arm's state and its message (``tell_state``)
+        self._lock_hint: dict[str, Any] | None = None  # where the lock sphere is, if locked
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -158,6 +179,8 @@ class BrowserHandSource:
             return f"open your {self.kind} page (the link under Control){note}"
         if self.kind == "gamepad":
             return f"gamepad page connected ({frames} frames{note}); hold LB to move the arm"
+        if self.kind == "xr":
+            return f"headset page connected ({frames} frames{note})"
         return f"webcam page connected ({frames} frames{note})"
 
     # Server ---------------------------------------------------------------------------------
@@ -172,7 +195,7 @@ class BrowserHandSource:
     async def _main(self) -> None:
         self._loop = asyncio.get_running_loop()
         self._stop = asyncio.Event()
-        async with serve(self._handler, self.host, self.port,
+        async with serve(self._handler, self.host, self.port, ssl=self._ssl,
                          process_request=self._http, max_size=2**20):
             self._ready.set()
             await self._stop.wait()
@@ -198,10 +221,12 @@ class BrowserHandSource:
                            ("Cache-Control", "no-cache")])
         return Response(HTTPStatus.OK.value, "OK", headers, body)
 
-    def tell_state(self, state: str, message: str) -> None:
-        """The arm's state, for the pages (the control loop calls this a few times a
-        second)."""
+    def tell_state(self, state: str, message: str,
+                   lock: dict[str, Any] | None = None) -> None:
+        """The arm's state, for the pages, and while locked where the hand must go (the
+        control loop calls this a few times a second)."""
         self._state = (state, message)
+        self._lock_hint = lock
 
     def page_status(self, key: str) -> dict[str, Any]:
         """What a page opened with ``key`` is told: whether its hands drive the arm now,
@@ -218,7 +243,7 @@ class BrowserHandSource:
                    "tab is, or the key is old): take control there and reload this page")
         state, message = self._state
         return {"kind": "status", "driving": not why, "why": why, "input": self.kind,
-                "state": state, "message": message}
+                "state": state, "message": message, "lock": self._lock_hint}
 
     async def _tell(self, ws: ServerConnection, key: str) -> None:
         """Keep one page told of its status (sent when it changes)."""
@@ -239,8 +264,12 @@ class BrowserHandSource:
         with self._lock:
             self._clients += 1
         teller = asyncio.create_task(self._tell(ws, key))
+        bucket = TokenBucket(MESSAGES_BURST, MESSAGES_PER_S)
         try:
             async for message in ws:
+                if not bucket.take():
+                    self.rejections["flood"] += 1
+                    continue
                 try:
                     self.receive(message, key)
                 except Exception as exc:  # a page must never take the server down
@@ -294,8 +323,13 @@ class BrowserHandSource:
             return
         t_s = float(msg["t"]) / 1000.0
         try:
-            frame = self._gamepad(msg, t_s) if self.kind == "gamepad" else self._webcam(msg,
-                                                                                     t_s)
+            if self.kind == "gamepad":
+                frame = self._gamepad(msg, t_s)
+            elif self.kind == "xr":
+                frame = xr_frame(msg, t_s, self._frame_id)
+                self._frame_id += 1
+            else:
+                frame = self._webcam(msg, t_s)
         except (ValueError, TypeError, KeyError, IndexError, AttributeError,
                 RecursionError) as exc:
             self.rejections[f"bad_{self.kind}"] += 1

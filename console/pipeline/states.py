@@ -54,7 +54,7 @@ MESSAGES: dict[State, str] = {
 # What the operator drives with changes what they are told: a hand over the Leap (the
 # messages above), a hand in front of a webcam, the gizmo in the scene, or a gamepad. Only
 # the sentences that name the hand differ; "start_without_hand" is S pressed with none.
-INPUT_KINDS = ("hand", "webcam", "gizmo", "gamepad")
+INPUT_KINDS = ("hand", "webcam", "xr", "gizmo", "gamepad")
 INPUT_MESSAGES: dict[str, dict[State | str, str]] = {
     "hand": {"start_without_hand": "No right hand seen: place your right hand over the "
                                    "sensor, then press S"},
@@ -64,6 +64,14 @@ INPUT_MESSAGES: dict[str, dict[State | str, str]] = {
                          "of the camera",
         "start_without_hand": "No right hand seen: hold your right hand up in front of the "
                               "camera, then press S",
+    },
+    "xr": {
+        State.WAITING: "Hold your right hand out in front of you and press S to start",
+        State.LOCKED: "Program is locked: put your right hand into the sphere to unlock",
+        State.HAND_LOST: "Hand lost: the arm is holding; bring your right hand back into the "
+                         "headset's view",
+        "start_without_hand": "No right hand seen: hold your right hand out in front of the "
+                              "headset, then press S",
     },
     "gizmo": {
         State.WAITING: "Press S to start, then drag the gizmo: the arm follows it",

@@ -31,6 +31,7 @@ from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
 from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.link_health import StateWatchdog
+from console.pipeline.mapping import palm_offset_mm
 from console.pipeline.states import State, Transition
 from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialStatus
@@ -282,6 +283,19 @@ class ControlLoop:
     def abort_trial(self) -> None:
         self.post(inbox.AbortTrial())
 
+    def _lock_hint(self, tick: TickResult) -> dict[str, object] | None:
+        """While locked: where the hand must move to unlock, from where it is (tracker
+        axes, mm), and the sphere's radius there: ``mapping.palm_offset_mm`` of the way
+        from the hand's target to the lock centre."""
+        if tick.state is not State.LOCKED or tick.target_pose is None:
+            return None
+        p = self.controller.params
+        way_m = tick.last_valid_ee_m - tick.target_pose.translation  # as the lock checks
+        offset = palm_offset_mm(way_m, self.controller.robot.settings.axis_map,
+                                p.scale_m_per_mm)
+        return {"offset_mm": [round(float(v), 1) for v in offset],
+                "radius_mm": round(p.lock_radius_m / p.scale_m_per_mm, 1)}
+
     def _tell_source_the_hand(self, params: Params) -> None:
         """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand, and
         the gizmo's drag maps back to a hand at the pipeline's scale."""
@@ -494,7 +508,8 @@ class ControlLoop:
             # A web page shows the operator the arm's state beside its own pairing.
             tell_state = getattr(self.source, "tell_state", None)
             if callable(tell_state):
-                tell_state(tick.state.value, self.controller.states.message)
+                tell_state(tick.state.value, self.controller.states.message,
+                           self._lock_hint(tick))
         events = self.controller.states.events
         if len(events) != self._events_seen:
             self._events_seen = len(events)

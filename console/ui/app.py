@@ -58,6 +58,7 @@ from console.ui.tabs import (
 from console.ui.trial_panel import TrialPanel
 from console.web import viser_guard
 from console.web.escape import md
+from console.web.tls import TlsFiles
 
 log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
@@ -85,6 +86,7 @@ class UiOptions:
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
     sim: str = "servo"  # the embedded arm: the servo model or MuJoCo
     camera: bool = True  # with MuJoCo: render the vehicle's camera
+    web_tls: TlsFiles | None = None  # the web pages (webcam, gamepad, headset) over HTTPS
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -172,7 +174,8 @@ class ConsoleApp:
                          camera=self.options.camera,
                          leap_url=self.options.leap_url,
                          web_host=self.options.host, web_port=self.options.web_port,
-                         allow_origins=self.options.allow_origins)
+                         allow_origins=self.options.allow_origins,
+                         web_tls=self.options.web_tls)
         # A web page drives the arm only with the key of the tab in control (none yet).
         loop = LoopProcess(LoopSpec(
             robot.settings, self.params, run,

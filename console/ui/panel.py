@@ -52,7 +52,7 @@ def settings_file(folder: Path, name: str) -> Path:
 
 
 def input_choices(current: str) -> list[str]:
-    choices = ["gizmo", "demo", "leap", "webcam", "gamepad"]
+    choices = ["gizmo", "demo", "leap", "webcam", "gamepad", "xr"]
     choices += [f"replay:{name}" for name in bundled_recordings()]
     if current not in choices:
         choices.append(current)
@@ -90,6 +90,10 @@ def input_note(input_spec: str, auto_start: bool) -> str:
     if kind == "webcam":
         return ("Open your webcam page (the link under Control) and hold your hand up in "
                 "front of the camera.")
+    if kind == "xr":
+        return ("Open your headset page (the link under Control) in the headset's browser "
+                "and enter VR: the arm follows your hand; the console's state is in front "
+                "of you.")
     return "A Leap Motion controller, through its service: hold your hand over it."
 
 
@@ -125,7 +129,7 @@ class ControlPanel:
         self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
         self.input_status = ""  # what a live input says of itself (connection, device)
-        self._hand_input = input_kind(input_spec) in ("hand", "webcam")  # a tracked hand
+        self._hand_input = input_kind(input_spec) in ("hand", "webcam", "xr")  # a tracked hand
         self.link_status = ""  # what the link says of itself (endpoints, states coming)
         self.joint_names = joint_names
 
