@@ -150,3 +150,34 @@ def test_any_joint_list_is_a_hand_or_a_refusal(joints):
         return
     for hand in frame["hands"]:
         assert all(math.isfinite(v) for v in hand["palmPosition"])
+
+
+def test_a_flood_of_frames_from_a_page_is_counted_and_dropped():
+    """A page (or a script) sending far faster than any headset's display rate: past the
+    burst, messages are dropped unread and counted; what passes stays within the rate."""
+    import json
+    import time
+
+    from websockets.sync.client import connect
+
+    from console.inputs.web_input import MESSAGES_BURST, MESSAGES_PER_S, BrowserHandSource
+    from console.ui.ports import free_port
+
+    port = free_port()
+    source = BrowserHandSource("xr", "127.0.0.1", port, open_access=True)
+    try:
+        text = json.dumps(message([("right", leap_hand())]))
+        start = time.monotonic()
+        with connect(f"ws://127.0.0.1:{port}/hand", origin=f"http://127.0.0.1:{port}") as ws:
+            for _ in range(3000):
+                ws.send(text)
+            deadline = time.monotonic() + 10
+            while source.frames + source.rejections["flood"] < 3000 \
+                    and time.monotonic() < deadline:
+                time.sleep(0.05)
+        elapsed = time.monotonic() - start
+        assert source.rejections["flood"] > 0
+        assert source.frames + source.rejections["flood"] == 3000
+        assert source.frames <= MESSAGES_BURST + MESSAGES_PER_S * elapsed + 1
+    finally:
+        source.close()
