@@ -201,7 +201,7 @@ def test_the_browser_shows_a_lost_link_in_red_and_clears_it(browser, tmp_path, h
         sim.kill()
         wait_for(page, lambda: state() is State.LINK_LOST, 5)
         alert.wait_for(timeout=5000)
-        assert "LINK LOST" in alert.inner_text()
+        assert "Link to the arm lost" in alert.inner_text()  # the fault says itself
         colour = alert.evaluate("e => getComputedStyle(e).backgroundColor")
         assert colour == "rgb(198, 40, 40)"  # red
         sim = arm_sim(port)
