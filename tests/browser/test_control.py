@@ -66,8 +66,8 @@ def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 10.0) -> No
 def make_console(tmp_path) -> Iterator[Callable[..., ConsoleApp]]:
     apps: list[ConsoleApp] = []
 
-    def make(**kw) -> ConsoleApp:
-        app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+    def make(input_spec: str = "gizmo", **kw) -> ConsoleApp:
+        app = ConsoleApp(load_robot("hdt_adroit"), Params(), input_spec,
                          UiOptions(port=free_port(), auto_start=False, sessions=tmp_path, **kw))
         apps.append(app)
         return app
@@ -216,44 +216,39 @@ def test_without_the_token_a_tab_sees_no_controls(browser, make_console):
         ctx.close()
 
 
-def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, tmp_path):
+def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, make_console):
     """The webcam and gamepad pages carry their tab's key; the source takes frames only
     from the page of the tab in control and counts the others."""
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gamepad",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
-                               web_port=free_port()))
-    try:
-        ctx_a, a, cid_a = open_tab(browser, app)
-        ctx_b, b, cid_b = open_tab(browser, app)
-        port = app.options.web_port
-        key_a, key_b = app.consoles[cid_a].web_key, app.consoles[cid_b].web_key
-        assert key_a != key_b
-        wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
-        message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
-                              "buttons": [1.0] * 17})
+    app = make_console("gamepad", web_port=free_port())
+    ctx_a, a, cid_a = open_tab(browser, app)
+    ctx_b, b, cid_b = open_tab(browser, app)
+    port = app.options.web_port
+    key_a, key_b = app.consoles[cid_a].web_key, app.consoles[cid_b].web_key
+    assert key_a != key_b
+    wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
+    message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
+                          "buttons": [1.0] * 17})
 
-        def send(*keys: str) -> None:
-            for key in keys:
-                with connect(f"ws://127.0.0.1:{port}/hand?key={key}",
-                             origin=f"http://127.0.0.1:{port}") as ws:
-                    ws.send(message)
-                    a.wait_for_timeout(200)
+    def send(*keys: str) -> None:
+        for key in keys:
+            with connect(f"ws://127.0.0.1:{port}/hand?key={key}",
+                         origin=f"http://127.0.0.1:{port}") as ws:
+                ws.send(message)
+                a.wait_for_timeout(200)
 
-        send(key_a, key_b, "forged")
-        wait_for(a, lambda: counts(app).get("not_in_control") == 2)
-        assert counts(app)["frames"] == 1  # the holder's page only (the running loop took it)
-        a.get_by_role("button", name="Release control").click()
-        wait_for(a, lambda: app.lease.holder is None)
-        send(key_a)  # nobody in control: no page drives the arm
-        wait_for(a, lambda: counts(app)["not_in_control"] == 3)
-        b.get_by_role("button", name="Take control").click()
-        wait_for(b, lambda: app.lease.holder == cid_b)
-        # The new holder's page drives the arm (sent until the key has reached the loop).
-        wait_for(b, lambda: send(key_b) or counts(app)["frames"] >= 2)
-        ctx_a.close()
-        ctx_b.close()
-    finally:
-        app.close()
+    send(key_a, key_b, "forged")
+    wait_for(a, lambda: counts(app).get("not_in_control") == 2)
+    assert counts(app)["frames"] == 1  # the holder's page only (the running loop took it)
+    a.get_by_role("button", name="Release control").click()
+    wait_for(a, lambda: app.lease.holder is None)
+    send(key_a)  # nobody in control: no page drives the arm
+    wait_for(a, lambda: counts(app)["not_in_control"] == 3)
+    b.get_by_role("button", name="Take control").click()
+    wait_for(b, lambda: app.lease.holder == cid_b)
+    # The new holder's page drives the arm (sent until the key has reached the loop).
+    wait_for(b, lambda: send(key_b) or counts(app)["frames"] >= 2)
+    ctx_a.close()
+    ctx_b.close()
 
 
 def test_the_operators_reload_keeps_control_and_another_browser_still_waits(browser,
@@ -287,38 +282,33 @@ def test_the_operators_reload_keeps_control_and_another_browser_still_waits(brow
         ctx_b.close()
 
 
-def test_the_web_page_says_whether_it_drives_and_why_not(browser, tmp_path):
+def test_the_web_page_says_whether_it_drives_and_why_not(browser, make_console):
     """The gamepad page opened from the link in the holder's tab says it drives the arm;
     the watcher's says why it does not, and changes when control changes hands; a page
     with no key says where to open it from."""
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gamepad",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
-                               web_port=free_port()))
-    try:
-        ctx_a, a, _ = open_tab(browser, app)
-        ctx_b, b, _ = open_tab(browser, app)
-        for tab in (a, b):
-            wait_for(tab, lambda tab=tab: tab.get_by_text("Your gamepad page").count() > 0)
-        links = [tab.locator("a", has_text="key=").first.get_attribute("href")
-                 for tab in (a, b)]
-        pages = [ctx.new_page() for ctx in (ctx_a, ctx_b)]
-        for page, link in zip(pages, links, strict=True):
-            page.goto(link)
-        pairing_a, pairing_b = (p.locator("#pairing") for p in pages)
-        wait_for(a, lambda: "Driving the arm" in pairing_a.inner_text())
-        wait_for(b, lambda: "Not driving: the console tab this page was opened from is not "
-                 "in control" in pairing_b.inner_text())
-        a.get_by_role("button", name="Release control").click()
-        wait_for(a, lambda: "Not driving: nobody is in control" in pairing_a.inner_text())
-        b.get_by_role("button", name="Take control").click()
-        wait_for(b, lambda: "Driving the arm" in pairing_b.inner_text())
-        wait_for(a, lambda: "Not driving" in pairing_a.inner_text())
-        keyless = ctx_b.new_page()
-        keyless.goto(f"http://127.0.0.1:{app.options.web_port}/gamepad.html")
-        wait_for(b, lambda: "this page has no key" in keyless.locator("#pairing").inner_text())
-        # The panel's input line never offers the keyless address.
-        assert app.loop.snapshot().input_status.startswith("gamepad page connected")
-        ctx_a.close()
-        ctx_b.close()
-    finally:
-        app.close()
+    app = make_console("gamepad", web_port=free_port())
+    ctx_a, a, _ = open_tab(browser, app)
+    ctx_b, b, _ = open_tab(browser, app)
+    for tab in (a, b):
+        wait_for(tab, lambda tab=tab: tab.get_by_text("Your gamepad page").count() > 0)
+    links = [tab.locator("a", has_text="key=").first.get_attribute("href")
+             for tab in (a, b)]
+    pages = [ctx.new_page() for ctx in (ctx_a, ctx_b)]
+    for page, link in zip(pages, links, strict=True):
+        page.goto(link)
+    pairing_a, pairing_b = (p.locator("#pairing") for p in pages)
+    wait_for(a, lambda: "Driving the arm" in pairing_a.inner_text())
+    wait_for(b, lambda: "Not driving: the console tab this page was opened from is not "
+             "in control" in pairing_b.inner_text())
+    a.get_by_role("button", name="Release control").click()
+    wait_for(a, lambda: "Not driving: nobody is in control" in pairing_a.inner_text())
+    b.get_by_role("button", name="Take control").click()
+    wait_for(b, lambda: "Driving the arm" in pairing_b.inner_text())
+    wait_for(a, lambda: "Not driving" in pairing_a.inner_text())
+    keyless = ctx_b.new_page()
+    keyless.goto(f"http://127.0.0.1:{app.options.web_port}/gamepad.html")
+    wait_for(b, lambda: "this page has no key" in keyless.locator("#pairing").inner_text())
+    # The panel's input line never offers the keyless address.
+    assert app.loop.snapshot().input_status.startswith("gamepad page connected")
+    ctx_a.close()
+    ctx_b.close()
