@@ -129,10 +129,10 @@ def add_console_arguments(p: Any) -> None:
                         "(repeatable; the address it listens on, and for a loopback address "
                         "localhost, are always accepted)")
     p.add_argument("--tls", action="store_true",
-                   help="serve the web pages (webcam, gamepad, headset) over HTTPS: WebXR "
-                        "needs it from another machine. A self-signed certificate is made at "
-                        "first start in the --sessions folder's tls/ (its fingerprint "
-                        "printed), or give --tls-cert and --tls-key")
+                   help="serve the console and its web pages (webcam, gamepad, headset) "
+                        "over HTTPS: WebXR needs it from another machine. A self-signed "
+                        "certificate is made at first start in the --sessions folder's tls/ "
+                        "(its fingerprint printed), or give --tls-cert and --tls-key")
     p.add_argument("--tls-cert", type=Path, metavar="PEM",
                    help="with --tls: the certificate (chain) to serve")
     p.add_argument("--tls-key", type=Path, metavar="PEM",
@@ -195,7 +195,8 @@ def web_tls(args: argparse.Namespace) -> TlsFiles | None:
 
     names = tuple(sorted(server_names(args.host, args.allow_origin)))
     files, made = certificate_for(args.sessions, names, args.tls_cert, args.tls_key)
-    print(f"web pages over HTTPS with {files.cert}" + (" (made now)" if made else "")
+    print(f"HTTPS (the console and its web pages) with {files.cert}"
+          + (" (made now)" if made else "")
           + f"; SHA-256 fingerprint {files.fingerprint()}", flush=True)
     return files
 

@@ -2,7 +2,7 @@
 page (WebXR hands).
 
 viser serves no custom routes, so this is a small server of its own on another port
-(default 8090): it serves ``web_assets/`` (the two pages, MediaPipe's wasm files and the
+(default 8090): it serves ``web_assets/`` (the pages, MediaPipe's wasm files and the
 hand-landmarker model, all local: nothing comes from the internet at run time) and takes
 the pages' messages on ``/hand``:
 
@@ -20,8 +20,9 @@ rest are dropped and counted as a flood. Only the
 kind the console was started with drives the arm; the other kind, and anything malformed,
 is dropped and counted by reason. A page that stops sending, or closes, is a hand lost.
 
-Each page is told, on its socket, whether it is driving and why not, and the arm's state,
-whenever that changes (``page_status``):
+Each page is told, on its socket, whether it is driving and why not, and (a page that
+drives only: the others learn nothing of the arm) the arm's state, whenever that changes
+(``page_status``):
 
     {"kind": "status", "driving": true, "why": "", "input": "webcam",
      "state": "running", "message": "Running: the arm follows your right hand",
@@ -241,9 +242,10 @@ class BrowserHandSource:
         else:
             why = ("the console tab this page was opened from is not in control (another "
                    "tab is, or the key is old): take control there and reload this page")
-        state, message = self._state
+        state, message = self._state if not why else ("", "")
         return {"kind": "status", "driving": not why, "why": why, "input": self.kind,
-                "state": state, "message": message, "lock": self._lock_hint}
+                "state": state, "message": message,
+                "lock": self._lock_hint if not why else None}
 
     async def _tell(self, ws: ServerConnection, key: str) -> None:
         """Keep one page told of its status (sent when it changes)."""

@@ -86,7 +86,7 @@ class UiOptions:
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
     sim: str = "servo"  # the embedded arm: the servo model or MuJoCo
     camera: bool = True  # with MuJoCo: render the vehicle's camera
-    web_tls: TlsFiles | None = None  # the web pages (webcam, gamepad, headset) over HTTPS
+    web_tls: TlsFiles | None = None  # the console and its web pages over HTTPS
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -123,7 +123,9 @@ class ConsoleApp:
         self.web_page: str | None = None  # the webcam or gamepad page's address, if any
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
-        self.guard = viser_guard.protect(options.host, options.port, options.allow_origins)
+        self.guard = viser_guard.protect(
+            options.host, options.port, options.allow_origins,
+            options.web_tls.context() if options.web_tls is not None else None)
         server: viser.ViserServer | None = None
         try:
             self.server = server = viser.ViserServer(host=options.host, port=options.port,
@@ -131,7 +133,8 @@ class ConsoleApp:
             if self.server.get_port() != options.port:
                 raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
                                    f"{options.port}")
-            self.url = f"http://{options.host}:{options.port}"
+            scheme = "https" if options.web_tls is not None else "http"
+            self.url = f"{scheme}://{options.host}:{options.port}"
             # The console never publishes itself (the guard refuses the request as well).
             self.server.gui.configure_theme(show_share_button=False)
             self.server.scene.set_up_direction("+z")

@@ -9,7 +9,9 @@ process, the console's own web-input server included, keeps the real ``websocket
   WebSocket must come from one of its own origins (``console.web.origin``); new WebSockets
   are limited per address. A refused request gets 403 before any GUI or scene is sent.
   The page carries the browser's signed cookie (``console.web.browser_id``), and each
-  WebSocket's handshake is read for it: which browser a client is in.
+  WebSocket's handshake is read for it: which browser a client is in. With an SSL
+  context (``--tls``) the server speaks HTTPS and WSS only (viser's page connects back with
+  ``wss://`` when it was loaded over ``https://``).
 - each message: a token bucket per connection (a flood is dropped, then the connection
   closed), malformed messages close the connection, message types the console never
   accepts are dropped for everyone (``ShareUrlRequest``: the console must never open a
@@ -26,6 +28,7 @@ know.
 from __future__ import annotations
 
 import logging
+import ssl
 import threading
 import weakref
 from collections import Counter
@@ -70,6 +73,7 @@ class ServerGuard:
 
     policy: OriginPolicy
     browsers: BrowserIds | None = None
+    tls: ssl.SSLContext | None = None
     gate: Gate | None = None
     server: viser.ViserServer | None = None
     refused_requests: Counter[str] = field(default_factory=Counter)
@@ -130,8 +134,8 @@ class ServerGuard:
                 or not response.headers.get("Content-Type", "").startswith("text/html"):
             return
         if self.browsers.browser_of(request.headers.get_all("Cookie")) is None:
-            response.headers["Set-Cookie"] = self.browsers.set_cookie(
-                self.browsers.new_cookie())
+            header = self.browsers.set_cookie(self.browsers.new_cookie())
+            response.headers["Set-Cookie"] = header + ("; Secure" if self.tls else "")
 
     def _count(self, table: Counter[str], key: str) -> None:
         with self._lock:
@@ -166,12 +170,14 @@ _guards_lock = threading.Lock()
 _installed = False
 
 
-def protect(host: str, port: int, extra_names: tuple[str, ...] = ()) -> ServerGuard:
+def protect(host: str, port: int, extra_names: tuple[str, ...] = (),
+            tls: ssl.SSLContext | None = None) -> ServerGuard:
     """The guard of the viser server about to be started on ``host:port`` (call before
-    ``viser.ViserServer``). A server started without one gets the strict default: its
-    own origins, no gate."""
+    ``viser.ViserServer``), serving HTTPS with ``tls``. A server started without one gets
+    the strict default: its own origins, no gate, plain HTTP."""
     install()
-    guard = ServerGuard(OriginPolicy.for_server(host, port, extra_names), BrowserIds(port))
+    guard = ServerGuard(OriginPolicy.for_server(host, port, extra_names), BrowserIds(port),
+                        tls)
     with _guards_lock:
         _guards[port] = guard
     return guard
@@ -208,6 +214,8 @@ def _guarded_serve(real_serve: Callable[..., Any]) -> Callable[..., Any]:
             return response
 
         kwargs["process_request"] = process_request
+        if guard.tls is not None:
+            kwargs["ssl"] = guard.tls
         kwargs["max_size"] = min(int(kwargs.get("max_size") or MAX_MESSAGE_BYTES),
                                  MAX_MESSAGE_BYTES)
         return real_serve(handler, host, port, *args, **kwargs)

@@ -211,6 +211,21 @@ def test_page_messages_become_frames_and_bad_ones_are_counted():
         source.close()
 
 
+def test_only_a_page_that_drives_is_told_the_arms_state():
+    source = BrowserHandSource("xr", port=free_port(), accept_key="the-holders-key")
+    try:
+        lock = {"offset_mm": [1.0, 2.0, 3.0], "radius_mm": 14.0}
+        source.tell_state("locked", "Program is locked", lock)
+        mine = source.page_status("the-holders-key")
+        assert mine["driving"] and mine["state"] == "locked" and mine["lock"] == lock
+        for key in ("", "someone-else"):
+            other = source.page_status(key)
+            assert not other["driving"] and other["why"]
+            assert other["state"] == other["message"] == "" and other["lock"] is None
+    finally:
+        source.close()
+
+
 def test_a_taken_port_is_an_error():
     port = free_port()
     first = BrowserHandSource("webcam", port=port)

@@ -139,3 +139,36 @@ def test_over_https_the_page_is_a_secure_context_and_offers_vr(browser, tmp_path
     finally:
         context.close()
         source.close()
+
+
+def test_with_tls_the_console_tab_itself_is_served_over_https(browser, tmp_path):
+    """--tls covers the console's own page too: viser's server speaks HTTPS and WSS only
+    (a plain http:// request gets no page), the browser cookie is Secure, and the panel
+    works."""
+    import ssl
+    import urllib.error
+    import urllib.request
+
+    from console.web.tls import make_self_signed
+
+    files = make_self_signed(tmp_path / "tls", ("127.0.0.1",))
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "xr",
+                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+                               web_port=free_port(), web_tls=files))
+    context = browser.new_context(ignore_https_errors=True, viewport=VIEW)
+    try:
+        assert app.url.startswith("https://")
+        trust = ssl.create_default_context(cafile=str(files.cert))
+        with urllib.request.urlopen(app.url, context=trust, timeout=5) as page:
+            assert "Secure" in page.headers["Set-Cookie"]
+        with pytest.raises((urllib.error.URLError, ConnectionError)):
+            urllib.request.urlopen(app.url.replace("https://", "http://"), timeout=5)
+        tab = context.new_page()
+        tab.goto(app.url)
+        wait_for(tab, lambda: tab.get_by_role("button", name="Start (S)").count() == 1, 20)
+        wait_for(tab, lambda: tab.get_by_text("You are in control").count() > 0, 10)
+        link = tab.locator("a", has_text="xr.html").first.get_attribute("href")
+        assert link.startswith("https://")
+    finally:
+        context.close()
+        app.close()
