@@ -41,6 +41,7 @@ export function handSocket(pageInput, pairing) {
       Object.assign(status, {
         driving: msg.driving === true, why: String(msg.why || ""),
         input: String(msg.input || ""), state: String(msg.state || ""),
+        hand: msg.hand === "left" ? "left" : "right",
         message: String(msg.message || ""),
         lock: lock && Array.isArray(lock.offset_mm) && lock.offset_mm.length === 3
           && lock.offset_mm.every(number) && number(lock.radius_mm) ? lock : null,

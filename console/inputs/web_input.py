@@ -11,7 +11,8 @@ the pages' messages on ``/hand``:
                 "handedness": "Left", "score": 0.97}]}
     {"kind": "gamepad", "t": ms, "axes": [...], "buttons": [...]}
     {"kind": "xrhands", "t": ms, "origin": [x, y, z], "yaw": rad,
-     "hands": [{"handedness": "right", "joints": [[x, y, z, qx, qy, qz, qw] x 25]}]}
+     "hands": [{"handedness": "right", "operating": true,
+                "joints": [[x, y, z, qx, qy, qz, qw] x 25]}]}
 
 and turns them into Leap v6 frames (``inputs.landmarks``, ``inputs.gamepad``,
 ``inputs.xr_hands``). Each connection may send ``MESSAGES_PER_S`` messages a second
@@ -24,7 +25,7 @@ Each page is told, on its socket, whether it is driving and why not, and (a page
 drives only: the others learn nothing of the arm) the arm's state, whenever that changes
 (``page_status``):
 
-    {"kind": "status", "driving": true, "why": "", "input": "webcam",
+    {"kind": "status", "driving": true, "why": "", "input": "webcam", "hand": "right",
      "state": "running", "message": "Running: the arm follows your right hand",
      "lock": null}
 
@@ -244,7 +245,7 @@ class BrowserHandSource:
                    "tab is, or the key is old): take control there and reload this page")
         state, message = self._state if not why else ("", "")
         return {"kind": "status", "driving": not why, "why": why, "input": self.kind,
-                "state": state, "message": message,
+                "hand": self.hand_type, "state": state, "message": message,
                 "lock": self._lock_hint if not why else None}
 
     async def _tell(self, ws: ServerConnection, key: str) -> None:

@@ -23,7 +23,9 @@ MediaPipe's order, and the frame is built as the webcam's is (``landmarks.hand_f
     grab         the four fingers' mean bend (tip - proximal against d) over 3 pi / 4
     pinch        thumb tip to index tip: 1 at 20 mm, 0 at 80 mm
 
-with the metacarpals' bases as the Leap's ``carpPosition``. Joint data that is not 25
+with the metacarpals' bases as the Leap's ``carpPosition``. The page flags the hand it
+takes for the operating one (``"operating"``, for people reading the stream); the console's
+own operating-hand setting decides which hand drives. Joint data that is not 25
 finite joints of a left or right hand raises ``XrHandError`` (a ValueError): the web input
 counts and drops it.
 """

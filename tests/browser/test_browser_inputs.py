@@ -218,6 +218,7 @@ def test_only_a_page_that_drives_is_told_the_arms_state():
         source.tell_state("locked", "Program is locked", lock)
         mine = source.page_status("the-holders-key")
         assert mine["driving"] and mine["state"] == "locked" and mine["lock"] == lock
+        assert mine["hand"] == "right"
         for key in ("", "someone-else"):
             other = source.page_status(key)
             assert not other["driving"] and other["why"]
