@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from console.inputs.web_input import WEB_ASSETS
+from console.inputs.xr_hands import to_leap_mm
 from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
@@ -111,8 +112,27 @@ def test_hand_tracking_lost_in_the_headset_is_hand_lost_and_the_sphere_shows_the
                              r.connected = true; }""")
     wait_for(tab, lambda: state(app) is State.LOCKED, 10)
     wait_for(page, lambda: page.evaluate("window.consoleXr.lockShown"), 10)
+    # Into the sphere the page draws (its centre, from the palm as the console takes it):
+    # the arm unlocks. A sphere drawn off by more than its radius would leave it locked.
+    page.wait_for_timeout(500)  # the page's hint refreshed for the still hand
+    # The sphere is drawn from the palm the console itself reads (in the Leap's frame).
+    xr = page.evaluate("window.consoleXr")
+    palm_leap_mm = to_leap_mm(np.array([xr["palm"]]), np.array(xr["sensor"]["origin"]),
+                              xr["sensor"]["yaw"])[0]
+    seen: list[np.ndarray] = []
+
+    def console_palm() -> bool:
+        hand = app.loop.snapshot().tick.hand
+        if hand is not None:
+            seen.append(hand.palm_position_m * 1000.0)
+        return bool(seen)
+
+    wait_for(tab, console_palm, 5)
+    assert np.allclose(seen[-1], palm_leap_mm, atol=3.0), (seen[-1], palm_leap_mm)
     page.evaluate("""() => { const r = window.xrDevice.hands.right;
-                             r.position.set(r.position.x, r.position.y - 0.03, r.position.z); }""")
+                             const c = window.consoleXr.lockCentre, p = window.consoleXr.palm;
+                             r.position.set(r.position.x + c[0] - p[0], r.position.y + c[1] - p[1],
+                                            r.position.z + c[2] - p[2]); }""")
     wait_for(tab, lambda: state(app) is State.RUNNING, 10)
     wait_for(page, lambda: not page.evaluate("window.consoleXr.lockShown"), 10)
 
