@@ -151,7 +151,8 @@ class OperatorStateMachine:
             self.message = self.words(self.state)
 
     def _go(self, after: State, now_s: float, cause: str, message: str | None = None) -> Transition:
-        text = (message or self.words(after)).replace("right hand", f"{self.hand} hand")
+        text = message.replace("right hand", f"{self.hand} hand") if message \
+            else self.words(after)
         t = Transition(now_s, self.state, after, cause, text)
         self.state = after
         self.message = t.message

@@ -78,7 +78,9 @@ class ControlLease:
         return self._hand(now_s, max(same), "resumed") if same else None
 
     def _same_operator(self, client: int) -> bool:
-        """Whether a connected tab is in the browser of a holder whose tab is gone."""
+        """Whether a connected tab is in the browser of a holder whose tab is gone. (Such a
+        tab is handed control the moment it connects or the holder's tab goes, so it never
+        waits to take it.)"""
         return self._gone_at is not None and self._holder_browser is not None \
             and self._browsers.get(client) == self._holder_browser
 
@@ -92,8 +94,6 @@ class ControlLease:
         if client not in self._connected:
             return "this tab is not signed in"
         if self.holder is None or self.holder == client:
-            return None
-        if self._same_operator(client):
             return None
         if self._gone_at is not None:
             left = self.takeover_after_s - (now_s - self._gone_at)
@@ -115,8 +115,6 @@ class ControlLease:
             return None
         if self.holder is None:
             return self._hand(now_s, client, "taken")
-        if self._same_operator(client):
-            return self._hand(now_s, client, "resumed")
         return self._hand(now_s, client, "taken_after_disconnect")
 
     def is_holder(self, client: int) -> bool:

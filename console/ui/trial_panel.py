@@ -54,6 +54,8 @@ def results_table(records: tuple[TrialRecord, ...]) -> str:
 
 def comparison_table(summaries: list[InputSummary]) -> str:
     """Per input (numbered as on the plot): the times, then the mean ratings (1-5)."""
+    if not summaries:
+        return "No completed or failed trials yet."
     times = ["| input | trials | done | total (s) | left (s) |", "|---|---|---|---|---|"]
     ratings = ["| input | " + " | ".join(_question_header(q) for q in QUESTIONS) + " |",
                "|" + "---|" * (1 + len(QUESTIONS))]
@@ -64,8 +66,6 @@ def comparison_table(summaries: list[InputSummary]) -> str:
         ratings.append(f"| #{i} | " + " | ".join(
             f"{s.questionnaire_means[q]:.1f}" if q in s.questionnaire_means else "-"
             for q in QUESTIONS) + " |")
-    if not summaries:
-        return "No completed or failed trials yet."
     names = "  \n".join(f"#{i}: {md(s.input, 80)}" for i, s in enumerate(summaries, start=1))
     return "\n".join(times) + "\n\n" + names + "\n\nMean ratings (1 low, 5 high):\n\n" \
         + "\n".join(ratings)

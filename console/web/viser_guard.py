@@ -98,20 +98,22 @@ class ServerGuard:
                 return int(cid)
         return None
 
+    def _connection(self, client_id: int) -> ServerConnection | None:
+        """A connected client's WebSocket (viser's own table), None when it is gone."""
+        if self.server is None:
+            return None
+        return self.server._websock_server._live_connections.get(client_id)
+
     def address_of(self, client_id: int) -> str:
         """The remote address of a connected client, "?" when it is gone."""
-        if self.server is None:
-            return "?"
-        conn = self.server._websock_server._live_connections.get(client_id)
+        conn = self._connection(client_id)
         address = conn.remote_address if conn is not None else None
         return str(address[0]) if address else "?"
 
     def browser_of(self, client_id: int) -> str | None:
         """The browser a connected client is in (its handshake's signed cookie), or None
         (no cookie of ours: a client that is not a browser, cookies off, or gone)."""
-        if self.server is None:
-            return None
-        conn = self.server._websock_server._live_connections.get(client_id)
+        conn = self._connection(client_id)
         if conn is None:
             return None
         with self._lock:
