@@ -151,6 +151,8 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
         b.get_by_role("button", name="Take control").click()
         wait_for(b, lambda: app.lease.holder == cid_b)
+        # Everyone is told (a notification that closes itself after 6 s: look at once).
+        wait_for(a, lambda: a.get_by_text("control: nobody -> tab").count() > 0)
         wait_for(b, lambda: state(app) is State.LOCKED)
         b.wait_for_timeout(500)
         assert state(app) is State.LOCKED
@@ -161,8 +163,6 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         wait_for(b, lambda: b.get_by_role("button", name=pause).is_enabled())
         wait_for(a, lambda: a.get_by_role("button", name=pause).is_disabled())
         assert b.get_by_role("button", name="Start (S)").is_disabled()
-        # Everyone is told.
-        wait_for(a, lambda: a.get_by_text("control: tab").count() > 0)
         # B's tab closes: the arm holds; A can take over only once the timeout has passed.
         ctx_b.close()
         wait_for(a, lambda: cid_b not in app.consoles)
