@@ -27,6 +27,9 @@ from console.robots.config import Robot
 
 WATCH = """() => {
   window.__shown = [];
+  window.__raf = 0;
+  const tick = () => { window.__raf += 1; requestAnimationFrame(tick); };
+  requestAnimationFrame(tick);
   const seen = new Set();
   const note = () => {
     const img = document.querySelector('img[alt=camera]');
@@ -60,13 +63,16 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
         page.wait_for_timeout(seconds * 1000)
         w = (t, time.perf_counter())
         shown = page.evaluate("() => window.__shown")
+        raf = page.evaluate("() => window.__raf")
         page.close()
     finally:
         _stop(proc)
     data = json.loads(report.read_text())
     n, late = _late_in(data, w[0] - data["t0_perf"], w[1] - data["t0_perf"])
     out: dict = {"camera": camera, "seconds": round(w[1] - w[0], 2), "ticks": n,
-                 "late_tick_fraction": round(late / n, 5) if n else None}
+                 "late_tick_fraction": round(late / n, 5) if n else None,
+                 # The page's own animation frames: how often it could draw at all.
+                 "page_frames_per_s": round(raf / (w[1] - w[0]), 2)}
     if camera:
         lat = np.array([(a - b) * 1e3 for a, b in shown])
         sent = np.array(data.get("camera_sent_ages_ms", []))

@@ -56,6 +56,7 @@ class ViserWire:
         self.commands: dict[str, dict[str, Any]] = {}  # uuid -> props
         self.theme: dict[str, Any] = {}  # the newest ThemeConfigurationMessage
         self.received = 0
+        self.last: dict[str, dict[str, Any]] = {}  # the newest message of each type
         self.closed = threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -82,6 +83,7 @@ class ViserWire:
 
     def _note(self, m: dict[str, Any]) -> None:
         kind = m.get("type", "")
+        self.last[kind] = m
         if kind == "GuiRemoveMessage":
             self.gui.pop(m.get("uuid", ""), None)
         elif kind == "GuiUpdateMessage" and m.get("uuid") in self.gui:

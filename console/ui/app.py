@@ -46,7 +46,7 @@ from console.runtime.trials import TrialKeeper, operator_name
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
 from console.ui.ports import ensure_port_free
-from console.ui.scene import ConsoleScene, operator_view
+from console.ui.scene import ConsoleScene, light_scene, operator_view
 from console.ui.sign_in import SignIn
 from console.ui.tabs import (
     ClientConsole,
@@ -138,6 +138,7 @@ class ConsoleApp:
             # The console never publishes itself (the guard refuses the request as well).
             self.server.gui.configure_theme(show_share_button=False)
             self.server.scene.set_up_direction("+z")
+            light_scene(self.server)
             self.sign_in = SignIn(options.token, self.guard.address_of, self._signed_in,
                                   self._lock)
             self._build(robot, input_spec, loop)

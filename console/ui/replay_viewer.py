@@ -28,7 +28,7 @@ from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_view import CameraView
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
-from console.ui.scene import ConsoleScene
+from console.ui.scene import ConsoleScene, light_scene
 from console.web import viser_guard
 from console.web.escape import md
 
@@ -112,6 +112,7 @@ class ReplayViewer:
         self.server.gui.configure_theme(show_share_button=False)
         self.url = f"http://{host}:{port}"
         self.server.scene.set_up_direction("+z")
+        light_scene(self.server)
         from console.ui.scene import operator_view
 
         position, look_at = operator_view(robot)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import trimesh
 import viser
 import yourdfpy
 from viser.extras import ViserUrdf
@@ -49,6 +50,41 @@ def _filename_handler(fname: str, dir: Path) -> str:
     if erd is not None:
         return str(erd)
     return yourdfpy.filename_handler_magic(fname, dir=dir)
+
+
+def light_scene(server: viser.ViserServer) -> None:
+    """Lights that any browser draws quickly: viser's default lights without shadows and
+    no image-based (environment map) lighting, and a soft sky light in their place.
+
+    Why: on a computer without a GPU the browser renders WebGL in software, and there the
+    shadow maps and the environment map were most of each frame's cost (measured with
+    ``bench camera``: the page drew 1.6 frames a second with both, 10 without, on a 2-core
+    VM); a slow page shows the camera late and the arm in steps. Nothing here casts a
+    shadow anyone reads (the arm hangs in water over no floor).
+    """
+    server.scene.configure_default_lights(True, cast_shadow=False)
+    server.scene.configure_environment_map(None)
+    server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255),
+                                      ground_color=(90, 100, 115), intensity=1.5,
+                                      position=(0.0, 0.0, 1.0))
+
+
+def matte(urdf: yourdfpy.URDF) -> yourdfpy.URDF:
+    """The URDF's coloured parts as non-metallic PBR materials, in place.
+
+    A URDF colour reaches the browser as vertex colours with no material, and three.js's
+    glTF loader then makes the part fully metallic: lit only by the environment map, near
+    black under plain lights (see ``light_scene``). Textured parts keep their material.
+    """
+    for mesh in urdf.scene.geometry.values():
+        visual = getattr(mesh, "visual", None)
+        if isinstance(visual, trimesh.visual.ColorVisuals):
+            rgba = np.asarray(visual.main_color, dtype=np.uint8)
+            mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material
+                                                        .PBRMaterial(baseColorFactor=rgba,
+                                                                     metallicFactor=0.2,
+                                                                     roughnessFactor=0.55))
+    return urdf
 
 
 def load_urdf(path: Path, collision: bool = False) -> yourdfpy.URDF:
@@ -110,7 +146,7 @@ class ConsoleScene:
         self.robot = robot
         scene = server.scene
         urdf = load_urdf(robot.settings.urdf)
-        self.urdf = ViserUrdf(server, urdf, root_node_name="/robot")
+        self.urdf = ViserUrdf(server, matte(urdf), root_node_name="/robot")
         self.ghost = ViserUrdf(server, load_urdf(robot.settings.urdf), root_node_name="/ghost",
                                mesh_color_override=GHOST_RGBA)
         names = list(self.urdf.get_actuated_joint_names())
