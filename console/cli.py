@@ -20,6 +20,7 @@ from console.params import PRESETS, Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
 from console.runner import RunOptions, TrialOptions
+from console.runtime.priority import LOOP_NICE, raise_priority
 from console.web.tls import TlsError, TlsFiles, certificate_for
 
 
@@ -104,6 +105,11 @@ def add_console_arguments(p: Any) -> None:
                    help="with --sim mujoco: render no camera images")
     add_zenoh_arguments(p, "connect")
     p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
+    p.add_argument("--loop-nice", type=int, default=LOOP_NICE, metavar="N",
+                   help=f"the control loop's process runs at this nice value when allowed "
+                        f"(default {LOOP_NICE}: ahead of a browser drawing in software on the "
+                        "same cores; needs root or CAP_SYS_NICE, else it says so and runs on; "
+                        "0 to leave it)")
     p.add_argument("--preset", choices=list(PRESETS), default="adaptive",
                    help="the pipeline's preset: 'adaptive' (default: One Euro filter, "
                         "jerk-limited output, follows the nearest pose out of reach) or "
@@ -289,6 +295,7 @@ def run_trial_command(argv: list[str]) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
+    print(raise_priority(args.loop_nice), file=out, flush=True)
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
     except (ValueError, RuntimeError) as exc:
@@ -329,7 +336,7 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, token=access_token(args),
             allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove,
-            web_tls=web_tls(args)), report=args.report)
+            web_tls=web_tls(args), loop_nice=args.loop_nice), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -442,6 +449,8 @@ def _main(argv: list[str]) -> int:
     if args.input == "demo" and args.duration is None:
         print("note: the demo operator never ends; stop with Ctrl-C or give --duration",
               file=sys.stderr)
+    # Headless, this process is the control loop's: raised before its threads start.
+    print(raise_priority(args.loop_nice), flush=True)
     try:
         return run_headless(robot, params, options)
     except (ValueError, RuntimeError) as exc:

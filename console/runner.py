@@ -40,6 +40,7 @@ from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, RobotSettings, build_robot
 from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
+from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
 from console.web.origin import is_loopback
 from console.web.tls import TlsFiles
@@ -74,6 +75,8 @@ class RunOptions:
     sim: str = "servo"  # the embedded arm: "servo" (the servo model) or "mujoco" (physics)
     camera: bool = True  # with MuJoCo: render the vehicle's camera
     report: Path | None = None  # on exit, the run's counts as JSON
+    # The loop's process runs at this nice value when allowed (console.runtime.priority).
+    loop_nice: int = LOOP_NICE
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
 
 

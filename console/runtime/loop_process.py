@@ -33,6 +33,7 @@ from typing import Any
 from console.pipeline.controller import Command
 from console.runtime import inbox
 from console.runtime.loop import LoopReport, Snapshot
+from console.runtime.priority import raise_priority
 from console.runtime.snapshot_channel import (
     SnapshotReader,
     SnapshotTooLarge,
@@ -58,6 +59,8 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     terminated = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: terminated.set())
     parent = os.getppid()
+    # Before any thread starts (they inherit it): the control loop ahead of the browser.
+    print(raise_priority(spec.options.loop_nice), flush=True)
     from console.runner import build_loop
 
     try:

@@ -42,6 +42,7 @@ from console.runtime import inbox
 from console.runtime.control_lease import TAKEOVER_AFTER_S, ControlLease, HandOver
 from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
+from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
@@ -62,6 +63,7 @@ from console.web.tls import TlsFiles
 
 log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
+CAMERA_POLL_S = 0.005  # between draws, how often the UI looks for a new camera frame
 UI_ERRORS_LOGGED = 5  # a drawing failure repeating at 30 Hz is logged this often, then counted
 MIN_TOKEN_CHARS = 12
 
@@ -86,6 +88,7 @@ class UiOptions:
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
     sim: str = "servo"  # the embedded arm: the servo model or MuJoCo
     camera: bool = True  # with MuJoCo: render the vehicle's camera
+    loop_nice: int = LOOP_NICE  # the loop process's nice value, when allowed
     web_tls: TlsFiles | None = None  # the console and its web pages over HTTPS
 
     def __post_init__(self) -> None:
@@ -120,6 +123,7 @@ class ConsoleApp:
         self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
         self._countdown_at = 0.0  # when the take-over countdown is next redrawn
+        self._camera_seq = -1  # the newest camera frame every tab has been sent
         self.web_page: str | None = None  # the webcam or gamepad page's address, if any
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
@@ -175,7 +179,7 @@ class ConsoleApp:
         run = RunOptions(input_spec=input_spec, auto_start=self.options.auto_start,
                          rate_hz=self.options.rate_hz, record=self._record_path,
                          zenoh=self.options.zenoh, sim=self.options.sim,
-                         camera=self.options.camera,
+                         camera=self.options.camera, loop_nice=self.options.loop_nice,
                          leap_url=self.options.leap_url,
                          web_host=self.options.host, web_port=self.options.web_port,
                          allow_origins=self.options.allow_origins,
@@ -519,10 +523,28 @@ class ConsoleApp:
                     log.exception("the UI thread failed drawing (it goes on): %s", exc)
             next_t += period
             delay = next_t - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            else:
+            if delay <= 0:
                 next_t = time.perf_counter()
+            while delay > 0:
+                # Between draws a new camera frame goes out at once, not up to a draw
+                # (33 ms) later: the pilot works from it.
+                time.sleep(min(delay, CAMERA_POLL_S))
+                self._draw_new_camera_frame()
+                delay = next_t - time.perf_counter()
+
+    def _draw_new_camera_frame(self) -> None:
+        try:
+            with self._lock:
+                snap = self.loop.snapshot()
+                if snap is None or snap.camera is None or snap.camera.seq == self._camera_seq:
+                    return
+                for console in self.consoles.values():
+                    console.panel.camera_view.draw(snap.camera, snap.camera_status)
+                self._camera_seq = snap.camera.seq
+        except Exception as exc:  # as for a draw: counted, logged, the UI thread goes on
+            self.ui_errors += 1
+            if self.ui_errors <= UI_ERRORS_LOGGED:
+                log.exception("the UI thread failed drawing the camera: %s", exc)
 
     def _draw(self) -> None:
         """Draw the newest snapshot in the scene and every tab's panels."""
@@ -543,6 +565,7 @@ class ConsoleApp:
             console.panel.link_status = link_said
             console.panel.draw(snap)
             console.trial_panel.draw(snap.trial)
+        self._camera_seq = snap.camera.seq if snap.camera is not None else -1
         self.scene.draw_trial(snap.trial)
         if self.loop_down is None:
             self._keep_finished_trial(snap)

@@ -56,3 +56,32 @@ def test_arm_sim_camera_reaches_the_console_and_its_recording(tmp_path):
     mid = run_back.at(run_back.duration_s / 2).camera
     assert mid is not None and (mid.width, mid.height) == (320, 240)
     assert run_back.at(-1.0).camera is None
+
+
+def test_each_camera_frame_goes_to_the_tabs_without_waiting_for_the_next_draw(tmp_path):
+    """The UI draws the scene and panels at ui_rate_hz; a new camera frame is sent between
+    draws as soon as it is seen. At 2 draws a second the tab still gets most of the
+    camera's 15 frames a second (without the fast path: two)."""
+    import re
+    import time
+
+    from tests.consoles import eventually, running_console, tab
+
+    with running_console(tmp_path, "demo", sim="mujoco", web_port=free_port(),
+                         ui_rate_hz=2.0) as app:
+        wire = tab(app)
+        try:
+            def stamps() -> set[str]:
+                return {m.group(1) for g in list(wire.gui.values())
+                        if (m := re.search(r'data-stamp="([0-9.]+)"',
+                                           str(g["props"].get("content", ""))))}
+
+            eventually(lambda: bool(stamps()), 30)
+            seen: set[str] = set()
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end:
+                seen |= stamps()
+                time.sleep(0.005)
+            assert len(seen) >= 20, len(seen)  # 3 s of a 15 fps camera; 6 at the draw rate
+        finally:
+            wire.close()

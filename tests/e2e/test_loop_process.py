@@ -23,6 +23,7 @@ from console.robots import load_robot
 from console.runner import LoopSpec, RunOptions
 from console.runtime import inbox
 from console.runtime.loop_process import LoopProcess, LoopProcessError
+from console.runtime.priority import LOOP_NICE
 from console.runtime.snapshot_channel import (
     SnapshotReader,
     SnapshotTooLarge,
@@ -127,6 +128,14 @@ def test_a_late_reader_gets_the_newest_snapshot(loop_process):
     later = _newest(lp)
     assert later.tick.time_s - first >= 0.4
     assert later.tick.time_s == pytest.approx(lp.elapsed_s(), abs=0.1)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="lowering a nice value needs root here")
+def test_every_thread_of_the_loop_process_runs_at_the_raised_priority(loop_process):
+    # /proc/PID/task/TID/stat: the nice value is field 19 (after the parenthesised name).
+    tasks = Path(f"/proc/{loop_process.pid}/task")
+    nice = [int((t / "stat").read_text().rsplit(")", 1)[1].split()[16]) for t in tasks.iterdir()]
+    assert len(nice) >= 2 and set(nice) == {LOOP_NICE}, nice  # the control thread among them
 
 
 def test_the_gizmo_drives_the_arm_in_the_loop_process(loop_process):

@@ -1,0 +1,41 @@
+"""The control loop's share of the CPU.
+
+A robot's control loop must not wait behind whatever else the computer runs: here, above
+all, a browser drawing the 3D view in software on the same cores (Chromium raises its own
+GPU process to nice -8). The loop's process asks for a lower nice value at start, for every
+thread it has then (on Linux the nice value belongs to a thread) and so for every thread
+started after (a new thread inherits its creator's): the control thread, the camera's
+renderer and the link's threads all get it. The UI process, the browser's peer, is left as it is.
+"""
+
+from __future__ import annotations
+
+import os
+
+LOOP_NICE = -10  # above Chromium's GPU process (-8), well short of the kernel's own threads
+
+
+def _threads() -> list[int]:
+    """This process's threads (Linux: /proc/self/task; elsewhere the calling one, 0)."""
+    try:
+        return [int(tid) for tid in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def raise_priority(nice: int) -> str:
+    """Set the nice value of this process's threads to ``nice`` when that raises their
+    priority (threads started later inherit it); what happened, in words. Call it before
+    the control thread starts; threads already there (an imported library's) get it too.
+    Lowering a nice value needs root or CAP_SYS_NICE: without them the process runs on as
+    it was, and says so."""
+    current = os.getpriority(os.PRIO_PROCESS, 0)
+    if nice >= current:
+        return f"the control loop runs at nice {current} (asked for {nice}: nothing to raise)"
+    try:
+        for tid in _threads():
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+    except PermissionError:
+        return (f"the control loop runs at nice {current}: raising its priority (nice {nice}) "
+                "needs root or CAP_SYS_NICE")
+    return f"the control loop runs at raised priority (nice {nice})"
