@@ -21,6 +21,8 @@ import numpy as np
 from PIL import Image
 from rosbags.typesys import Stores, get_typestore
 
+from console.pipeline.camera_projection import look_at_rotation
+
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_KEY = "camera/image/compressed"
 MAX_JPEG_BYTES = 150_000  # a snapshot (a 256 kB slot) carries the frame: 320x240 is ~6 kB
@@ -142,17 +144,8 @@ class CameraStream:
 def look_at_quat(position: np.ndarray, target: np.ndarray) -> list[float]:
     """MuJoCo's camera orientation (w, x, y, z) for a camera at ``position`` looking at
     ``target`` with the world's +z up in the image: MuJoCo's camera looks along its -z,
-    with +y up and +x to the right."""
+    with +y up and +x to the right (``camera_projection.look_at_rotation``)."""
     import pinocchio as pin
 
-    forward = np.asarray(target, float) - np.asarray(position, float)
-    forward /= np.linalg.norm(forward)
-    up = np.array([0.0, 0.0, 1.0])
-    if abs(float(forward @ up)) > 0.999:  # looking straight down or up: pick +x as up
-        up = np.array([1.0, 0.0, 0.0])
-    right = np.cross(forward, up)
-    right /= np.linalg.norm(right)
-    cam_up = np.cross(right, forward)
-    q = pin.Quaternion(np.column_stack([right, cam_up, -forward]))
+    q = pin.Quaternion(look_at_rotation(position, target))
     return [q.w, q.x, q.y, q.z]
-

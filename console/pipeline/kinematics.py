@@ -121,6 +121,18 @@ class ArmKinematics:
         pin.updateFramePlacement(self.model, self.data, self.tip_frame_id)
         return self._base_M_root * self.data.oMf[self.tip_frame_id]
 
+    def chain_points(self, theta: np.ndarray) -> np.ndarray:
+        """(n + 2, 3): the base, each joint's origin and the tip, in the base frame: the
+        arm drawn as a line (over the camera's image, say). Its own Pinocchio data: safe
+        beside the other methods on another thread."""
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, self.to_config(theta))
+        pin.updateFramePlacement(self.model, data, self.tip_frame_id)
+        root = [data.oMi[j].translation for j in range(1, self.model.njoints)]
+        root.append(data.oMf[self.tip_frame_id].translation)
+        points = np.array([self._base_M_root.act(p) for p in root])
+        return np.vstack([np.zeros(3), points])
+
     def fk_and_jacobian(self, theta: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
         """Tip pose in the base frame and its 6 x n Jacobian in the tip (local) frame."""
         pin.computeJointJacobians(self.model, self.data, self.to_config(theta))

@@ -44,6 +44,7 @@ from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
+from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
 from console.ui.ports import ensure_port_free
@@ -386,7 +387,7 @@ class ConsoleApp:
             get_keep_out=lambda: self.keep_out,
             set_keep_out=self.set_keep_out,
             set_camera_background=client.scene.set_background_image,
-            auto_start=self.options.auto_start)
+            camera_overlay=camera_overlay(self.robot), auto_start=self.options.auto_start)
         trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
                                  abort=self.abort_trial, may_act=in_control,
                                  available=self.trial_spec is not None,
@@ -539,7 +540,7 @@ class ConsoleApp:
                 if snap is None or snap.camera is None or snap.camera.seq == self._camera_seq:
                     return
                 for console in self.consoles.values():
-                    console.panel.camera_view.draw(snap.camera, snap.camera_status)
+                    console.panel.camera_view.draw(snap.camera, snap.camera_status, snap.tick)
                 self._camera_seq = snap.camera.seq
         except Exception as exc:  # as for a draw: counted, logged, the UI thread goes on
             self.ui_errors += 1

@@ -4,6 +4,11 @@ camera"; optionally also behind the 3D view, full size (the operator swaps which
 The frame is the JPEG the control loop's snapshot carries, already checked whole; the
 panel shows it as an ``<img>`` of a base64 data URI (viser's ``add_html`` runs no scripts
 and base64 needs no escaping), so nothing is decoded or re-encoded for the panel.
+
+Over the image, an SVG drawn from the camera's known pose (``robot.toml`` ``[camera]``):
+the commanded arm as a line through its joints, and the target as a ring. Where the picture
+and the line part, the arm is not where it was told to be (held by a buoy, say). Only
+numbers this module formats go into the SVG.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ import base64
 import io
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,26 +25,97 @@ import viser
 from PIL import Image
 
 from console.links.camera import CameraFrame
+from console.pipeline.camera_projection import PinholeCamera
+from console.pipeline.controller import TickResult
+from console.robots.config import Robot
 from console.ui.alerts import set_content
 from console.web.escape import md
 
 AGE_EVERY_S = 0.25  # the age line is redrawn this often when no new frame comes
 STALE_S = 1.0  # older than this, the frame is said to be old
+ARM_RGB = "#3ea8ff"
+TARGET_RGB = "#3dff7a"
+ASPECT_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class CameraOverlay:
+    """What is drawn over the camera's image: the camera (pose, field of view, size) and
+    the commanded arm's points for a tick's joint angles (``Kinematics.chain_points``)."""
+
+    camera: PinholeCamera
+    chain_points: Callable[[np.ndarray], np.ndarray]
+
+    def fits(self, width: int, height: int) -> bool:
+        """An image of this size is this camera's (the same aspect; any resolution)."""
+        return abs(width / height - self.camera.width / self.camera.height) \
+            <= ASPECT_TOLERANCE * self.camera.width / self.camera.height
+
+    def svg(self, tick: TickResult, width: int, height: int) -> str:
+        """The commanded arm and the target, in the image's pixels (width x height)."""
+        scale = np.array([width / self.camera.width, height / self.camera.height])
+        uv, ahead = self.camera.project(self.chain_points(tick.q))
+        uv = uv * scale
+        parts: list[list[str]] = []
+        run: list[str] = []  # the line breaks where the arm passes behind the camera
+        for (u, v), seen in zip(uv, ahead, strict=True):
+            if seen:
+                run.append(f"{u:.1f},{v:.1f}")
+                continue
+            if len(run) > 1:
+                parts.append(run)
+            run = []
+        if len(run) > 1:
+            parts.append(run)
+        shapes = [f'<polyline points="{" ".join(r)}" fill="none" stroke="{ARM_RGB}" '
+                  'stroke-width="2.5" stroke-linejoin="round" stroke-opacity="0.9"/>'
+                  for r in parts]
+        shapes += [f'<circle cx="{u:.1f}" cy="{v:.1f}" r="2.5" fill="{ARM_RGB}"/>'
+                   for (u, v), seen in zip(uv[1:-1], ahead[1:-1], strict=True) if seen]
+        if tick.target_pose is not None:
+            ((tu, tv),), (t_ahead,) = self.camera.project(tick.target_pose.translation)
+            if t_ahead:
+                tu, tv = tu * scale[0], tv * scale[1]
+                shapes.append(f'<circle cx="{tu:.1f}" cy="{tv:.1f}" r="7" fill="none" '
+                              f'stroke="{TARGET_RGB}" stroke-width="2"/>')
+        return (f'<svg viewBox="0 0 {int(width)} {int(height)}" preserveAspectRatio="none" '
+                'style="position:absolute;left:0;top:0;width:100%;height:100%;'
+                f'overflow:hidden;pointer-events:none">{"".join(shapes)}</svg>')
+
+
+def camera_overlay(robot: Robot) -> CameraOverlay | None:
+    """The overlay for a robot with a camera in its robot.toml; None without one."""
+    m = robot.settings.camera
+    if m is None:
+        return None
+    kin = robot.kinematics
+    # A tick's q is in Robot.joint_names order, the hand's joints after the arm's.
+    arm = np.array([robot.joint_names.index(name) for name in kin.names])
+    return CameraOverlay(PinholeCamera.looking_at(np.array(m.position_m), np.array(m.look_at_m),
+                                                  m.fovy_deg, m.width, m.height),
+                         lambda q: kin.chain_points(np.asarray(q)[arm]))
 
 
 class CameraView:
     def __init__(self, gui: viser.GuiApi,
                  set_background: Callable[[np.ndarray | None], Any] | None = None,
-                 live: bool = True) -> None:
+                 live: bool = True, overlay: CameraOverlay | None = None) -> None:
         self._set_background = set_background
         self._live = live  # a replay's frames are as old as the recording: no age
+        self._overlay = overlay
         self.folder = gui.add_folder("Camera")
         with self.folder:
             self.image = gui.add_html("")
             self.age = gui.add_markdown("No camera.")
+            self.show_arm = gui.add_checkbox(
+                "Commanded arm over it", overlay is not None, disabled=overlay is None,
+                hint="the commanded arm (blue line) and the target (green ring), drawn "
+                     "from the camera's pose in robot.toml")
             self.large = gui.add_checkbox("Camera large (behind the 3D view)", False,
                                           disabled=set_background is None)
         self.large.on_update(lambda _e: self._large_changed())
+        self.show_arm.on_update(lambda _e: self._redraw())
+        self._overlay_note = ""
         self._shown_seq = -1
         self._age_at = 0.0
         self.frames_shown = 0
@@ -49,9 +126,25 @@ class CameraView:
     def _large_changed(self) -> None:
         if not self.large.value and self._set_background is not None:
             self._set_background(None)
+        self._redraw()
+
+    def _redraw(self) -> None:
         self._shown_seq = -1  # the next draw puts the frame where it now belongs
 
-    def draw(self, frame: CameraFrame | None, status: str) -> None:
+    def _over_image(self, frame: CameraFrame, tick: TickResult | None) -> str:
+        """The SVG to lay over this frame ("" for none), and why not in the note."""
+        self._overlay_note = ""
+        if self._overlay is None or tick is None or not self.show_arm.value:
+            return ""
+        if not self._overlay.fits(frame.width, frame.height):
+            c = self._overlay.camera
+            self._overlay_note = (f"no arm drawn over it: the image is {frame.width}x"
+                                  f"{frame.height}, robot.toml's camera {c.width}x{c.height}")
+            return ""
+        return self._overlay.svg(tick, frame.width, frame.height)
+
+    def draw(self, frame: CameraFrame | None, status: str,
+             tick: TickResult | None = None) -> None:
         now = time.monotonic()
         if frame is None:
             if self._shown_seq != 0:
@@ -66,10 +159,12 @@ class CameraView:
             del self.sent_ages_ms[:-1000]
             data = base64.b64encode(frame.jpeg).decode("ascii")
             # data-stamp: when the image was taken (bench camera measures its way here).
-            set_content(self.image, f'<img alt="camera" style="width:100%" '
+            set_content(self.image, '<div style="position:relative;line-height:0">'
+                                    f'<img alt="camera" style="width:100%;height:auto" '
                                     f'width="{int(frame.width)}" height="{int(frame.height)}" '
                                     f'data-stamp="{float(frame.stamp_s):.6f}" '
-                                    f'src="data:image/jpeg;base64,{data}">')
+                                    f'src="data:image/jpeg;base64,{data}">'
+                                    f'{self._over_image(frame, tick)}</div>')
             if self.large.value and self._set_background is not None:
                 rgb = np.asarray(Image.open(io.BytesIO(frame.jpeg)).convert("RGB"))
                 self._set_background(rgb)
@@ -82,4 +177,5 @@ class CameraView:
             return
         age_s = max(0.0, time.time() - frame.stamp_s)
         text = f"Camera: {frame.width}x{frame.height}, {age_s * 1e3:.0f} ms old"
-        set_content(self.age, f"**{text}: no new frame**" if age_s > STALE_S else text)
+        text = f"**{text}: no new frame**" if age_s > STALE_S else text
+        set_content(self.age, f"{text}; {self._overlay_note}" if self._overlay_note else text)

@@ -25,7 +25,7 @@ from console.pipeline.states import State
 from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
 from console.robots.config import Robot, load_robot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
-from console.ui.camera_view import CameraView
+from console.ui.camera_view import CameraView, camera_overlay
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene, light_scene
@@ -166,7 +166,7 @@ class ReplayViewer:
         self.speed_dropdown.on_update(
             lambda _e: self.set_speed(float(self.speed_dropdown.value)))
         self.events = gui.add_markdown("")
-        self.camera_view = CameraView(gui, live=False)
+        self.camera_view = CameraView(gui, live=False, overlay=camera_overlay(self.robot))
         with gui.add_folder("Plots (whole run)"):
             self._add_plots(gui)
 
@@ -252,7 +252,7 @@ class ReplayViewer:
         set_content(self.alert, alert)
         set_content(self.events, "\n".join(f"- {md(describe_event(e), 200)}"
                                            for e in moment.events))
-        self.camera_view.draw(moment.camera, "")
+        self.camera_view.draw(moment.camera, "", tick)
         # The slider follows playback only while playing: viser runs a user's slider
         # callback on another thread after it has set the value, so a write from here in
         # between would replace the time the user asked for. Paused, the slider is theirs.

@@ -41,6 +41,15 @@ def test_the_camera_image_follows_the_arm_in_the_panel(browser, tmp_path):
         first_stamp, first = shown_image(page)
         assert first.shape == (240, 320) and first.std() > 5
         assert page.get_by_text("Camera: 320x240").count() == 1
+        # Over it, the commanded arm (a line through its joints) and, once the arm runs,
+        # the target; off with its checkbox, back on.
+        wait_for(page, lambda: page.locator("img[alt=camera] + svg polyline").count() == 1)
+        wait_for(page, lambda: page.locator("img[alt=camera] + svg circle[r='7']").count()
+                 == 1, 20)
+        page.get_by_text("Commanded arm over it").click()
+        wait_for(page, lambda: page.locator("img[alt=camera] + svg").count() == 0)
+        page.get_by_text("Commanded arm over it").click()
+        wait_for(page, lambda: page.locator("img[alt=camera] + svg polyline").count() == 1)
         # The demo hand sweeps left from 3 s on: the picture changes with the arm.
         wait_for(page, lambda: app.loop.snapshot().tick.time_s > 6.0, 30)
         page.wait_for_timeout(500)
