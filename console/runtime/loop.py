@@ -12,7 +12,6 @@ the loop can run in a process of its own (``console.runtime.loop_process``).
 from __future__ import annotations
 
 import math
-import os
 import queue
 import sys
 import threading
@@ -37,6 +36,7 @@ from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
 from console.runtime import inbox
+from console.runtime.priority import raise_thread_priority
 
 # A tick that starts later than this fraction of a period after its slot is late.
 LATE_FRACTION = 0.5
@@ -47,30 +47,9 @@ RESYNC_PERIODS = 1
 RATE_WINDOW = 240
 MAX_DT_PERIODS = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
-RT_PRIORITY = 20
 STATS_EVERY_S = 0.1
 RECENT_EVENTS = 32  # state changes a snapshot carries: a reader that skipped some misses none
 FIDELITY_EVERY_S = 1.0  # the live lag and jitter: a search over shifts, once a second
-
-
-def raise_thread_priority() -> str:
-    """Ask the OS to run the calling (control) thread ahead of the UI and the browser.
-
-    Real-time FIFO scheduling where allowed (root, or CAP_SYS_NICE), else a higher nice
-    priority, else as it is. The loop sleeps between ticks, so it never hogs a core.
-    Returns which one took effect.
-    """
-    tid = threading.get_native_id()
-    try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
-        return "fifo"
-    except (AttributeError, OSError):
-        pass
-    try:
-        os.setpriority(os.PRIO_PROCESS, tid, -10)
-        return "nice"
-    except (AttributeError, OSError):
-        return "default"
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,10 @@ renderer and the link's threads all get it. The UI process, the browser's peer, 
 from __future__ import annotations
 
 import os
+import threading
 
 LOOP_NICE = -10  # above Chromium's GPU process (-8), well short of the kernel's own threads
+RT_PRIORITY = 20  # the control thread's FIFO priority
 
 
 def _threads() -> list[int]:
@@ -39,3 +41,23 @@ def raise_priority(nice: int) -> str:
         return (f"the control loop runs at nice {current}: raising its priority (nice {nice}) "
                 "needs root or CAP_SYS_NICE")
     return f"the control loop runs at raised priority (nice {nice})"
+
+
+def raise_thread_priority() -> str:
+    """Ask the OS to run the calling (control) thread ahead of the UI and the browser.
+
+    Real-time FIFO scheduling where allowed (root, or CAP_SYS_NICE), else a higher nice
+    priority, else as it is. The loop sleeps between ticks, so it never hogs a core.
+    Returns which one took effect.
+    """
+    tid = threading.get_native_id()
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        return "fifo"
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, LOOP_NICE)
+        return "nice"
+    except (AttributeError, OSError):
+        return "default"
