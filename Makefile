@@ -52,7 +52,7 @@ browser:
 	@command -v openssl >/dev/null 2>&1 || { echo "error: openssl not installed" >&2; exit 1; }
 
 run: setup
-	$(PY) -m console
+	$(PY) -m console --sim mujoco
 
 headless: setup
 	$(PY) -m console --headless --input demo --auto-start --duration 20
