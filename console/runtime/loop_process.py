@@ -60,7 +60,8 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     signal.signal(signal.SIGTERM, lambda *_: terminated.set())
     parent = os.getppid()
     # Before any thread starts (they inherit it): the control loop ahead of the browser.
-    print(raise_priority(spec.options.loop_nice), flush=True)
+    # Told to the UI, which says it with its own start line (stdout may be a --json's).
+    results_out.send(("priority", raise_priority(spec.options.loop_nice)))
     from console.runner import build_loop
 
     try:
@@ -132,6 +133,7 @@ class LoopProcess:
         results_out.close()
         self.report: LoopReport | None = None
         self.failure: str | None = None
+        self.priority = ""  # what the loop's process got of its priority, in words
         self._last_seq = 0
         self._seq_seen_at = time.monotonic()
         deadline = time.monotonic() + start_timeout_s
@@ -203,7 +205,9 @@ class LoopProcess:
         try:
             while self._results.poll():
                 kind, value = self._results.recv()
-                if kind == "failed":
+                if kind == "priority":
+                    self.priority = str(value)
+                elif kind == "failed":
                     self.failure = str(value)
                 elif kind == "stopped" and isinstance(value, LoopReport):
                     self.report = value

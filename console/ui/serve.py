@@ -30,6 +30,8 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
     app = ConsoleApp(robot, params, input_spec, options)
     print(f"console at {app.url} (robot {robot.name}, input {input_spec}, control loop "
           f"process {app.loop.pid}); Ctrl-C stops", flush=True)
+    if app.loop.priority:
+        print(app.loop.priority, flush=True)
     if options.token is not None:
         print(f"access token: {options.token} (a tab must give it before it can control)",
               flush=True)

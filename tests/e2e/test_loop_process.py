@@ -136,6 +136,8 @@ def test_every_thread_of_the_loop_process_runs_at_the_raised_priority(loop_proce
     tasks = Path(f"/proc/{loop_process.pid}/task")
     nice = [int((t / "stat").read_text().rsplit(")", 1)[1].split()[16]) for t in tasks.iterdir()]
     assert len(nice) >= 2 and set(nice) == {LOOP_NICE}, nice  # the control thread among them
+    # Told to the UI (which prints it), not printed by the loop: stdout may be a --json's.
+    assert loop_process.priority == f"the control loop runs at raised priority (nice {LOOP_NICE})"
 
 
 def test_the_gizmo_drives_the_arm_in_the_loop_process(loop_process):
