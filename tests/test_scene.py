@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import struct
+from types import SimpleNamespace
 
 import numpy as np
 import trimesh
@@ -30,6 +31,17 @@ def test_a_urdf_colour_reaches_the_browser_as_a_matte_material_of_that_colour():
         pbr = material["pbrMetallicRoughness"]
         assert pbr["metallicFactor"] < 0.5
         assert np.allclose(np.array(pbr["baseColorFactor"]) * 255, before[name], atol=1.5)
+
+
+def test_a_mesh_of_several_colours_keeps_them():
+    mesh = trimesh.creation.box()
+    colours = np.tile([200, 30, 30, 255], (len(mesh.faces), 1))
+    colours[::2] = [30, 30, 200, 255]
+    mesh.visual = trimesh.visual.ColorVisuals(mesh, face_colors=colours)
+    urdf = SimpleNamespace(scene=SimpleNamespace(geometry={"part": mesh}))
+    matte(urdf)
+    assert isinstance(mesh.visual, trimesh.visual.ColorVisuals)
+    assert len(np.unique(mesh.visual.face_colors, axis=0)) == 2
 
 
 def test_the_console_sends_no_shadows_and_no_environment_map(tmp_path):

@@ -74,12 +74,15 @@ def matte(urdf: yourdfpy.URDF) -> yourdfpy.URDF:
 
     A URDF colour reaches the browser as vertex colours with no material, and three.js's
     glTF loader then makes the part fully metallic: lit only by the environment map, near
-    black under plain lights (see ``light_scene``). Textured parts keep their material.
+    black under plain lights (see ``light_scene``). Only a part of one colour (every URDF
+    primitive) is changed: a textured mesh keeps its material, a mesh of several vertex
+    colours its colours.
     """
     for mesh in urdf.scene.geometry.values():
         visual = getattr(mesh, "visual", None)
-        if isinstance(visual, trimesh.visual.ColorVisuals):
-            rgba = np.asarray(visual.main_color, dtype=np.uint8)
+        if isinstance(visual, trimesh.visual.ColorVisuals) and len(mesh.faces) \
+                and len(np.unique(visual.face_colors, axis=0)) == 1:
+            rgba = np.asarray(visual.face_colors[0], dtype=np.uint8)
             mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material
                                                         .PBRMaterial(baseColorFactor=rgba,
                                                                      metallicFactor=0.2,
