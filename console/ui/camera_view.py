@@ -117,6 +117,7 @@ class CameraView:
         self.show_arm.on_update(lambda _e: self._redraw())
         self._overlay_note = ""
         self._shown_seq = -1
+        self._counted_seq = -1
         self._age_at = 0.0
         self.frames_shown = 0
         # Each new frame's age when this tab was sent it (render to UI process), the
@@ -154,9 +155,11 @@ class CameraView:
             return
         if frame.seq != self._shown_seq:
             self._shown_seq = frame.seq
-            self.frames_shown += 1
-            self.sent_ages_ms.append((time.time() - frame.stamp_s) * 1e3)
-            del self.sent_ages_ms[:-1000]
+            if frame.seq != self._counted_seq:  # a redraw (a checkbox) is not a new frame
+                self._counted_seq = frame.seq
+                self.frames_shown += 1
+                self.sent_ages_ms.append((time.time() - frame.stamp_s) * 1e3)
+                del self.sent_ages_ms[:-1000]
             data = base64.b64encode(frame.jpeg).decode("ascii")
             # data-stamp: when the image was taken (bench camera measures its way here).
             set_content(self.image, '<div style="position:relative;line-height:0">'
