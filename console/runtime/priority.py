@@ -2,10 +2,16 @@
 
 A robot's control loop must not wait behind whatever else the computer runs: here, above
 all, a browser drawing the 3D view in software on the same cores (Chromium raises its own
-GPU process to nice -8). The loop's process asks for a lower nice value at start, for every
-thread it has then (on Linux the nice value belongs to a thread) and so for every thread
-started after (a new thread inherits its creator's): the control thread, the camera's
-renderer and the link's threads all get it. The UI process, the browser's peer, is left as it is.
+GPU process to nice -8). Two steps:
+
+- the loop's process asks for a lower nice value at start (``raise_priority``), for every
+  thread it has then (on Linux the nice value belongs to a thread) and so for every thread
+  started after (a new thread inherits its creator's): the camera's renderer and Mesa's GL
+  threads, the link's and the web input's threads;
+- the control thread then asks for real-time FIFO scheduling (``raise_thread_priority``),
+  ahead of all of them.
+
+The UI process, the browser's peer, is left as it is.
 """
 
 from __future__ import annotations
