@@ -197,8 +197,9 @@ def test_without_the_token_a_tab_sees_no_controls(browser, make_console):
         wait_for(page, lambda: page.get_by_role("button", name="Sign in").count() == 1, 20)
         assert page.get_by_role("button", name="Start (S)").count() == 0
         assert page.get_by_role("button", name="EMERGENCY STOP (Esc)").count() == 0
-        # (viser's labels name other ids than their inputs: the prompt's only text field.)
-        field = page.locator("input:visible").first.element_handle()
+        # (viser's labels name other ids than their inputs: the prompt's only text field;
+        # the camera's checkboxes are inputs too. A locator, found again at each use.)
+        field = page.locator("input:visible:not([type=checkbox])").first
         field.fill("guess")
         field.press("Enter")
         page.wait_for_timeout(300)

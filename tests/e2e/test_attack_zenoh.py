@@ -81,15 +81,21 @@ def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
     hdt = load_robot("hdt_adroit")
     sim = arm_sim("--zenoh-listen", f"tcp/127.0.0.1:{port}")
     run = headless_console(tmp_path, "--zenoh-connect", f"tcp/127.0.0.1:{port}",
-                           seconds=14.0)
-    forger = open_session(ZenohOptions(connect=(f"tcp/127.0.0.1:{port}",)))
+                           seconds=20.0)
+    forger = None
     stop = threading.Event()
     try:
         run.wait_for("-> running", 30)
-        time.sleep(2.0)
+        # Only now, with arm-sim surely listening: a session opened before is left to
+        # Zenoh's reconnect backoff, which on a loaded machine outlasted the wait below.
+        forger = open_session(ZenohOptions(connect=(f"tcp/127.0.0.1:{port}",)))
         q = np.concatenate([hdt.initial_joints, hdt.hand_initial])
         q[0] += 2.8 if q[0] < 0 else -2.8
         publisher = forger.declare_publisher("joint_states")
+        deadline = time.monotonic() + 20.0
+        while not publisher.matching_status.matching:  # the route to the console is up
+            assert time.monotonic() < deadline, "the forger never reached the console"
+            time.sleep(0.05)
 
         def forge() -> None:
             while not stop.is_set():
@@ -102,7 +108,8 @@ def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
         assert run.finish(30) == 0
     finally:
         stop.set()
-        forger.close()
+        if forger is not None:
+            forger.close()
         run.kill()
         sim.kill()
     recorded = RecordedRun.load(tmp_path / "run.mcap")
