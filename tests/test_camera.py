@@ -133,8 +133,12 @@ def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
             assert time.monotonic() < deadline
             driver.put(key, cam.compressed_image_cdr(good, time.time()))
             time.sleep(0.1)
-        time.sleep(0.3)
-        accepted = link.camera.accepted
+        # Let the good frames still in flight land, then count.
+        while True:
+            accepted = link.camera.accepted
+            time.sleep(0.5)
+            if link.camera.accepted == accepted:
+                break
         from rosbags.typesys import Stores, get_typestore
 
         store = get_typestore(Stores.ROS2_HUMBLE)
@@ -149,6 +153,7 @@ def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
                b"\x00\x01\x00\x00not an image"]
         for payload in bad:
             driver.put(key, payload)
+        deadline = time.monotonic() + 10
         while sum(link.camera.dropped.values()) < len(bad):
             assert time.monotonic() < deadline
             time.sleep(0.02)

@@ -1,13 +1,22 @@
 """The arm in MuJoCo: free, it follows as the servo model does; against a buoy it stops
-short, the contact is reported, and the console's tracking check finds it and holds."""
+short, the contact is reported, and the console's tracking check finds it and holds; the
+hand closes on a buoy in it."""
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from console.links.base import JointState
-from console.links.mujoco_arm import MujocoLink, MujocoUnavailable, arm_in_scene, build_model
+from console.links.mujoco_arm import (
+    MujocoArm,
+    MujocoLink,
+    MujocoUnavailable,
+    arm_in_scene,
+    build_model,
+    scene_obstacles,
+)
 from console.links.sim import ArmModel
 from console.params import Params
 from console.pipeline.states import State
@@ -105,6 +114,35 @@ def test_the_console_sees_the_arm_stopped_by_a_buoy_and_holds(hdt):
     assert any(e["with"] == "buoy_right" for e in link.drain_events())
 
 
+def test_the_hand_closes_on_a_buoy_in_it_a_three_finger_grasp(hdt):
+    """A buoy in the open hand (on the fingers' side of the palm, between them and the
+    thumb): closed, the thumb and both fingers stop on it, each short of its command, and
+    each contact is reported. (Moored buoys: the grasp holds one, it cannot carry it.)"""
+    q0 = initial(hdt)
+    m = hdt.full_model
+    data = m.createData()
+    pin.framesForwardKinematics(m, data, q0)
+    palm = data.oMf[m.getFrameId("palm")]
+    base = data.oMf[m.getFrameId(hdt.settings.base_frame)]
+    centre = (base.inverse() * palm).act(np.array([0.09, -0.15, 0.0]))
+    arm = MujocoArm(hdt.settings.urdf, hdt.joint_names, q0,
+                    np.concatenate([hdt.kinematics.max_velocity, hdt.hand_max_velocity]),
+                    finger_names=hdt.hand_names,
+                    obstacles=scene_obstacles(hdt.settings.keep_out,
+                                              [("buoy_held", centre, 0.05)]))
+    t = drive(arm, q0, 0.25)
+    assert not arm.touching and arm.drain_events() == []  # open, the hand is clear of it
+    closed = q0.copy()
+    closed[7:] = [-1.0, 2.1, 2.3, 2.3]  # thumb swung across, thumb and fingers curled
+    drive(arm, closed, 2.0, t)
+    fingers = {"thumb_prox_link", "index_prox_link", "middle_prox_link"}
+    assert fingers <= {body for body, with_ in arm.touching if with_ == "buoy_held"}
+    assert np.all(arm.q[8:] < closed[8:] - 0.5)  # each stopped on the buoy, well short
+    assert fingers <= {e["body"] for e in arm.drain_events() if e["touching"]}
+    forces = {body: f for (body, _), f in arm.contacts().items()}
+    assert all(forces[b] > 1.0 for b in fingers)  # pressing on it: held, not grazed
+
+
 def test_a_urdf_mujoco_cannot_load_says_why(tmp_path):
     bad = tmp_path / "bad.urdf"
     bad.write_text('<robot name="x"><link name="a"><collision><geometry><mesh '
@@ -116,3 +154,29 @@ def test_a_urdf_mujoco_cannot_load_says_why(tmp_path):
 def test_a_joint_mujoco_does_not_have_is_refused(hdt):
     with pytest.raises(MujocoUnavailable, match="no joint 'nope'"):
         build_model(hdt.settings.urdf, ("nope",), (), ())
+
+
+def test_the_scene_is_placed_from_the_base_frame_into_the_urdfs_root(hdt):
+    """robot.toml gives buoys, hulls and the camera in the base frame; MuJoCo's world is the
+    URDF's root. With the base turned and moved in the root, each lands where the base
+    frame puts it (a box turned with it, the camera looking where it was told)."""
+    from console.robots.config import CameraMount
+
+    M = pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, 1.2), np.array([0.3, -0.2, 0.1]))
+    mount = CameraMount((0.35, -0.03, -0.08), (-0.28, -0.03, -0.62))
+    obstacles = scene_obstacles(hdt.settings.keep_out, [("buoy_a", (-0.3, 0.1, -0.6), 0.05)])
+    model = build_model(hdt.settings.urdf, hdt.joint_names, hdt.hand_names, obstacles,
+                        mount, root_M_base=M)
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert np.allclose(data.body("buoy_a").xpos, M.act(np.array([-0.3, 0.1, -0.6])))
+    hull = hdt.settings.keep_out[0]
+    assert np.allclose(data.body(f"hull_{hull.name}").xpos, M.act(np.array(hull.centre_m)))
+    assert np.allclose(data.body(f"hull_{hull.name}").xmat.reshape(3, 3), M.rotation)
+    cam = data.camera("vehicle_camera")
+    assert np.allclose(cam.xpos, M.act(np.array(mount.position_m)))
+    forward = M.rotation @ np.subtract(mount.look_at_m, mount.position_m)
+    # MuJoCo's camera looks along its -z.
+    assert np.allclose(-cam.xmat.reshape(3, 3)[:, 2], forward / np.linalg.norm(forward))

@@ -21,8 +21,6 @@ import numpy as np
 from PIL import Image
 from rosbags.typesys import Stores, get_typestore
 
-from console.pipeline.camera_projection import look_at_rotation
-
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_KEY = "camera/image/compressed"
 MAX_JPEG_BYTES = 150_000  # a snapshot (a 256 kB slot) carries the frame: 320x240 is ~6 kB
@@ -139,13 +137,3 @@ class CameraStream:
             said = (f"camera: {self.accepted} frames, {frame.width}x{frame.height}, last "
                     f"{age * 1e3:.0f} ms old")
         return said + (f", {bad} dropped (most: {last})" if bad else "")
-
-
-def look_at_quat(position: np.ndarray, target: np.ndarray) -> list[float]:
-    """MuJoCo's camera orientation (w, x, y, z) for a camera at ``position`` looking at
-    ``target`` with the world's +z up in the image: MuJoCo's camera looks along its -z,
-    with +y up and +x to the right (``camera_projection.look_at_rotation``)."""
-    import pinocchio as pin
-
-    q = pin.Quaternion(look_at_rotation(position, target))
-    return [q.w, q.x, q.y, q.z]

@@ -39,10 +39,12 @@ logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notes on wha
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
 
 from console.links.base import JointState  # noqa: E402
-from console.links.camera import CameraStream, encode_jpeg, look_at_quat  # noqa: E402
+from console.links.camera import CameraStream, encode_jpeg  # noqa: E402
 from console.links.sim import ArmModel  # noqa: E402
+from console.pipeline.camera_projection import look_at_rotation  # noqa: E402
 from console.robots.config import CameraMount, Robot  # noqa: E402
 from console.robots.paths import resolve_package_uri  # noqa: E402
 
@@ -71,9 +73,15 @@ class Obstacle:
 
 
 def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
-                obstacles: Sequence[Obstacle], camera: CameraMount | None = None) -> Any:
+                obstacles: Sequence[Obstacle], camera: CameraMount | None = None,
+                root_M_base: pin.SE3 | None = None) -> Any:
     """The MuJoCo model of the arm in its scene, with one position actuator per joint of
-    ``names`` (in that order)."""
+    ``names`` (in that order). The obstacles and the camera are given in the robot's base
+    frame, as robot.toml gives them; MuJoCo's world is the URDF's root, so they are placed
+    through ``root_M_base`` (the base frame in the root; identity when they coincide)."""
+    M = pin.SE3.Identity() if root_M_base is None else root_M_base
+    q_base = pin.Quaternion(M.rotation)
+    base_quat = [q_base.w, q_base.x, q_base.y, q_base.z]
     try:
         spec = mujoco.MjSpec.from_file(str(urdf))
     except Exception as exc:  # MuJoCo raises a plain ValueError/Exception with its reason
@@ -110,7 +118,8 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
     for body in spec.bodies:
         body.gravcomp = 1.0  # compensated (through the drives, above), as a real drive does
     for ob in obstacles:
-        body = spec.worldbody.add_body(name=ob.name, pos=list(ob.centre_m))
+        body = spec.worldbody.add_body(name=ob.name, pos=list(M.act(np.array(ob.centre_m))),
+                                       quat=base_quat)  # a box square to the base
         if ob.kind == "box":
             body.add_geom(name=ob.name, type=mujoco.mjtGeom.mjGEOM_BOX,
                           size=[s / 2 for s in ob.size_m], rgba=[0.35, 0.38, 0.42, 1])
@@ -120,14 +129,15 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
         for link in ob.ignore_links:
             spec.add_exclude(bodyname1=ob.name, bodyname2=link)
     if camera is not None:
-        spec.worldbody.add_camera(name=CAMERA_NAME, pos=list(camera.position_m),
-                                  quat=look_at_quat(np.array(camera.position_m),
-                                                    np.array(camera.look_at_m)),
+        position = M.act(np.array(camera.position_m, float))
+        q_cam = pin.Quaternion(M.rotation @ look_at_rotation(np.array(camera.position_m),
+                                                             np.array(camera.look_at_m)))
+        spec.worldbody.add_camera(name=CAMERA_NAME, pos=list(position),
+                                  quat=[q_cam.w, q_cam.x, q_cam.y, q_cam.z],
                                   fovy=camera.fovy_deg)
         # The vehicle's lamp beside the camera, and a dim sky.
-        spec.worldbody.add_light(pos=list(camera.position_m), dir=list(
-            np.subtract(camera.look_at_m, camera.position_m)), diffuse=[0.9, 0.9, 0.85],
-            castshadow=False)
+        spec.worldbody.add_light(pos=list(position), dir=list(M.rotation @ np.subtract(
+            camera.look_at_m, camera.position_m)), diffuse=[0.9, 0.9, 0.85], castshadow=False)
         spec.visual.headlight.ambient = [0.25, 0.3, 0.35]
         spec.visual.global_.offwidth = max(camera.width, 640)
         spec.visual.global_.offheight = max(camera.height, 480)
@@ -152,10 +162,10 @@ class MujocoArm:
     def __init__(self, urdf: Path, names: tuple[str, ...], initial: np.ndarray,
                  max_velocity: np.ndarray, *, finger_names: Sequence[str] = (),
                  obstacles: Sequence[Obstacle] = (), response_time_s: float = 0.08,
-                 camera: CameraMount | None = None) -> None:
+                 camera: CameraMount | None = None, root_M_base: pin.SE3 | None = None) -> None:
         self.names = names
         self.camera = camera
-        self.model = build_model(urdf, names, finger_names, obstacles, camera)
+        self.model = build_model(urdf, names, finger_names, obstacles, camera, root_M_base)
         self.data = mujoco.MjData(self.model)
         self.lock = threading.Lock()  # the physics against the camera's renderer
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in names])
@@ -256,7 +266,7 @@ def arm_in_scene(robot: Robot, initial: np.ndarray,
                      np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]),
                      finger_names=robot.hand_names, response_time_s=response_time_s,
                      obstacles=scene_obstacles(robot.settings.keep_out, buoys),
-                     camera=robot.settings.camera)
+                     camera=robot.settings.camera, root_M_base=robot.kinematics.root_M_base)
 
 
 def scene_obstacles(keep_out: Sequence[Any], buoys: Sequence[tuple[str, Sequence[float],
