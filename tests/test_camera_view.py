@@ -3,6 +3,7 @@ and the target where the camera's model puts them, in the image's own pixels."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from types import SimpleNamespace
 
@@ -56,3 +57,25 @@ def test_a_robot_without_a_camera_has_no_overlay():
     bare = SimpleNamespace(settings=SimpleNamespace(camera=None), kinematics=robot.kinematics,
                            joint_names=robot.joint_names)
     assert camera_overlay(bare) is None
+
+
+def test_the_overlay_is_worked_out_once_for_every_tab_shown_the_same_tick():
+    robot = load_robot("hdt_adroit")
+    overlay = camera_overlay(robot)
+    assert overlay is not None
+    calls = []
+
+    def counted(q):
+        calls.append(q)
+        return robot.kinematics.chain_points(q[:7])
+
+    counting = dataclasses.replace(overlay, chain_points=counted)
+    q = np.concatenate([robot.initial_joints, robot.hand_initial])
+    tick = SimpleNamespace(q=q, target_pose=None)
+    first = counting.svg(tick, 320, 240)
+    assert [counting.svg(tick, 320, 240) for _ in range(3)] == [first] * 3
+    assert len(calls) == 1
+    assert counting.svg(tick, 640, 480) != first and len(calls) == 2  # another size
+    moved = SimpleNamespace(q=q + 0.1, target_pose=None)  # the next tick: drawn anew
+    assert counting.svg(moved, 640, 480) != counting.svg(tick, 640, 480)
+    assert len(calls) == 4

@@ -17,7 +17,7 @@ import base64
 import io
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,10 @@ class CameraOverlay:
 
     camera: PinholeCamera
     chain_points: Callable[[np.ndarray], np.ndarray]
+    # The last SVG made, with what it was made from: every open tab is sent the same frame
+    # and tick, so it is worked out once, not once a tab.
+    _last: list[Any] = field(default_factory=lambda: [None, 0, 0, ""], init=False, compare=False,
+                             repr=False)
 
     def fits(self, width: int, height: int) -> bool:
         """An image of this size is this camera's (the same aspect; any resolution)."""
@@ -53,6 +57,14 @@ class CameraOverlay:
 
     def svg(self, tick: TickResult, width: int, height: int) -> str:
         """The commanded arm and the target, in the image's pixels (width x height)."""
+        last_tick, last_width, last_height, last_svg = self._last
+        if last_tick is tick and (last_width, last_height) == (width, height):
+            return str(last_svg)
+        out = self._make_svg(tick, width, height)
+        self._last[:] = [tick, width, height, out]  # holds the tick: its id is not reused
+        return out
+
+    def _make_svg(self, tick: TickResult, width: int, height: int) -> str:
         scale = np.array([width / self.camera.width, height / self.camera.height])
         uv, ahead = self.camera.project(self.chain_points(tick.q))
         uv = uv * scale
