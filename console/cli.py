@@ -376,6 +376,9 @@ def build_bench_parser() -> argparse.ArgumentParser:
                     help="each window's measuring time (default 15)")
     ca.add_argument("--runs", type=int, default=2,
                     help="windows with the camera off and on, alternating (default 2)")
+    ca.add_argument("--fixed-dpr", type=float, metavar="RATIO",
+                    help="also, in each run, a window with the 3D view drawn at this device "
+                         "pixel ratio (viser's ?fixedDpr= page option), 0.5 say")
     ca.add_argument("--json", action="store_true", help="print one JSON object")
     fi = sub.add_parser("fidelity", help="lag, error, jitter, overshoot and joint "
                                          "acceleration per preset on ground-truth hands")

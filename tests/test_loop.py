@@ -123,3 +123,31 @@ def test_a_synthetic_source_is_the_operating_hand(hdt):
     loop.step(0.51, 1 / 120)
     assert source.hand_type == "right"
     loop.stop()
+
+
+def test_the_report_carries_each_camera_frames_age_when_accepted_and_when_first_carried(hdt):
+    """bench camera's stages: a frame counted once however many ticks carry it, its age
+    at acceptance from the frame itself, its age in the loop from the loop's clock."""
+    from console.links.camera import CameraFrame
+
+    c = Controller(hdt)
+    link = simulated_arm(c)
+    link.frame = None
+    link.camera_frame = lambda: link.frame  # the simulated arm, given a camera
+    loop = ControlLoop(c, ScriptedOperator(), link)
+    now = time.time()
+    loop.step(0.0, 1 / 120)  # no frame yet
+    link.frame = CameraFrame(b"", 320, 240, now - 0.050, 1, now - 0.030)
+    for k in range(1, 4):  # one frame, three ticks
+        loop.step(k / 120, 1 / 120)
+    link.frame = CameraFrame(b"", 320, 240, now - 0.010, 2, now - 0.004)
+    loop.step(4 / 120, 1 / 120)
+    ages = loop.report().camera_ages_ms
+    assert len(ages) == 2
+    (accepted_1, loop_1), (accepted_2, loop_2) = ages
+    assert abs(accepted_1 - 20.0) < 1e-3 and abs(accepted_2 - 6.0) < 1e-3
+    assert 50.0 <= loop_1 < 50.0 + 1000 * (time.time() - now) + 1
+    assert 10.0 <= loop_2 < loop_1
+    timing = loop.report().as_dict(timing=True)
+    assert timing["camera_accepted_ages_ms"] == [accepted_1, accepted_2]
+    assert timing["camera_loop_ages_ms"] == [loop_1, loop_2]

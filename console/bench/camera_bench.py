@@ -10,6 +10,12 @@ update included; beside it, each frame's age when the UI process sent it to the 
 render's, the loop's and the UI's share). Frames a second = images shown / window. The
 same console with ``--no-camera``, side by side in one run (alternating windows of
 ``seconds``), gives the loop's late ticks with the camera off against on.
+
+Where the time goes, per frame (medians and p95 over a window's run, ms since the image
+was taken): accepted (rendered, JPEG-encoded and checked), first carried by the loop's
+snapshot, sent to the tab by the UI process, shown by the browser. ``fixed_dpr``: windows
+with the camera on again, the 3D view drawn at that device pixel ratio (viser's
+``?fixedDpr=`` page option): how much of the browser's share is its drawing of the scene.
 """
 
 from __future__ import annotations
@@ -42,8 +48,15 @@ WATCH = """() => {
 }"""
 
 
+def _stat(values: list[float]) -> dict[str, float] | None:
+    a = np.asarray(values, float)
+    if not a.size:
+        return None
+    return {"median": round(float(np.median(a)), 1), "p95": round(float(np.percentile(a, 95)), 1)}
+
+
 def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
-            browser) -> dict:
+            browser, fixed_dpr: float | None = None) -> dict:
     from console.ui.ports import free_port
 
     port = free_port()
@@ -56,7 +69,8 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
     try:
         time.sleep(2.0)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.goto(f"http://127.0.0.1:{port}")
+        page.goto(f"http://127.0.0.1:{port}"
+                  + (f"/?fixedDpr={fixed_dpr:g}" if fixed_dpr is not None else ""))
         page.wait_for_timeout(4000)  # connect, load the scene, settle
         page.evaluate(WATCH)
         t = time.perf_counter()
@@ -69,7 +83,8 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
         _stop(proc)
     data = json.loads(report.read_text())
     n, late = _late_in(data, w[0] - data["t0_perf"], w[1] - data["t0_perf"])
-    out: dict = {"camera": camera, "seconds": round(w[1] - w[0], 2), "ticks": n,
+    out: dict = {"camera": camera, "fixed_dpr": fixed_dpr,
+                 "seconds": round(w[1] - w[0], 2), "ticks": n,
                  "late_tick_fraction": round(late / n, 5) if n else None,
                  # The page's own animation frames: how often it could draw at all.
                  "page_frames_per_s": round(raf / (w[1] - w[0]), 2)}
@@ -85,12 +100,16 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
                    frames_sent=int(sent.size),
                    sent_age_ms_median=round(float(np.median(sent)), 1) if sent.size else None,
                    sent_age_ms_p95=round(float(np.percentile(sent, 95)), 1) if sent.size
-                   else None)
+                   else None,
+                   stages_ms={"accepted": _stat(data.get("camera_accepted_ages_ms", [])),
+                              "in_snapshot": _stat(data.get("camera_loop_ages_ms", [])),
+                              "sent_to_tab": _stat(list(sent)),
+                              "shown": _stat(list(lat))})
     return out
 
 
 def run_camera_bench(robot: Robot, seconds: float = 15.0, runs: int = 2,
-                     rate_hz: float = 120.0) -> dict:
+                     rate_hz: float = 120.0, fixed_dpr: float | None = None) -> dict:
     from playwright.sync_api import sync_playwright
 
     if robot.settings.camera is None:
@@ -101,9 +120,11 @@ def run_camera_bench(robot: Robot, seconds: float = 15.0, runs: int = 2,
         for _ in range(runs):
             windows.append(_window(robot, False, seconds, rate_hz, browser))
             windows.append(_window(robot, True, seconds, rate_hz, browser))
+            if fixed_dpr is not None:
+                windows.append(_window(robot, True, seconds, rate_hz, browser, fixed_dpr))
         browser.close()
-    on = [w for w in windows if w["camera"]]
-    return {
+    on = [w for w in windows if w["camera"] and w["fixed_dpr"] is None]
+    out = {
         "robot": robot.name, "window_s": seconds, "windows": windows,
         "camera": {"width": robot.settings.camera.width,
                    "height": robot.settings.camera.height},
@@ -116,3 +137,11 @@ def run_camera_bench(robot: Robot, seconds: float = 15.0, runs: int = 2,
         "late_tick_fraction_camera_off": [w["late_tick_fraction"] for w in windows
                                           if not w["camera"]],
     }
+    if fixed_dpr is not None:
+        at_dpr = [w for w in windows if w["fixed_dpr"] is not None]
+        out["fixed_dpr"] = {"dpr": fixed_dpr,
+                            "latency_ms_median": [w["latency_ms_median"] for w in at_dpr],
+                            "latency_ms_p95": [w["latency_ms_p95"] for w in at_dpr],
+                            "frames_per_s": [w["frames_per_s"] for w in at_dpr],
+                            "page_frames_per_s": [w["page_frames_per_s"] for w in at_dpr]}
+    return out

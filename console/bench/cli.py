@@ -48,7 +48,11 @@ def run_bench(args: argparse.Namespace) -> int:
         if args.runs < 1:
             print("error: --runs must be >= 1")
             return 2
-        result = run_camera_bench(robot, args.seconds, runs=args.runs)
+        if args.fixed_dpr is not None and not 0.1 <= args.fixed_dpr <= 4.0:
+            print("error: --fixed-dpr must be between 0.1 and 4")
+            return 2
+        result = run_camera_bench(robot, args.seconds, runs=args.runs,
+                                  fixed_dpr=args.fixed_dpr)
     elif args.bench == "estop":
         from console.bench.estop_bench import run_estop_bench
 

@@ -39,6 +39,7 @@ class CameraFrame:
     height: int
     stamp_s: float  # wall time the image was taken (the message's header stamp)
     seq: int  # counts frames accepted, from 1
+    received_s: float = 0.0  # wall time it was accepted here (0: not known, a recording's)
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int = 80) -> bytes:
@@ -114,7 +115,8 @@ class CameraStream:
             return False
         with self._lock:
             self.accepted += 1
-            frame = self._latest = CameraFrame(jpeg, width, height, stamp_s, self.accepted)
+            frame = self._latest = CameraFrame(jpeg, width, height, stamp_s, self.accepted,
+                                               time.time())
         if self._on_frame is not None:
             self._on_frame(frame)
         return True

@@ -129,6 +129,8 @@ class LoopReport:
     rejected_frames: dict[str, int]
     refused_messages: dict[str, int]
     error: str | None = None  # why the loop stopped, when it was not asked to
+    # Camera frames' ages (ms) when accepted and when first in a snapshot (timing only).
+    camera_ages_ms: tuple[tuple[float, float], ...] = ()
 
     def as_dict(self, timing: bool = False) -> dict[str, object]:
         out: dict[str, object] = {
@@ -141,7 +143,9 @@ class LoopReport:
         if timing:
             out.update(t0_perf=self.t0_perf, scheduling=self.scheduling,
                        tick_times_s=list(self.tick_times_s),
-                       late_tick_times_s=list(self.late_tick_times_s))
+                       late_tick_times_s=list(self.late_tick_times_s),
+                       camera_accepted_ages_ms=[a for a, _ in self.camera_ages_ms],
+                       camera_loop_ages_ms=[b for _, b in self.camera_ages_ms])
         return out
 
 
@@ -220,6 +224,10 @@ class ControlLoop:
         self._said = ("", "")  # the input's and the link's own words, refreshed with the stats
         self._camera_said = ""
         self._camera_recorded = 0  # the seq of the newest camera frame recorded
+        self._camera_seen = 0  # the seq of the newest camera frame a snapshot carried
+        # Each new frame's age (ms) when it was accepted and when the loop first carried
+        # it, the newest thousand: bench camera's stages, beside the UI's sent ages.
+        self.camera_ages_ms: deque[tuple[float, float]] = deque(maxlen=1000)
         self._input_counts: dict[str, int] = {}
         self._web_page = getattr(source, "page_url", None)
         self._recording = str(recorder.path) if recorder is not None else None
@@ -354,7 +362,8 @@ class ControlLoop:
             final_state=snap.tick.state.value if snap else None,
             rejected_frames=dict(Counter(self.controller.rejections)),
             refused_messages=dict(self.refused),
-            error=repr(self.error) if self.error is not None else None)
+            error=repr(self.error) if self.error is not None else None,
+            camera_ages_ms=tuple(self.camera_ages_ms))
 
     @property
     def ticks(self) -> int:
@@ -466,6 +475,10 @@ class ControlLoop:
         link_events: list[dict[str, object]] = drain() if drain is not None else []
         camera_frame = getattr(self.link, "camera_frame", None)
         camera: CameraFrame | None = camera_frame() if camera_frame is not None else None
+        if camera is not None and camera.seq != self._camera_seen:
+            self._camera_seen = camera.seq
+            self.camera_ages_ms.append(((camera.received_s - camera.stamp_s) * 1e3,
+                                        (time.time() - camera.stamp_s) * 1e3))
         if self.recorder is not None:
             for event in link_events:
                 detail = {k: v for k, v in event.items() if k != "event"}
