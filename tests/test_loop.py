@@ -134,6 +134,7 @@ def test_the_report_carries_each_camera_frames_age_when_accepted_and_when_first_
     link = simulated_arm(c)
     link.frame = None
     link.camera_frame = lambda: link.frame  # the simulated arm, given a camera
+    link.camera_status = lambda: "a camera"
     loop = ControlLoop(c, ScriptedOperator(), link)
     now = time.time()
     loop.step(0.0, 1 / 120)  # no frame yet

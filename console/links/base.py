@@ -1,9 +1,15 @@
-"""The hardware-link interface: ROS-style JointState in both directions."""
+"""The hardware-link interface: ROS-style JointState in both directions; and what some
+links also do: report what happened to the arm (``ReportingEvents``), carry the vehicle's
+camera (``CarryingACamera``), count the states they refused (``RefusingStates``)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+if TYPE_CHECKING:
+    from console.links.camera import CameraFrame
 
 import numpy as np
 
@@ -52,3 +58,23 @@ class HardwareLink(Protocol):
         """What the link says of itself, for the operator (where the arm is, states seen)."""
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class ReportingEvents(Protocol):
+    def drain_events(self) -> list[dict[str, Any]]:
+        """What happened since the last call (a simulated arm's contacts), oldest first."""
+
+
+@runtime_checkable
+class CarryingACamera(Protocol):
+    def camera_frame(self) -> CameraFrame | None:
+        """The newest camera frame, checked whole; None before the first."""
+
+    def camera_status(self) -> str:
+        """What the camera says of itself (frames, age, what was dropped), or why none."""
+
+
+@runtime_checkable
+class RefusingStates(Protocol):
+    rejected: Mapping[str, int]  # measured states refused, by reason

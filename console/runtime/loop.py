@@ -22,8 +22,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from console.inputs.base import InputSource
-from console.links.base import HardwareLink, JointState
+from console.inputs.base import (
+    Counting,
+    Describing,
+    InputSource,
+    KeyedPage,
+    Restartable,
+    ScaledHand,
+    ServingAPage,
+    SyntheticHand,
+    TakingTargets,
+    TellingTheState,
+)
+from console.links.base import (
+    CarryingACamera,
+    HardwareLink,
+    JointState,
+    RefusingStates,
+    ReportingEvents,
+)
 from console.links.camera import CameraFrame
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
@@ -159,8 +176,7 @@ class _TrialReady:
 
 def source_status(source: InputSource | None) -> str:
     """What a live source says of itself (its connection, its device), or ""."""
-    describe = getattr(source, "describe", None)
-    return describe() if callable(describe) else ""
+    return source.describe() if isinstance(source, Describing) else ""
 
 
 class ControlLoop:
@@ -229,7 +245,12 @@ class ControlLoop:
         # it, the newest thousand: bench camera's stages, beside the UI's sent ages.
         self.camera_ages_ms: deque[tuple[float, float]] = deque(maxlen=1000)
         self._input_counts: dict[str, int] = {}
-        self._web_page = getattr(source, "page_url", None)
+        self._web_page = source.page_url if isinstance(source, ServingAPage) else None
+        # What this link and this source do beyond the interface, asked once.
+        self._link_events = link if isinstance(link, ReportingEvents) else None
+        self._link_camera = link if isinstance(link, CarryingACamera) else None
+        self._source_counts = source if isinstance(source, Counting) else None
+        self._source_page = source if isinstance(source, TellingTheState) else None
         self._recording = str(recorder.path) if recorder is not None else None
         self._closed = False
 
@@ -255,8 +276,8 @@ class ControlLoop:
             return None
         if isinstance(message, inbox.WebKey):
             # At once, not at the next tick: the web input's own thread reads it.
-            if hasattr(self.source, "accept_key"):
-                self.source.accept_key = message.key  # type: ignore[union-attr]
+            if isinstance(self.source, KeyedPage):
+                self.source.accept_key = message.key
             return None
         self._inbox.put(message)  # type: ignore[arg-type]
         return None
@@ -286,9 +307,9 @@ class ControlLoop:
     def _tell_source_the_hand(self, params: Params) -> None:
         """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand, and
         the gizmo's drag maps back to a hand at the pipeline's scale."""
-        if self.source is not None and hasattr(self.source, "hand_type"):
+        if isinstance(self.source, SyntheticHand):
             self.source.hand_type = params.operating_hand.value
-        if self.source is not None and hasattr(self.source, "scale_m_per_mm"):
+        if isinstance(self.source, ScaledHand):
             self.source.scale_m_per_mm = params.scale_m_per_mm
 
     def _apply(self, message: inbox.InboxMessage | _TrialReady, now_s: float) -> None:
@@ -301,15 +322,13 @@ class ControlLoop:
             self._trial, self._touch = message.trial, message.sensor
             self._trial.start(now_s)
             # A scripted operator starts its moves again: every trial times the same ones.
-            restart = getattr(self.source, "restart", None)
-            if callable(restart):
-                restart(now_s)
+            if isinstance(self.source, Restartable):
+                self.source.restart(now_s)
         elif isinstance(message, inbox.AbortTrial) and self._trial is not None:
             self._trial.abort(now_s)
         elif isinstance(message, inbox.GizmoTarget):
-            set_target = getattr(self.source, "set_target", None)
-            if callable(set_target):
-                set_target(message.pose())
+            if isinstance(self.source, TakingTargets):
+                self.source.set_target(message.pose())
             else:
                 self.refused["no gizmo input"] += 1
         elif isinstance(message, inbox.RecordEvent) and self.recorder is not None:
@@ -358,7 +377,8 @@ class ControlLoop:
             scheduling=self.scheduling, tick_times_s=tuple(self.tick_log),
             late_tick_times_s=tuple(self.late_log), commands_sent=self.commands_sent,
             commands_withheld=self.commands_withheld, states_received=self.link.state_count,
-            states_refused=dict(getattr(self.link, "rejected", {})),
+            states_refused=dict(self.link.rejected)
+            if isinstance(self.link, RefusingStates) else {},
             final_state=snap.tick.state.value if snap else None,
             rejected_frames=dict(Counter(self.controller.rejections)),
             refused_messages=dict(self.refused),
@@ -470,11 +490,11 @@ class ControlLoop:
                     "phase": trial.phase.value, "elapsed_s": trial.elapsed_s,
                     "left_buoy_s": trial.left_buoy_s, "total_s": trial.total_s,
                     "reason": trial.reason}, now_s)
-        drain = getattr(self.link, "drain_events", None)
         # What the link saw happen (a simulated arm's contacts), drained every tick.
-        link_events: list[dict[str, object]] = drain() if drain is not None else []
-        camera_frame = getattr(self.link, "camera_frame", None)
-        camera: CameraFrame | None = camera_frame() if camera_frame is not None else None
+        link_events: list[dict[str, object]] = \
+            self._link_events.drain_events() if self._link_events is not None else []
+        camera: CameraFrame | None = \
+            self._link_camera.camera_frame() if self._link_camera is not None else None
         if camera is not None and camera.seq != self._camera_seen:
             self._camera_seen = camera.seq
             self.camera_ages_ms.append(((camera.received_s - camera.stamp_s) * 1e3,
@@ -493,15 +513,14 @@ class ControlLoop:
             self._stats_cache = self._stats()
             self._stats_at = now_s
             self._said = (source_status(self.source), self.link.describe())
-            camera_status = getattr(self.link, "camera_status", None)
-            self._camera_said = camera_status() if camera_status is not None else ""
-            counts = getattr(self.source, "counts", None)
-            self._input_counts = counts() if callable(counts) else {}
+            self._camera_said = \
+                self._link_camera.camera_status() if self._link_camera is not None else ""
+            self._input_counts = \
+                self._source_counts.counts() if self._source_counts is not None else {}
             # A web page shows the operator the arm's state beside its own pairing.
-            tell_state = getattr(self.source, "tell_state", None)
-            if callable(tell_state):
-                tell_state(tick.state.value, self.controller.states.message,
-                           self._lock_hint(tick))
+            if self._source_page is not None:
+                self._source_page.tell_state(tick.state.value, self.controller.states.message,
+                                             self._lock_hint(tick))
         events = self.controller.states.events
         if len(events) != self._events_seen:
             self._events_seen = len(events)
