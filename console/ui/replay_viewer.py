@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
@@ -35,6 +36,11 @@ from console.web.escape import md
 UI_RATE_HZ = 30.0
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
 PLOT_POINTS = 1500
+
+
+def slider_end_s(duration_s: float) -> float:
+    """The time slider's end: the run's duration rounded up to its 0.01 s steps."""
+    return math.ceil(round(max(duration_s, 0.01) * 100, 6)) / 100
 
 
 def _thin(n: int, most: int = PLOT_POINTS) -> np.ndarray:
@@ -157,8 +163,10 @@ class ReplayViewer:
         self.status = gui.add_markdown("")
         self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.play_button.on_click(lambda _e: self.toggle_play())
+        # Its end rounded up, not to the nearest: the slider's last stop (End) is then at or
+        # past the run's last moment (the clock stops there), never a tick short of it.
         self.time_slider = gui.add_slider("Time (s)", min=0.0,
-                                          max=round(max(run.duration_s, 0.01), 2),
+                                          max=slider_end_s(run.duration_s),
                                           step=0.01, initial_value=0.0)
         self.time_slider.on_update(self._slider_moved)
         initial = f"{speed:g}" if f"{speed:g}" in SPEEDS else "1"

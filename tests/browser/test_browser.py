@@ -20,10 +20,12 @@ from PIL import Image
 
 from console.bench.browser import WsRecorder
 from console.params import PRESETS, Params
+from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
 from console.runner import TrialOptions
+from console.runtime import inbox
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
 from console.ui.tuning import RANGES, group_of
@@ -239,8 +241,10 @@ def test_a_taken_port_is_an_error_not_a_drift():
 
 
 def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
+    # Not started: the arm stays where it is whatever the demo hand does (a page slow to
+    # load on a busy machine would otherwise meet the hand's first sweep, and a ghost).
     app = ConsoleApp(load_robot("hdt_adroit"), Params(), "demo",
-                     UiOptions(port=free_port(), auto_start=True))
+                     UiOptions(port=free_port(), auto_start=False))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     try:
@@ -249,8 +253,10 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         page.wait_for_timeout(1000)
         assert not app.scene._ghost_shown  # the arm is still: no ghost
         recorder.take()
-        # The demo hand sweeps left from 3 s on; the simulated servos trail the command.
-        wait_for(page, lambda: app.scene._ghost_shown, 20)
+        app.loop.post(inbox.SendCommand(Command.START))
+        # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
+        # simulated servos trail the command while it moves.
+        wait_for(page, lambda: app.scene._ghost_shown, 30)
         page.wait_for_timeout(500)
         shown = [m for _, msgs in recorder.take() for m in msgs
                  if m.get("type") == "SetSceneNodeVisibilityMessage"

@@ -197,9 +197,10 @@ def test_without_the_token_a_tab_sees_no_controls(browser, make_console):
         wait_for(page, lambda: page.get_by_role("button", name="Sign in").count() == 1, 20)
         assert page.get_by_role("button", name="Start (S)").count() == 0
         assert page.get_by_role("button", name="EMERGENCY STOP (Esc)").count() == 0
-        # (viser's labels name other ids than their inputs: the prompt's only text field;
-        # the camera's checkboxes are inputs too. A locator, found again at each use.)
-        field = page.locator("input:visible:not([type=checkbox])").first
+        # (viser's labels name other ids than their inputs: the prompt's only visible text
+        # field; viser keeps hidden ones, its server's address among them. A locator, found
+        # again at each use.)
+        field = page.get_by_role("textbox").filter(visible=True).first
         field.fill("guess")
         field.press("Enter")
         page.wait_for_timeout(300)

@@ -16,7 +16,7 @@ import viser
 from console.recording.recorded_run import PlaybackClock, RecordedRun
 from console.robots.paths import REPO_ROOT
 from console.ui.ports import free_port
-from console.ui.replay_viewer import ReplayViewer, recorded_params
+from console.ui.replay_viewer import ReplayViewer, recorded_params, slider_end_s
 from tests.browser_tabs import VIEW, wait_for
 
 
@@ -93,7 +93,7 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         page.get_by_text("Nothing here moves an arm").wait_for(timeout=30_000)
         # Nothing to drag in a replay: the target is axes, not a gizmo with handles.
         assert isinstance(viewer.scene.gizmo, viser.FrameHandle)
-        assert viewer.time_slider.max == round(run.duration_s, 2)
+        assert viewer.time_slider.max == slider_end_s(run.duration_s) >= run.duration_s
         # Playing: time goes on and the arm drawn is the one recorded at that time.
         wait_for(page, lambda: viewer.shown is not None and viewer.shown.time_s > 2.0, 15)
         page.get_by_role("button", name="Pause").click()
