@@ -151,12 +151,19 @@ def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
     # (Made before the console subscribed: published to nobody, counted apart.)
     assert counts["states_made"] == counts["states_published"] + counts.get("states_unheard", 0)
     # Link lost once, at the end (the stall), never during the soak; never a tracking fault.
-    changes = states(RecordedRun.load(tmp_path / "run.mcap"))
+    recorded = RecordedRun.load(tmp_path / "run.mcap")
+    changes = states(recorded)
     after_start = [s for _, s in changes[[s for _, s in changes].index("running"):]]
     assert "tracking_fault" not in after_start, changes
     assert after_start.count("link_lost") == 1 and after_start[-1] == "link_lost", changes
-    t_start = changes[0][0]
-    assert [t for t, s in changes if s == "link_lost"][-1] - t_start > soak_s
+    # Lost when the arm's states stopped (its stall), within the link's timeout; and they
+    # had come all through the soak (the stall's time is the arm's clock, which started
+    # before the console's: the console's own start, seconds on a busy machine, is off it).
+    t_running = next(t for t, s in changes if s == "running")
+    t_lost = [t for t, s in changes if s == "link_lost"][-1]
+    last_state_s = float(recorded.measured.times_s[-1])
+    assert 0.0 <= t_lost - last_state_s <= Params().link_timeout_s + 0.25
+    assert last_state_s - t_running > soak_s - 10.0
     # No growth in memory once warmed up: the last samples against those at 30 s.
     warm = [kib for t, kib in rss if 25 <= t <= 35]
     late = [kib for t, kib in rss if t >= soak_s - 15]
