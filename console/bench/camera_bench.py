@@ -89,22 +89,20 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
                  # The page's own animation frames: how often it could draw at all.
                  "page_frames_per_s": round(raf / (w[1] - w[0]), 2)}
     if camera:
-        lat = np.array([(a - b) * 1e3 for a, b in shown])
-        sent = np.array(data.get("camera_sent_ages_ms", []))
+        sent = data.get("camera_sent_ages_ms", [])
+        shown_ms = _stat([(a - b) * 1e3 for a, b in shown])
+        sent_ms = _stat(sent)
         out.update(frames_shown=len(shown), frames_per_s=round(len(shown) / (w[1] - w[0]), 2),
-                   latency_ms_median=round(float(np.median(lat)), 1) if lat.size else None,
-                   latency_ms_p95=round(float(np.percentile(lat, 95)), 1) if lat.size
-                   else None,
+                   latency_ms_median=shown_ms and shown_ms["median"],
+                   latency_ms_p95=shown_ms and shown_ms["p95"],
                    # The same frames' age when the UI process sent them to the tab: the
                    # render, the loop and the UI's share; the rest is viser and the browser.
-                   frames_sent=int(sent.size),
-                   sent_age_ms_median=round(float(np.median(sent)), 1) if sent.size else None,
-                   sent_age_ms_p95=round(float(np.percentile(sent, 95)), 1) if sent.size
-                   else None,
+                   frames_sent=len(sent),
+                   sent_age_ms_median=sent_ms and sent_ms["median"],
+                   sent_age_ms_p95=sent_ms and sent_ms["p95"],
                    stages_ms={"accepted": _stat(data.get("camera_accepted_ages_ms", [])),
                               "in_snapshot": _stat(data.get("camera_loop_ages_ms", [])),
-                              "sent_to_tab": _stat(list(sent)),
-                              "shown": _stat(list(lat))})
+                              "sent_to_tab": sent_ms, "shown": shown_ms})
     return out
 
 

@@ -72,6 +72,12 @@ class Obstacle:
     ignore_links: tuple[str, ...] = ()  # links mounted in it: never in contact with it
 
 
+def _wxyz(rotation: np.ndarray) -> list[float]:
+    """A rotation matrix as MuJoCo's quaternion (w, x, y, z)."""
+    q = pin.Quaternion(rotation)
+    return [q.w, q.x, q.y, q.z]
+
+
 def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
                 obstacles: Sequence[Obstacle], camera: CameraMount | None = None,
                 root_M_base: pin.SE3 | None = None) -> Any:
@@ -80,8 +86,6 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
     frame, as robot.toml gives them; MuJoCo's world is the URDF's root, so they are placed
     through ``root_M_base`` (the base frame in the root; identity when they coincide)."""
     M = pin.SE3.Identity() if root_M_base is None else root_M_base
-    q_base = pin.Quaternion(M.rotation)
-    base_quat = [q_base.w, q_base.x, q_base.y, q_base.z]
     try:
         spec = mujoco.MjSpec.from_file(str(urdf))
     except Exception as exc:  # MuJoCo raises a plain ValueError/Exception with its reason
@@ -119,7 +123,7 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
         body.gravcomp = 1.0  # compensated (through the drives, above), as a real drive does
     for ob in obstacles:
         body = spec.worldbody.add_body(name=ob.name, pos=list(M.act(np.array(ob.centre_m))),
-                                       quat=base_quat)  # a box square to the base
+                                       quat=_wxyz(M.rotation))  # a box square to the base
         if ob.kind == "box":
             body.add_geom(name=ob.name, type=mujoco.mjtGeom.mjGEOM_BOX,
                           size=[s / 2 for s in ob.size_m], rgba=[0.35, 0.38, 0.42, 1])
@@ -130,10 +134,9 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
             spec.add_exclude(bodyname1=ob.name, bodyname2=link)
     if camera is not None:
         position = M.act(np.array(camera.position_m, float))
-        q_cam = pin.Quaternion(M.rotation @ look_at_rotation(np.array(camera.position_m),
-                                                             np.array(camera.look_at_m)))
-        spec.worldbody.add_camera(name=CAMERA_NAME, pos=list(position),
-                                  quat=[q_cam.w, q_cam.x, q_cam.y, q_cam.z],
+        seen_from = M.rotation @ look_at_rotation(np.array(camera.position_m),
+                                                  np.array(camera.look_at_m))
+        spec.worldbody.add_camera(name=CAMERA_NAME, pos=list(position), quat=_wxyz(seen_from),
                                   fovy=camera.fovy_deg)
         # The vehicle's lamp beside the camera, and a dim sky.
         spec.worldbody.add_light(pos=list(position), dir=list(M.rotation @ np.subtract(

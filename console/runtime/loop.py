@@ -239,7 +239,6 @@ class ControlLoop:
         self._events_seen = 0
         self._said = ("", "")  # the input's and the link's own words, refreshed with the stats
         self._camera_said = ""
-        self._camera_recorded = 0  # the seq of the newest camera frame recorded
         self._camera_seen = 0  # the seq of the newest camera frame a snapshot carried
         # Each new frame's age (ms) when it was accepted and when the loop first carried
         # it, the newest thousand: bench camera's stages, beside the UI's sent ages.
@@ -495,17 +494,17 @@ class ControlLoop:
             self._link_events.drain_events() if self._link_events is not None else []
         camera: CameraFrame | None = \
             self._link_camera.camera_frame() if self._link_camera is not None else None
-        if camera is not None and camera.seq != self._camera_seen:
-            self._camera_seen = camera.seq
-            self.camera_ages_ms.append(((camera.received_s - camera.stamp_s) * 1e3,
-                                        (time.time() - camera.stamp_s) * 1e3))
+        new_camera = camera if camera is not None and camera.seq != self._camera_seen else None
+        if new_camera is not None:
+            self._camera_seen = new_camera.seq
+            self.camera_ages_ms.append(((new_camera.received_s - new_camera.stamp_s) * 1e3,
+                                        (time.time() - new_camera.stamp_s) * 1e3))
         if self.recorder is not None:
             for event in link_events:
                 detail = {k: v for k, v in event.items() if k != "event"}
                 self.recorder.event(str(event.get("event", "link")), detail, now_s)
-            if camera is not None and camera.seq != self._camera_recorded:
-                self._camera_recorded = camera.seq
-                self.recorder.camera(camera.jpeg, camera.stamp_s, now_s)
+            if new_camera is not None:  # each frame recorded once
+                self.recorder.camera(new_camera.jpeg, new_camera.stamp_s, now_s)
             self._record(tick, frames, command if send else None, measured, link)
         # Medians over the windows cost more than the rest of the bookkeeping: refresh the
         # figures a few times a second, which is as often as anyone reads them.
