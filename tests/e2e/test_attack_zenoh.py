@@ -98,9 +98,13 @@ def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
             time.sleep(0.05)
 
         def forge() -> None:
+            # In bursts: the console's tracking check restarts on any state near the command,
+            # so the forger must outnumber the arm's states at every tick (a thread sleeping
+            # 1 ms at a time did not, on a loaded machine: see the note).
             while not stop.is_set():
-                publisher.put(encode_joint_state(JointState(time.time(), hdt.joint_names, q,
-                                                            np.zeros(len(q)))))
+                for _ in range(5):
+                    publisher.put(encode_joint_state(JointState(
+                        time.time(), hdt.joint_names, q, np.zeros(len(q)))))
                 time.sleep(0.001)
 
         threading.Thread(target=forge, daemon=True).start()
