@@ -112,6 +112,100 @@ def test_tracking_fault_needs_the_error_to_last():
     assert "b is 0.40 rad off" in fault.describe()
 
 
+
+def test_far_off_states_between_near_ones_are_a_fault_a_stray_one_is_not():
+    m = TrackingMonitor(NAMES)
+    q = np.zeros(3)
+    far = np.array([0.0, 0.0, 2.8])
+    # One stray state far off, then a quiet spell as long as fault_s: forgiven.
+    assert m.update(0.0, q, far, 0.3, 0.5, far_rad=0.8) is None
+    for t in np.arange(0.01, 0.52, 0.01):
+        assert m.update(t, q, q, 0.3, 0.5, far_rad=0.8) is None
+    assert m.update(0.6, q, far, 0.3, 0.5, far_rad=0.8) is None  # a new clock from here
+    # Far-off states every 0.1 s, near ones between (each would restart the old clock).
+    fault = None
+    for k in range(1, 80):
+        t = 0.6 + 0.02 * k
+        fault = m.update(t, q, far if k % 5 == 0 else q, 0.3, 0.5, far_rad=0.8)
+        if fault is not None:
+            break
+    assert fault is not None and t == pytest.approx(1.1)
+    assert fault.joint == "c" and fault.error_rad == pytest.approx(2.8) and fault.interleaved
+    assert "a second source of joint states" in fault.describe()
+    assert m.update(t + 0.01, q, far, 0.3, 0.5, far_rad=0.8) is None  # reported once
+
+
+@st.composite
+def far_and_near(draw):
+    """Tick gaps (s), and which ticks bring a state far off (the rest are near)."""
+    n = draw(st.integers(2, 150))
+    gaps = draw(st.lists(st.floats(0.001, 0.2), min_size=n, max_size=n))
+    far = draw(st.lists(st.booleans(), min_size=n, max_size=n))
+    return gaps, far
+
+
+@settings(max_examples=200, deadline=None)
+@given(far_and_near(), st.floats(0.05, 1.0))
+def test_the_far_off_clock_fires_when_and_only_when_far_states_keep_coming(stream, fault_s):
+    """Fired: far-off states spanning fault_s with no gap over fault_s between them,
+    whatever came between; or (the ordinary clock) only far-off ones for fault_s."""
+    gaps, far = stream
+    m = TrackingMonitor(NAMES)
+    q = np.zeros(3)
+    t = 0.0
+    first = last = None  # the run of far-off states the monitor should be timing
+    past_since = None  # since when every state was past the tolerance
+    for gap, is_far in zip(gaps, far, strict=True):
+        t += gap
+        if last is not None and t - last > fault_s:
+            first = last = None
+        fault = m.update(t, q, np.array([0.0, 2.0 if is_far else 0.1, 0.0]), 0.3, fault_s,
+                         far_rad=0.8)
+        if is_far:
+            first = t if first is None else first
+            last = t
+            past_since = t if past_since is None else past_since
+        else:
+            past_since = None
+        due = is_far and (t - first >= fault_s or t - past_since >= fault_s)
+        assert (fault is not None) == due, (t, first, last, past_since)
+        if due:
+            assert fault.error_rad == pytest.approx(2.0) and fault.for_s >= fault_s
+            first = last = past_since = None
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(1, 60), min_size=1, max_size=30), st.floats(0.9, 3.0))
+def test_a_second_source_of_states_makes_the_console_hold_not_follow(hdt, gaps, offset_rad):
+    """Forged states (offset_rad off on joint 1, past the pose mismatch) come between the
+    arm's own, `gap` ticks apart (the gaps cycled, each cut to fault_s): from fault_s after
+    the first to a gap later the console is in pose mismatch, sending nothing, and no
+    command ever jumps towards them."""
+    d = _following(hdt)
+    fault_s = d.c.params.tracking_fault_s
+    max_gap = int(fault_s / DT)
+    prev = d.results[-1]
+    forged = far_from(prev.q, hdt, by_rad=offset_rad)
+    assert abs(forged[0] - prev.q[0]) > d.c.params.pose_mismatch_rad
+    forged_at = {1}
+    k = 1
+    while k < 3 * max_gap:
+        k += min(gaps[len(forged_at) % len(gaps)], max_gap)
+        forged_at.add(k)
+    for tick in range(1, k + 1):
+        measured = forged if tick in forged_at else prev.q.copy()
+        r = d.tick([frame(d.t + DT, (25, 200, 0))], measured=measured)
+        assert np.all(np.abs(r.q[:7] - prev.q[:7]) <= 0.5 * DT + 1e-9)  # never a jump
+        if r.state is State.POSE_MISMATCH:
+            assert r.withhold and "rad off" in r.message
+            between = set(range(1, tick)) - forged_at
+            assert not between or "second source" in r.message
+            assert fault_s - 1e-9 <= (tick - 1) * DT <= fault_s + max_gap * DT + 1e-9
+            return
+        prev = r
+    raise AssertionError("forged states kept coming for 3 x fault_s: never held")
+
+
 def _following(hdt) -> Driver:
     d = Driver(hdt).started()
     d.run(2.0, lambda t: (25.0 * min(t, 1.0), 200, 0))

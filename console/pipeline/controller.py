@@ -329,7 +329,8 @@ class Controller:
             return
         p = self.params
         fault = self._tracking.update(now_s, self.q_arm, np.asarray(measured_q)[: self._n_arm],
-                                      p.tracking_tolerance_rad, p.tracking_fault_s)
+                                      p.tracking_tolerance_rad, p.tracking_fault_s,
+                                      far_rad=p.pose_mismatch_rad)
         if fault is None:
             return
         if fault.error_rad > p.pose_mismatch_rad:

@@ -76,7 +76,8 @@ def test_a_console_that_connects_listens_on_nothing(tmp_path):
 
 def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
     """Someone on the vehicle's network publishes joint states 2.8 rad from the arm's,
-    faster than the arm does, through the arm computer's own listener."""
+    through the arm computer's own listener, at half the arm's rate: the console sees the
+    arm's states and the forged ones in turn, and holds all the same."""
     port = free_port()
     hdt = load_robot("hdt_adroit")
     sim = arm_sim("--zenoh-listen", f"tcp/127.0.0.1:{port}")
@@ -98,14 +99,9 @@ def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
             time.sleep(0.05)
 
         def forge() -> None:
-            # In bursts: the console's tracking check restarts on any state near the command,
-            # so the forger must outnumber the arm's states at every tick (a thread sleeping
-            # 1 ms at a time did not, on a loaded machine: see the issue's note).
-            while not stop.is_set():
-                for _ in range(5):
-                    publisher.put(encode_joint_state(JointState(
-                        time.time(), hdt.joint_names, q, np.zeros(len(q)))))
-                time.sleep(0.001)
+            while not stop.wait(1 / 60):
+                publisher.put(encode_joint_state(JointState(
+                    time.time(), hdt.joint_names, q, np.zeros(len(q)))))
 
         threading.Thread(target=forge, daemon=True).start()
         run.wait_for("-> pose_mismatch", 10)
@@ -124,9 +120,10 @@ def test_forged_joint_states_make_the_console_hold_not_follow(tmp_path):
     # Every command a velocity-limited step from the one before: the forged pose never
     # became the command (the console's own limit is 0.5 rad/s; a late tick may span two).
     assert np.all(steps <= 0.5 * np.maximum(dt, 2 * TICK_S) + 1e-6), steps.max()
-    mismatch_at = next(t for t, (s, _) in zip(recorded.states.times_s,
-                                             recorded.states.values, strict=True)
-                       if s == "pose_mismatch")
+    mismatch_at, why = next((t, m) for t, (s, m) in zip(recorded.states.times_s,
+                                                     recorded.states.values, strict=True)
+                            if s == "pose_mismatch")
+    assert "a second source of joint states" in why, why
     assert recorded.commands.times_s[-1] <= mismatch_at + 2 * TICK_S  # then nothing sent
 
 
