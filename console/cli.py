@@ -21,6 +21,7 @@ from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
 from console.runner import RunOptions, TrialOptions
 from console.runtime.priority import LOOP_NICE, raise_priority
+from console.ui.ports import CAMERA_PORT
 from console.web.tls import TlsError, TlsFiles, certificate_for
 
 
@@ -78,6 +79,9 @@ def add_console_arguments(p: Any) -> None:
                         "... the recordings that come with the console)")
     p.add_argument("--web-port", type=int, default=WEB_PORT,
                    help=f"port of the webcam and gamepad pages (default {WEB_PORT})")
+    p.add_argument("--camera-port", type=int, default=CAMERA_PORT,
+                   help="port of the camera's frames to the console's tabs, when a camera "
+                        f"may come (default {CAMERA_PORT})")
     p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
                    help=f"the Leap service's WebSocket (default {LEAP_URL}); "
                         "`python -m console leap-service FILE` serves a recording there")
@@ -334,7 +338,7 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             settings_name=args.settings_name, record=record_path(args),
             zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
-            web_port=args.web_port, token=access_token(args),
+            web_port=args.web_port, camera_port=args.camera_port, token=access_token(args),
             allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove,
             web_tls=web_tls(args), loop_nice=args.loop_nice), report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:

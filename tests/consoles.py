@@ -31,6 +31,7 @@ def running_console(tmp: Path, input_spec: str = "gizmo", robot: str = "hdt_adro
                     **options) -> Iterator[ConsoleApp]:
     options.setdefault("port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("auto_start", False)
+    options.setdefault("camera_port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("sessions", tmp / "sessions")
     app = ConsoleApp(load_robot(robot), Params(), input_spec, UiOptions(**options))
     try:

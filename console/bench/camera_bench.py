@@ -2,12 +2,13 @@
 
 The browser console runs as a user runs it (``python -m console --sim mujoco``), the demo
 operator driving the arm, with headless Chromium connected. The camera renders in the
-control loop's process, on a thread of its own. Each image shown carries the wall time it
-was taken (``data-stamp`` on the panel's ``<img>``); a MutationObserver in the page reads
-the browser's clock each time the image changes: latency = shown - taken, on this one
-machine's clock, render, JPEG, snapshot, UI process, WebSocket and the browser's own DOM
-update included; beside it, each frame's age when the UI process sent it to the tab (the
-render's, the loop's and the UI's share). Frames a second = images shown / window. The
+control loop's process, on a thread of its own. Each frame carries the wall time it was
+taken; the panel's camera iframe (its worker) logs the browser's clock at the first
+animation frame after it drew one, when the canvas has gone to the compositor: latency =
+shown - taken, on this one machine's clock, render, JPEG, snapshot, UI process, the
+camera's socket, the JPEG's decoding and the drawing included; beside it, each frame's age
+when the UI process sent it to the tab (the render's, the loop's and the UI's share).
+Frames a second = frames drawn / window. The
 same console with ``--no-camera``, side by side in one run (alternating windows of
 ``seconds``), gives the loop's late ticks with the camera off against on.
 
@@ -32,20 +33,18 @@ from console.bench.ui_bench import _late_in, _start_console, _stop
 from console.robots.config import Robot
 
 WATCH = """() => {
-  window.__shown = [];
   window.__raf = 0;
   const tick = () => { window.__raf += 1; requestAnimationFrame(tick); };
   requestAnimationFrame(tick);
-  const seen = new Set();
-  const note = () => {
-    const img = document.querySelector('img[alt=camera]');
-    if (!img) return;
-    const stamp = parseFloat(img.dataset.stamp);
-    if (!seen.has(stamp)) { seen.add(stamp); window.__shown.push([Date.now() / 1000, stamp]); }
-  };
-  new MutationObserver(note).observe(document.body, {subtree: true, childList: true,
-                                                     attributes: true});
 }"""
+
+
+def _drawn(page) -> list[list[float]]:
+    """[seq, taken, drawn, ...] of the frames the panel's camera iframe drew (its log)."""
+    for frame in page.frames:
+        if "/camera.html?key=" in frame.url:
+            return list(frame.evaluate("() => window.cameraLog()"))
+    return []
 
 
 def _stat(values: list[float]) -> dict[str, float] | None:
@@ -61,7 +60,8 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
 
     port = free_port()
     report = Path(tempfile.mkdtemp()) / "report.json"
-    extra = ["--sim", "mujoco", "--web-port", str(free_port())]
+    extra = ["--sim", "mujoco", "--web-port", str(free_port()),
+             "--camera-port", str(free_port())]
     if not camera:
         extra.append("--no-camera")
     proc, _ = _start_console(robot, port, rate_hz, report, extra)
@@ -73,11 +73,12 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
                   + (f"/?fixedDpr={fixed_dpr:g}" if fixed_dpr is not None else ""))
         page.wait_for_timeout(4000)  # connect, load the scene, settle
         page.evaluate(WATCH)
-        t = time.perf_counter()
+        t, t_wall = time.perf_counter(), time.time()
         page.wait_for_timeout(seconds * 1000)
         w = (t, time.perf_counter())
-        shown = page.evaluate("() => window.__shown")
         raf = page.evaluate("() => window.__raf")
+        # The frames drawn in the window: (drawn, taken), on this one machine's clock.
+        shown = [(e[2], e[1]) for e in _drawn(page) if e[2] >= t_wall]
         page.close()
     finally:
         _stop(proc)

@@ -44,10 +44,11 @@ from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
+from console.ui.camera_socket import CameraSocket, CameraStream
 from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
-from console.ui.ports import ensure_port_free
+from console.ui.ports import CAMERA_PORT, ensure_port_free
 from console.ui.scene import ConsoleScene, light_scene, operator_view
 from console.ui.sign_in import SignIn
 from console.ui.tabs import (
@@ -82,6 +83,7 @@ class UiOptions:
     trial: TrialOptions | None = None  # start this trial once the arm runs
     leap_url: str = LEAP_URL
     web_port: int = WEB_PORT
+    camera_port: int = CAMERA_PORT  # the camera's frames to each tab's panel
     token: str | None = None  # required to control; None on loopback: no sign-in
     takeover_after_s: float = TAKEOVER_AFTER_S
     zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
@@ -126,6 +128,9 @@ class ConsoleApp:
         self._countdown_at = 0.0  # when the take-over countdown is next redrawn
         self._camera_seq = -1  # the newest camera frame every tab has been sent
         self.web_page: str | None = None  # the webcam or gamepad page's address, if any
+        # Each signed-in tab's key to the camera's socket (while the tab is open).
+        self._camera_streams: dict[int, CameraStream] = {}
+        self.camera_socket: CameraSocket | None = None
         # The loop first: an input that cannot start is one error, before any server runs.
         loop = self._start_loop(robot, input_spec)
         self.guard = viser_guard.protect(
@@ -146,9 +151,17 @@ class ConsoleApp:
             light_scene(self.server)
             self.sign_in = SignIn(options.token, self.guard.address_of, self._signed_in,
                                   self._lock)
+            if self._camera_may_come():
+                ensure_port_free(options.host, options.camera_port, "--camera-port")
+                self.camera_socket = CameraSocket(
+                    options.host, options.camera_port, camera_overlay(robot),
+                    console_port=options.port, allow_origins=options.allow_origins,
+                    tls=options.web_tls)
             self._build(robot, input_spec, loop)
         except BaseException:
             loop.stop()
+            if self.camera_socket is not None:
+                self.camera_socket.close()
             if server is not None:
                 server.stop()
             viser_guard.release(self.guard)
@@ -167,6 +180,12 @@ class ConsoleApp:
         self.server.on_client_disconnect(self._client_disconnected)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
+
+    def _camera_may_come(self) -> bool:
+        """A camera's frames may come: MuJoCo's, or a camera's on the Zenoh link."""
+        if self.options.zenoh is not None:
+            return bool(self.options.zenoh.camera_key)
+        return self.options.sim == "mujoco" and self.options.camera
 
     # Building and switching -----------------------------------------------------------
 
@@ -198,6 +217,8 @@ class ConsoleApp:
                gizmo_target: pin.SE3 | None = None) -> None:
         """The scene and every signed-in tab's panels, over a loop that runs."""
         self.robot = robot
+        if self.camera_socket is not None:
+            self.camera_socket.overlay = camera_overlay(robot)
         self.input_spec = input_spec
         if self.foxglove is not None and self.foxglove.robot is not robot:
             self.foxglove.set_robot(robot)
@@ -347,6 +368,9 @@ class ConsoleApp:
         with self._lock:
             self.sign_in.disconnected(client.client_id)
             gone = self.consoles.pop(client.client_id, None)
+            stream = self._camera_streams.pop(client.client_id, None)
+            if stream is not None and self.camera_socket is not None:
+                self.camera_socket.drop(stream)
             if gone is not None:
                 self.camera_sent_ages_ms += gone.panel.camera_view.sent_ages_ms[-1000:]
                 del self.camera_sent_ages_ms[:-5000]
@@ -368,6 +392,9 @@ class ConsoleApp:
             key = self.guard.browsers.web_key(browser)
         else:
             key = secrets.token_hex(8)
+        stream = self._camera_streams.get(cid)
+        if stream is None and self.camera_socket is not None:
+            stream = self._camera_streams[cid] = self.camera_socket.stream_for()
         control = add_control_folder(gui)
         control.take.on_click(lambda _e: self.take_control(cid))
         control.release.on_click(lambda _e: self.release_control(cid))
@@ -387,7 +414,8 @@ class ConsoleApp:
             get_keep_out=lambda: self.keep_out,
             set_keep_out=self.set_keep_out,
             set_camera_background=client.scene.set_background_image,
-            camera_overlay=camera_overlay(self.robot), auto_start=self.options.auto_start)
+            camera_overlay=camera_overlay(self.robot), camera_stream=stream,
+            auto_start=self.options.auto_start)
         trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
                                  abort=self.abort_trial, may_act=in_control,
                                  available=self.trial_spec is not None,
@@ -539,6 +567,8 @@ class ConsoleApp:
                 snap = self.loop.snapshot()
                 if snap is None or snap.camera is None or snap.camera.seq == self._camera_seq:
                     return
+                if self.camera_socket is not None:
+                    self.camera_socket.publish(snap.camera, snap.tick)
                 for console in self.consoles.values():
                     console.panel.camera_view.draw(snap.camera, snap.camera_status, snap.tick)
                 self._camera_seq = snap.camera.seq
@@ -558,6 +588,8 @@ class ConsoleApp:
         too_close_m = p.collision_stop_distance_m + 0.25 * (
             p.collision_slow_distance_m - p.collision_stop_distance_m)
         dragging = self.gizmo is not None and self.gizmo.dragging
+        if snap.camera is not None and self.camera_socket is not None:
+            self.camera_socket.publish(snap.camera, snap.tick)  # first: the pilot works from it
         self.scene.draw(snap.tick, measured, p.lock_radius_m, dragging, too_close_m)
         link_said = snap.link_status if self.options.zenoh or self.options.sim != "servo" \
             else ""
@@ -586,4 +618,6 @@ class ConsoleApp:
         with self._lock:
             self._stop_loop()
         self.server.stop()
+        if self.camera_socket is not None:
+            self.camera_socket.close()
         viser_guard.release(self.guard)

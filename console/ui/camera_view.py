@@ -1,24 +1,28 @@
 """The vehicle's camera in a tab: the newest frame in the panel, with its age, or "no
 camera"; optionally also behind the 3D view, full size (the operator swaps which is large).
 
-The frame is the JPEG the control loop's snapshot carries, already checked whole; the
-panel shows it as an ``<img>`` of a base64 data URI (viser's ``add_html`` runs no scripts
-and base64 needs no escaping), so nothing is decoded or re-encoded for the panel.
+The frame is the JPEG the control loop's snapshot carries, already checked whole. In the
+console the panel holds an ``<iframe>`` whose worker draws the frames it takes on the
+camera's own socket (``console.ui.camera_socket``: a page busy drawing the 3D view does not
+hold them up); in the replay viewer each frame is an ``<img>`` of a base64 data URI
+(viser's ``add_html`` runs no scripts and base64 needs no escaping). Nothing is decoded or
+re-encoded for the panel either way.
 
-Over the image, an SVG drawn from the camera's known pose (``robot.toml`` ``[camera]``):
-the commanded arm as a line through its joints, and the target as a ring. Where the picture
+Over the image, drawn from the camera's known pose (``robot.toml`` ``[camera]``): the
+commanded arm as a line through its joints, and the target as a ring. Where the picture
 and the line part, the arm is not where it was told to be (held by a buoy, say). Only
-numbers this module formats go into the SVG.
+numbers this module formats go into the SVG (or the socket's header).
 """
 
 from __future__ import annotations
 
 import base64
+import html
 import io
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -31,11 +35,23 @@ from console.robots.config import Robot
 from console.ui.alerts import set_content
 from console.web.escape import md
 
+if TYPE_CHECKING:  # the socket's module imports this one
+    from console.ui.camera_socket import CameraStream
+
 AGE_EVERY_S = 0.25  # the age line is redrawn this often when no new frame comes
 STALE_S = 1.0  # older than this, the frame is said to be old
 ARM_RGB = "#3ea8ff"
 TARGET_RGB = "#3dff7a"
 ASPECT_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class OverlayShapes:
+    """What the overlay draws, in an image's pixels (u right, v down)."""
+
+    runs: list[list[tuple[float, float]]]  # the commanded arm: polylines through its joints
+    joints: list[tuple[float, float]]
+    target: tuple[float, float] | None
 
 
 @dataclass(frozen=True)
@@ -64,32 +80,42 @@ class CameraOverlay:
         self._last[:] = [tick, width, height, out]  # holds the tick: its id is not reused
         return out
 
-    def _make_svg(self, tick: TickResult, width: int, height: int) -> str:
+    def shapes(self, tick: TickResult, width: int, height: int) -> OverlayShapes:
+        """The commanded arm (runs of points: the line breaks where the arm passes behind
+        the camera), its joints and the target, in the image's pixels (width x height)."""
         scale = np.array([width / self.camera.width, height / self.camera.height])
         uv, ahead = self.camera.project(self.chain_points(tick.q))
         uv = uv * scale
-        parts: list[list[str]] = []
-        run: list[str] = []  # the line breaks where the arm passes behind the camera
+        runs: list[list[tuple[float, float]]] = []
+        run: list[tuple[float, float]] = []
         for (u, v), seen in zip(uv, ahead, strict=True):
             if seen:
-                run.append(f"{u:.1f},{v:.1f}")
+                run.append((round(float(u), 1), round(float(v), 1)))
                 continue
             if len(run) > 1:
-                parts.append(run)
+                runs.append(run)
             run = []
         if len(run) > 1:
-            parts.append(run)
-        shapes = [f'<polyline points="{" ".join(r)}" fill="none" stroke="{ARM_RGB}" '
-                  'stroke-width="2.5" stroke-linejoin="round" stroke-opacity="0.9"/>'
-                  for r in parts]
-        shapes += [f'<circle cx="{u:.1f}" cy="{v:.1f}" r="2.5" fill="{ARM_RGB}"/>'
-                   for (u, v), seen in zip(uv[1:-1], ahead[1:-1], strict=True) if seen]
+            runs.append(run)
+        joints = [(round(float(u), 1), round(float(v), 1))
+                  for (u, v), seen in zip(uv[1:-1], ahead[1:-1], strict=True) if seen]
+        target = None
         if tick.target_pose is not None:
             ((tu, tv),), (t_ahead,) = self.camera.project(tick.target_pose.translation)
             if t_ahead:
-                tu, tv = tu * scale[0], tv * scale[1]
-                shapes.append(f'<circle cx="{tu:.1f}" cy="{tv:.1f}" r="7" fill="none" '
-                              f'stroke="{TARGET_RGB}" stroke-width="2"/>')
+                target = (round(float(tu * scale[0]), 1), round(float(tv * scale[1]), 1))
+        return OverlayShapes(runs, joints, target)
+
+    def _make_svg(self, tick: TickResult, width: int, height: int) -> str:
+        s = self.shapes(tick, width, height)
+        shapes = [f'<polyline points="{" ".join(f"{u:.1f},{v:.1f}" for u, v in r)}" '
+                  f'fill="none" stroke="{ARM_RGB}" stroke-width="2.5" '
+                  'stroke-linejoin="round" stroke-opacity="0.9"/>' for r in s.runs]
+        shapes += [f'<circle cx="{u:.1f}" cy="{v:.1f}" r="2.5" fill="{ARM_RGB}"/>'
+                   for u, v in s.joints]
+        if s.target is not None:
+            shapes.append(f'<circle cx="{s.target[0]:.1f}" cy="{s.target[1]:.1f}" r="7" '
+                          f'fill="none" stroke="{TARGET_RGB}" stroke-width="2"/>')
         return (f'<svg viewBox="0 0 {int(width)} {int(height)}" preserveAspectRatio="none" '
                 'style="position:absolute;left:0;top:0;width:100%;height:100%;'
                 f'overflow:hidden;pointer-events:none">{"".join(shapes)}</svg>')
@@ -111,8 +137,14 @@ def camera_overlay(robot: Robot) -> CameraOverlay | None:
 class CameraView:
     def __init__(self, gui: viser.GuiApi,
                  set_background: Callable[[np.ndarray | None], Any] | None = None,
-                 live: bool = True, overlay: CameraOverlay | None = None) -> None:
+                 live: bool = True, overlay: CameraOverlay | None = None,
+                 stream: CameraStream | None = None) -> None:
         self._set_background = set_background
+        # With a stream, the frames go to the tab's iframe on the camera's own socket
+        # (console.ui.camera_socket), which draws the arm over them as well; without one
+        # (the replay viewer), each frame is sent through viser as an <img>.
+        self._stream = stream
+        self._iframe_size: tuple[int, int] | None = None
         self._live = live  # a replay's frames are as old as the recording: no age
         self._overlay = overlay
         self.folder = gui.add_folder("Camera")
@@ -126,7 +158,9 @@ class CameraView:
             self.large = gui.add_checkbox("Camera large (behind the 3D view)", False,
                                           disabled=set_background is None)
         self.large.on_update(lambda _e: self._large_changed())
-        self.show_arm.on_update(lambda _e: self._redraw())
+        self.show_arm.on_update(lambda _e: self._arm_changed())
+        if stream is not None:  # a panel built anew (a switch) starts as its checkbox does
+            stream.show_arm = bool(self.show_arm.value)
         self._overlay_note = ""
         self._shown_seq = -1
         self._counted_seq = -1
@@ -141,20 +175,55 @@ class CameraView:
             self._set_background(None)
         self._redraw()
 
+    def _arm_changed(self) -> None:
+        if self._stream is not None:
+            self._stream.show_arm = bool(self.show_arm.value)
+        self._redraw()
+
     def _redraw(self) -> None:
         self._shown_seq = -1  # the next draw puts the frame where it now belongs
 
-    def _over_image(self, frame: CameraFrame, tick: TickResult | None) -> str:
-        """The SVG to lay over this frame ("" for none), and why not in the note."""
+    def _arm_drawable(self, frame: CameraFrame, tick: TickResult | None) -> bool:
+        """Whether the arm is drawn over this frame, and if the image does not fit the
+        camera's model, why not (in the note)."""
         self._overlay_note = ""
         if self._overlay is None or tick is None or not self.show_arm.value:
-            return ""
+            return False
         if not self._overlay.fits(frame.width, frame.height):
             c = self._overlay.camera
             self._overlay_note = (f"no arm drawn over it: the image is {frame.width}x"
                                   f"{frame.height}, robot.toml's camera {c.width}x{c.height}")
+            return False
+        return True
+
+    def _over_image(self, frame: CameraFrame, tick: TickResult | None) -> str:
+        """The SVG to lay over this frame ("" for none)."""
+        if self._overlay is None or not self._arm_drawable(frame, tick):
             return ""
-        return self._overlay.svg(tick, frame.width, frame.height)
+        return self._overlay.svg(tick, frame.width, frame.height)  # type: ignore[arg-type]
+
+    def _show_img(self, frame: CameraFrame, tick: TickResult | None) -> None:
+        data = base64.b64encode(frame.jpeg).decode("ascii")
+        # data-stamp: when the image was taken (bench camera measures its way here).
+        set_content(self.image, '<div style="position:relative;line-height:0">'
+                                f'<img alt="camera" style="width:100%;height:auto" '
+                                f'width="{int(frame.width)}" height="{int(frame.height)}" '
+                                f'data-stamp="{float(frame.stamp_s):.6f}" '
+                                f'src="data:image/jpeg;base64,{data}">'
+                                f'{self._over_image(frame, tick)}</div>')
+
+    def _show_stream(self, frame: CameraFrame, tick: TickResult | None) -> None:
+        """The iframe, once for a frame size: the frames themselves go on its socket."""
+        assert self._stream is not None
+        self._arm_drawable(frame, tick)  # for the note: the socket draws the arm
+        size = (int(frame.width), int(frame.height))
+        if size == self._iframe_size:
+            return
+        self._iframe_size = size
+        set_content(self.image, f'<iframe title="camera" src="{html.escape(self._stream.url)}"'
+                                ' sandbox="allow-scripts allow-same-origin" '
+                                f'style="display:block;width:100%;aspect-ratio:{size[0]}/'
+                                f'{size[1]};border:0"></iframe>')
 
     def draw(self, frame: CameraFrame | None, status: str,
              tick: TickResult | None = None) -> None:
@@ -162,6 +231,7 @@ class CameraView:
         if frame is None:
             if self._shown_seq != 0:
                 self._shown_seq = 0
+                self._iframe_size = None
                 set_content(self.image, "")
                 set_content(self.age, md(status) if status else "No camera.")
             return
@@ -170,21 +240,19 @@ class CameraView:
             if frame.seq != self._counted_seq:  # a redraw (a checkbox) is not a new frame
                 self._counted_seq = frame.seq
                 self.frames_shown += 1
-                self.sent_ages_ms.append((time.time() - frame.stamp_s) * 1e3)
-                del self.sent_ages_ms[:-1000]
-            data = base64.b64encode(frame.jpeg).decode("ascii")
-            # data-stamp: when the image was taken (bench camera measures its way here).
-            set_content(self.image, '<div style="position:relative;line-height:0">'
-                                    f'<img alt="camera" style="width:100%;height:auto" '
-                                    f'width="{int(frame.width)}" height="{int(frame.height)}" '
-                                    f'data-stamp="{float(frame.stamp_s):.6f}" '
-                                    f'src="data:image/jpeg;base64,{data}">'
-                                    f'{self._over_image(frame, tick)}</div>')
+                if self._stream is None:  # (the socket counts its own when it sends)
+                    self.sent_ages_ms.append((time.time() - frame.stamp_s) * 1e3)
+                    del self.sent_ages_ms[:-1000]
+            if self._stream is not None:
+                self._show_stream(frame, tick)
+            else:
+                self._show_img(frame, tick)
             if self.large.value and self._set_background is not None:
                 rgb = np.asarray(Image.open(io.BytesIO(frame.jpeg)).convert("RGB"))
                 self._set_background(rgb)
         if frame.seq == self._shown_seq and now < self._age_at:
             return
+            # data-stamp: when the image was taken (bench camera measures its way here).
         self._age_at = now + AGE_EVERY_S
         if not self._live:
             taken = time.strftime("%H:%M:%S", time.localtime(frame.stamp_s))

@@ -27,6 +27,7 @@ from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State, input_kind
 from console.runtime.loop import Snapshot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
+from console.ui.camera_socket import CameraStream
 from console.ui.camera_view import CameraOverlay, CameraView
 from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES
 from console.web.escape import md
@@ -119,6 +120,7 @@ class ControlPanel:
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
         set_camera_background: Callable[[Any], Any] | None = None,
         camera_overlay: CameraOverlay | None = None,
+        camera_stream: CameraStream | None = None,
         auto_start: bool = False,
     ) -> None:
         self._send = send
@@ -145,7 +147,8 @@ class ControlPanel:
                                            icon=viser.Icon.HAND_STOP)
         self.action_note = gui.add_markdown("")  # why a control did nothing
         # The vehicle's camera: what a pilot works from, so near the top.
-        self.camera_view = CameraView(gui, set_camera_background, overlay=camera_overlay)
+        self.camera_view = CameraView(gui, set_camera_background, overlay=camera_overlay,
+                                      stream=camera_stream)
         # Where the trial's folders go: right after the camera, above the tuning.
         self.trial_order = float(self.camera_view.folder.order) + 0.5
         for handle, cmd in ((self.start_button, Command.START),

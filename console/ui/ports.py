@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import socket
 
+CAMERA_PORT = 8091  # the camera's frames to the console's tabs (console.ui.camera_socket)
+
 
 class PortTaken(RuntimeError):
     pass
 
 
-def ensure_port_free(host: str, port: int) -> None:
+def ensure_port_free(host: str, port: int, flag: str = "--port") -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
         except OSError as exc:
             raise PortTaken(f"port {port} on {host} is taken ({exc.strerror}); stop whatever "
-                            f"uses it or pass --port") from None
+                            f"uses it or pass {flag}") from None
 
 
 def free_port(host: str = "127.0.0.1") -> int:

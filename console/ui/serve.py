@@ -21,7 +21,8 @@ def write_report(app: ConsoleApp, path: Path) -> None:
     data.update(draws=app.draw_count, loop_pid=app.loop.pid, ui_pid=os.getpid(),
                 loop_restarts=app.loop_restarts,
                 camera_sent_ages_ms=app.camera_sent_ages_ms + [
-                    a for c in app.consoles.values() for a in c.panel.camera_view.sent_ages_ms])
+                    a for c in app.consoles.values() for a in c.panel.camera_view.sent_ages_ms]
+                + (app.camera_socket.sent_ages_ms if app.camera_socket is not None else []))
     path.write_text(json.dumps(data))
 
 

@@ -60,10 +60,15 @@ def test_arm_sim_camera_reaches_the_console_and_its_recording(tmp_path):
 
 def test_each_camera_frame_goes_to_the_tabs_without_waiting_for_the_next_draw(tmp_path):
     """The UI draws the scene and panels at ui_rate_hz; a new camera frame is sent between
-    draws as soon as it is seen. At 2 draws a second the tab still gets most of the
-    camera's 15 frames a second (without the fast path: two)."""
+    draws as soon as it is seen, on the camera's socket to the tab's iframe. At 2 draws a
+    second the tab's page still gets most of the camera's 15 frames a second (without the
+    fast path: two)."""
+    import html
     import re
+    import struct
     import time
+
+    from websockets.sync.client import connect
 
     from tests.consoles import eventually, running_console, tab
 
@@ -71,17 +76,27 @@ def test_each_camera_frame_goes_to_the_tabs_without_waiting_for_the_next_draw(tm
                          ui_rate_hz=2.0) as app:
         wire = tab(app)
         try:
-            def stamps() -> set[str]:
-                return {m.group(1) for g in list(wire.gui.values())
-                        if (m := re.search(r'data-stamp="([0-9.]+)"',
-                                           str(g["props"].get("content", ""))))}
+            def iframe_url() -> str | None:
+                for g in list(wire.gui.values()):
+                    m = re.search(r'<iframe title="camera" src="([^"]+)"',
+                                  str(g["props"].get("content", "")))
+                    if m:
+                        return html.unescape(m.group(1))
+                return None
 
-            eventually(lambda: bool(stamps()), 30)
-            seen: set[str] = set()
-            end = time.monotonic() + 3.0
-            while time.monotonic() < end:
-                seen |= stamps()
-                time.sleep(0.005)
+            eventually(lambda: iframe_url() is not None, 30)
+            url = iframe_url()
+            origin = url.split("/camera.html")[0]
+            assert origin == f"http://127.0.0.1:{app.options.camera_port}"
+            key = url.split("key=")[1]
+            seen: set[int] = set()
+            with connect(f"ws://127.0.0.1:{app.options.camera_port}/frames?key={key}",
+                         origin=origin) as ws:
+                end = time.monotonic() + 3.0
+                while time.monotonic() < end:
+                    data = ws.recv(timeout=5)
+                    (n,) = struct.unpack("<I", data[:4])
+                    seen.add(json.loads(data[4:4 + n])["seq"])
             assert len(seen) >= 20, len(seen)  # 3 s of a 15 fps camera; 6 at the draw rate
         finally:
             wire.close()
