@@ -54,7 +54,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-from websockets.asyncio.server import ServerConnection, serve
+from websockets.asyncio.server import ServerConnection
 from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
@@ -66,6 +66,7 @@ from console.inputs.xr_hands import xr_frame
 from console.robots.paths import REPO_ROOT
 from console.web.limits import TokenBucket
 from console.web.origin import OriginPolicy
+from console.web.server_thread import ServerThread, refusal
 from console.web.tls import TlsFiles
 
 WEB_ASSETS = REPO_ROOT / "web_assets"
@@ -125,15 +126,12 @@ class BrowserHandSource:
         self._frames = 0
         self._state = ("", "")  # the arm's state and its message (``tell_state``)
         self._lock_hint: dict[str, Any] | None = None  # where the lock sphere is, if locked
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._thread = threading.Thread(target=self._run, name=f"web-{kind}", daemon=True)
-        self._thread.start()
-        self._ready.wait(10)
-        if self._error is not None:
-            raise OSError(f"cannot serve the {kind} page on {host}:{port}: {self._error}")
+        try:
+            self._server = ServerThread(f"web-{kind}", self._handler, host, port,
+                                        ssl_context=self._ssl, process_request=self._http,
+                                        max_size=2**20)
+        except OSError as exc:
+            raise OSError(f"cannot serve the {kind} page on {host}:{port}: {exc}") from None
 
     @property
     def hand_type(self) -> str:
@@ -154,9 +152,7 @@ class BrowserHandSource:
         return False
 
     def close(self) -> None:
-        if self._loop is not None and self._stop is not None:
-            self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(timeout=3)
+        self._server.close()
 
     @property
     def frames(self) -> int:
@@ -187,31 +183,11 @@ class BrowserHandSource:
 
     # Server ---------------------------------------------------------------------------------
 
-    def _run(self) -> None:
-        try:
-            asyncio.run(self._main())
-        except BaseException as exc:  # reported by the constructor
-            self._error = exc
-            self._ready.set()
-
-    async def _main(self) -> None:
-        self._loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
-        async with serve(self._handler, self.host, self.port, ssl=self._ssl,
-                         process_request=self._http, max_size=2**20):
-            self._ready.set()
-            await self._stop.wait()
-
     def _http(self, connection: ServerConnection, request: Request) -> Response | None:
         websocket = request.path.split("?", 1)[0] == "/hand"
-        try:
-            refused = self.policy.refuse(request.headers, websocket)
-        except LookupError:  # the header given twice
-            refused = "repeated Host or Origin headers"
+        refused = refusal(self.policy, connection, request, websocket, self._count_refusal)
         if refused is not None:
-            with self._lock:
-                self.rejections["refused_origin" if websocket else "refused_host"] += 1
-            return connection.respond(HTTPStatus.FORBIDDEN, f"refused: {refused}\n")
+            return refused
         if websocket:
             return None
         path = static_file(self.assets, request.path)
@@ -222,6 +198,10 @@ class BrowserHandSource:
         headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))),
                            ("Cache-Control", "no-cache")])
         return Response(HTTPStatus.OK.value, "OK", headers, body)
+
+    def _count_refusal(self, reason: str) -> None:
+        with self._lock:
+            self.rejections[reason] += 1
 
     def tell_state(self, state: str, message: str,
                    lock: dict[str, Any] | None = None) -> None:

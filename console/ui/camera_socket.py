@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from http import HTTPStatus
 from urllib.parse import parse_qs, urlsplit
 
-from websockets.asyncio.server import ServerConnection, serve
+from websockets.asyncio.server import ServerConnection
 from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
@@ -50,6 +50,7 @@ from console.robots.paths import REPO_ROOT
 from console.ui.camera_view import CameraOverlay
 from console.ui.ports import CAMERA_PORT
 from console.web.origin import OriginPolicy
+from console.web.server_thread import ServerThread, refusal
 from console.web.tls import TlsFiles
 
 PAGE = "camera.html"
@@ -103,16 +104,14 @@ class CameraSocket:
         self.refused: dict[str, int] = {}
         self.sent_ages_ms: list[float] = []  # each frame's age when sent (bench camera)
         self.frames_sent = 0
-        self._frame_ready: asyncio.Condition | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="camera-socket", daemon=True)
-        self._thread.start()
-        self._ready.wait(10)
-        if self._error is not None:
-            raise CameraSocketError(f"cannot serve the camera on {host}:{port}: {self._error}")
+        self._frame_ready: asyncio.Condition | None = None  # made on the server's loop
+        try:
+            self._server = ServerThread("camera-socket", self._handler, host, port,
+                                        ssl_context=self._ssl, process_request=self._http,
+                                        max_size=1024)
+        except OSError as exc:
+            raise CameraSocketError(f"cannot serve the camera on {host}:{port}: {exc}") \
+                from None
 
     # The UI's side ---------------------------------------------------------------------
 
@@ -148,38 +147,26 @@ class CameraSocket:
         self._wake()
 
     def close(self) -> None:
-        if self._loop is not None and self._stop is not None:
-            self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(timeout=3)
+        self._server.close()
 
     # Server -----------------------------------------------------------------------------
 
     def _wake(self) -> None:
-        loop, ready = self._loop, self._frame_ready
-        if loop is None or ready is None:
+        loop = self._server.loop
+        if loop is None:
             return
 
         async def notify() -> None:
-            async with ready:
-                ready.notify_all()
+            async with self._condition():
+                self._condition().notify_all()
         with contextlib.suppress(RuntimeError):  # the loop has closed
             asyncio.run_coroutine_threadsafe(notify(), loop)
 
-    def _run(self) -> None:
-        try:
-            asyncio.run(self._main())
-        except BaseException as exc:  # reported by the constructor
-            self._error = exc
-            self._ready.set()
-
-    async def _main(self) -> None:
-        self._loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
-        self._frame_ready = asyncio.Condition()
-        async with serve(self._handler, self.host, self.port, ssl=self._ssl,
-                         process_request=self._http, max_size=1024):
-            self._ready.set()
-            await self._stop.wait()
+    def _condition(self) -> asyncio.Condition:
+        """The new-frame condition, made on the server's loop the first time it is used."""
+        if self._frame_ready is None:
+            self._frame_ready = asyncio.Condition()
+        return self._frame_ready
 
     def _refuse(self, reason: str) -> None:
         with self._lock:
@@ -195,13 +182,9 @@ class CameraSocket:
     def _http(self, connection: ServerConnection, request: Request) -> Response | None:
         path = request.path.split("?", 1)[0]
         websocket = path == SOCKET_PATH
-        try:
-            refused = self.policy.refuse(request.headers, websocket)
-        except LookupError:  # the header given twice
-            refused = "repeated Host or Origin headers"
+        refused = refusal(self.policy, connection, request, websocket, self._refuse)
         if refused is not None:
-            self._refuse("refused_origin" if websocket else "refused_host")
-            return connection.respond(HTTPStatus.FORBIDDEN, f"refused: {refused}\n")
+            return refused
         if websocket:
             key = parse_qs(urlsplit(request.path).query).get("key", [""])[0]
             stream = self._stream(key) if key else None
@@ -255,8 +238,7 @@ class CameraSocket:
 
     async def _send_frames(self, ws: ServerConnection, stream: CameraStream,
                            reader: asyncio.Task) -> None:
-        ready = self._frame_ready
-        assert ready is not None
+        ready = self._condition()
         sent = -1
         while not reader.done():
             async with ready:  # looked at and waited for with nothing run between
