@@ -66,6 +66,7 @@ from console.web.tls import TlsFiles
 log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
 CAMERA_POLL_S = 0.005  # between draws, how often the UI looks for a new camera frame
+CAMERA_FEED_POLL_S = 0.003  # how often the camera's socket is fed the newest frame
 UI_ERRORS_LOGGED = 5  # a drawing failure repeating at 30 Hz is logged this often, then counted
 MIN_TOKEN_CHARS = 12
 
@@ -180,6 +181,11 @@ class ConsoleApp:
         self.server.on_client_disconnect(self._client_disconnected)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
+        self._camera_thread: threading.Thread | None = None
+        if self.camera_socket is not None:
+            self._camera_thread = threading.Thread(target=self._feed_camera, name="camera-feed",
+                                                   daemon=True)
+            self._camera_thread.start()
 
     def _camera_may_come(self) -> bool:
         """A camera's frames may come: MuJoCo's, or a camera's on the Zenoh link."""
@@ -561,14 +567,26 @@ class ConsoleApp:
                 self._draw_new_camera_frame()
                 delay = next_t - time.perf_counter()
 
+    def _feed_camera(self) -> None:
+        """Each new camera frame to the camera's socket as soon as a snapshot carries it,
+        without the UI's lock (a draw holds it for milliseconds): the pilot works from it."""
+        assert self.camera_socket is not None
+        while not self._stop.wait(CAMERA_FEED_POLL_S):
+            try:
+                snap = self.loop.snapshot()  # the loop handle is replaced whole on a switch
+                if snap is not None and snap.camera is not None:
+                    self.camera_socket.publish(snap.camera, snap.tick)
+            except Exception as exc:  # (a loop being replaced) counted, and on
+                self.ui_errors += 1
+                if self.ui_errors <= UI_ERRORS_LOGGED:
+                    log.exception("the camera feed failed: %s", exc)
+
     def _draw_new_camera_frame(self) -> None:
         try:
             with self._lock:
                 snap = self.loop.snapshot()
                 if snap is None or snap.camera is None or snap.camera.seq == self._camera_seq:
                     return
-                if self.camera_socket is not None:
-                    self.camera_socket.publish(snap.camera, snap.tick)
                 for console in self.consoles.values():
                     console.panel.camera_view.draw(snap.camera, snap.camera_status, snap.tick)
                 self._camera_seq = snap.camera.seq
@@ -588,8 +606,6 @@ class ConsoleApp:
         too_close_m = p.collision_stop_distance_m + 0.25 * (
             p.collision_slow_distance_m - p.collision_stop_distance_m)
         dragging = self.gizmo is not None and self.gizmo.dragging
-        if snap.camera is not None and self.camera_socket is not None:
-            self.camera_socket.publish(snap.camera, snap.tick)  # first: the pilot works from it
         self.scene.draw(snap.tick, measured, p.lock_radius_m, dragging, too_close_m)
         link_said = snap.link_status if self.options.zenoh or self.options.sim != "servo" \
             else ""
@@ -615,6 +631,8 @@ class ConsoleApp:
         if self.foxglove is not None:
             self.foxglove.close()
         self._ui_thread.join(timeout=2)
+        if self._camera_thread is not None:
+            self._camera_thread.join(timeout=2)
         with self._lock:
             self._stop_loop()
         self.server.stop()
