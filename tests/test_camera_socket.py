@@ -184,3 +184,14 @@ def test_over_tls_the_page_and_its_frames_are_https_and_wss(tmp_path, hdt):
             page(s, stream.key).close()
     finally:
         s.close()
+
+
+def test_a_tabs_iframe_names_the_server_as_the_tab_reached_the_console(sock):
+    """By the name the tab used (a console on 0.0.0.0 is reached by some name of the
+    machine's); the bound address for a name that is not the server's own."""
+    port = sock.port
+    assert sock.stream_for("localhost").url.startswith(f"http://localhost:{port}/camera.html")
+    assert sock.stream_for("::1").url.startswith(f"http://[::1]:{port}/")
+    assert sock.stream_for("LOCALHOST").url.startswith(f"http://localhost:{port}/")
+    assert sock.stream_for("evil.example").url.startswith(f"http://127.0.0.1:{port}/")
+    assert sock.stream_for(None).url.startswith(f"http://127.0.0.1:{port}/")

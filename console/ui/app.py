@@ -400,7 +400,8 @@ class ConsoleApp:
             key = secrets.token_hex(8)
         stream = self._camera_streams.get(cid)
         if stream is None and self.camera_socket is not None:
-            stream = self._camera_streams[cid] = self.camera_socket.stream_for()
+            stream = self._camera_streams[cid] = self.camera_socket.stream_for(
+                self.guard.host_of(cid))
         control = add_control_folder(gui)
         control.take.on_click(lambda _e: self.take_control(cid))
         control.release.on_click(lambda _e: self.release_control(cid))

@@ -91,8 +91,7 @@ class CameraSocket:
         self.host, self.port = host, port
         self.overlay = overlay
         self._ssl = tls.context() if tls is not None else None
-        scheme = "https" if tls is not None else "http"
-        self.base_url = f"{scheme}://{'[' + host + ']' if ':' in host else host}:{port}"
+        self._scheme = "https" if tls is not None else "http"
         self.policy = OriginPolicy.for_server(host, port, allow_origins)
         # The pages that may embed camera.html: the console's own.
         embedders = OriginPolicy.for_server(host, console_port, allow_origins).origins()
@@ -115,10 +114,19 @@ class CameraSocket:
 
     # The UI's side ---------------------------------------------------------------------
 
-    def stream_for(self) -> CameraStream:
-        """A new key, for one tab."""
+    def url_base(self, page_host: str | None = None) -> str:
+        """This server's address as a tab that reached the console by ``page_host`` can
+        reach it too (a console on 0.0.0.0 is reached by some name of the machine's); the
+        bound address when that name is not one of this server's."""
+        name = page_host.lower() if page_host else ""
+        if name not in self.policy.names:
+            name = self.host
+        return f"{self._scheme}://{'[' + name + ']' if ':' in name else name}:{self.port}"
+
+    def stream_for(self, page_host: str | None = None) -> CameraStream:
+        """A new key, for one tab (which reached the console by ``page_host``)."""
         key = secrets.token_urlsafe(18)
-        stream = CameraStream(key, f"{self.base_url}/{PAGE}?key={key}")
+        stream = CameraStream(key, f"{self.url_base(page_host)}/{PAGE}?key={key}")
         with self._lock:
             self._streams[key] = stream
         return stream

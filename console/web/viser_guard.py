@@ -36,6 +36,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from typing import Any, Protocol
+from urllib.parse import urlsplit
 
 import viser
 import websockets
@@ -109,6 +110,18 @@ class ServerGuard:
         conn = self._connection(client_id)
         address = conn.remote_address if conn is not None else None
         return str(address[0]) if address else "?"
+
+    def host_of(self, client_id: int) -> str | None:
+        """The host name a connected client reached the console by (its handshake's
+        ``Host``, already checked to be one of the console's names), None when gone."""
+        conn = self._connection(client_id)
+        request = conn.request if conn is not None else None
+        if request is None:
+            return None
+        try:
+            return urlsplit(f"//{request.headers.get('Host', '')}").hostname
+        except ValueError:
+            return None
 
     def browser_of(self, client_id: int) -> str | None:
         """The browser a connected client is in (its handshake's signed cookie), or None
