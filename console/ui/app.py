@@ -427,7 +427,8 @@ class ConsoleApp:
                                  abort=self.abort_trial, may_act=in_control,
                                  available=self.trial_spec is not None,
                                  order=panel.trial_order)
-        self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key)
+        self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key,
+                                           self.guard.host_of(cid))
         show_loop_down(self.consoles[cid], self.loop_down)
         self._show_control()
 

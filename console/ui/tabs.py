@@ -12,6 +12,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+from urllib.parse import urlsplit, urlunsplit
 
 import viser
 
@@ -51,6 +52,9 @@ class ClientConsole:
     trial_panel: TrialPanel
     control: ControlFolder
     web_key: str  # ties a webcam or gamepad page to this tab
+    # The host name the tab reached the console by (its checked Host): the links it is
+    # given name the console's other servers the same way (a console on 0.0.0.0).
+    page_host: str | None = None
     signed_in_at: float = field(default_factory=time.monotonic)
 
     @property
@@ -76,6 +80,16 @@ def control_note(mine: bool, holder: int | None, takeover_in_s: float | None) ->
     return "Watching: another tab is in control (ask them to release it)."
 
 
+def with_host(url: str, host: str | None) -> str:
+    """The URL with its host name replaced by ``host`` (its port kept); as it was for None."""
+    if not host:
+        return url
+    parts = urlsplit(url)
+    name = f"[{host}]" if ":" in host else host
+    netloc = f"{name}:{parts.port}" if parts.port is not None else name
+    return urlunsplit(parts._replace(netloc=netloc))
+
+
 def show_control(consoles: Mapping[int, ClientConsole], lease: ControlLease, now_s: float,
                  web_page: str | None, input_kind: str) -> None:
     """Tell every tab who is in control, and enable what each may use: Take control only
@@ -94,7 +108,7 @@ def show_control(consoles: Mapping[int, ClientConsole], lease: ControlLease, now
         console.panel.set_in_control(mine)
         console.trial_panel.set_in_control(mine)
         if web_page is not None:
-            page = f"{web_page}?key={console.web_key}"
+            page = f"{with_host(web_page, console.page_host)}?key={console.web_key}"
             set_content(c.web_link, f"Your {input_kind} page (it drives the arm while this "
                         f"tab is in control, and says so): [{page}]({page})")
 
