@@ -398,10 +398,10 @@ class ConsoleApp:
             key = self.guard.browsers.web_key(browser)
         else:
             key = secrets.token_hex(8)
+        page_host = self.guard.host_of(cid)
         stream = self._camera_streams.get(cid)
         if stream is None and self.camera_socket is not None:
-            stream = self._camera_streams[cid] = self.camera_socket.stream_for(
-                self.guard.host_of(cid))
+            stream = self._camera_streams[cid] = self.camera_socket.stream_for(page_host)
         control = add_control_folder(gui)
         control.take.on_click(lambda _e: self.take_control(cid))
         control.release.on_click(lambda _e: self.release_control(cid))
@@ -428,7 +428,7 @@ class ConsoleApp:
                                  available=self.trial_spec is not None,
                                  order=panel.trial_order)
         self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key,
-                                           self.guard.host_of(cid))
+                                           page_host)
         show_loop_down(self.consoles[cid], self.loop_down)
         self._show_control()
 

@@ -35,7 +35,8 @@ import secrets
 import struct
 import threading
 import time
-from dataclasses import dataclass, field
+from collections import Counter
+from dataclasses import dataclass
 from http import HTTPStatus
 from urllib.parse import parse_qs, urlsplit
 
@@ -81,7 +82,7 @@ class _Frame:
     stamp_s: float
     jpeg: bytes
     header: dict
-    with_arm: dict = field(default_factory=dict)
+    with_arm: dict  # the header with the arm drawn over the frame
 
 
 class CameraSocket:
@@ -100,7 +101,7 @@ class CameraSocket:
         self._streams: dict[str, CameraStream] = {}
         self._lock = threading.Lock()
         self._frame: _Frame | None = None
-        self.refused: dict[str, int] = {}
+        self.refused: Counter[str] = Counter()  # requests refused, by reason
         self.sent_ages_ms: list[float] = []  # each frame's age when sent (bench camera)
         self.frames_sent = 0
         self._frame_ready: asyncio.Condition | None = None  # made on the server's loop
@@ -178,7 +179,7 @@ class CameraSocket:
 
     def _refuse(self, reason: str) -> None:
         with self._lock:
-            self.refused[reason] = self.refused.get(reason, 0) + 1
+            self.refused[reason] += 1
 
     def _stream(self, key: str) -> CameraStream | None:
         with self._lock:

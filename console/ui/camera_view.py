@@ -198,9 +198,9 @@ class CameraView:
 
     def _over_image(self, frame: CameraFrame, tick: TickResult | None) -> str:
         """The SVG to lay over this frame ("" for none)."""
-        if self._overlay is None or not self._arm_drawable(frame, tick):
+        if self._overlay is None or tick is None or not self._arm_drawable(frame, tick):
             return ""
-        return self._overlay.svg(tick, frame.width, frame.height)  # type: ignore[arg-type]
+        return self._overlay.svg(tick, frame.width, frame.height)
 
     def _show_img(self, frame: CameraFrame, tick: TickResult | None) -> None:
         data = base64.b64encode(frame.jpeg).decode("ascii")
