@@ -4,7 +4,9 @@ CompressedImage on the wire, rendered from the physics as the arm moves."""
 from __future__ import annotations
 
 import io
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,6 +95,11 @@ def test_the_rendered_camera_sees_the_arm_move():
             time.sleep(0.05)
         before = stream.latest()
         assert (before.width, before.height) == (320, 240)
+        if os.environ.get("LP_NUM_THREADS", "0") == "0":  # ours, unless the user set another
+            # llvmpipe rasterizes on the camera's own thread: no pool of its own
+            names = [Path(f"/proc/self/task/{t}/comm").read_text().strip()
+                     for t in os.listdir("/proc/self/task")]
+            assert not [n for n in names if n.startswith("llvmpipe")], names
         goal = q0.copy()
         goal[3] += 0.6  # the elbow
         t = 0.0
