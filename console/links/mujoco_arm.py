@@ -37,8 +37,8 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Mesa's llvmpipe rasterizes on the rendering thread alone, not on a pool of its own: a
 # 320x240 frame is small, and on a loaded two-core machine each frame waited for whichever
-# pool thread the OS ran last (the render's p95 58-84 ms against 105-178 under one core of
-# other load; README, *The vehicle's camera*).
+# pool thread the OS ran last (the render's p95 about half what it was on a loaded machine;
+# README, *The vehicle's camera*).
 os.environ.setdefault("LP_NUM_THREADS", "0")
 logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notes on what it lacks
 
