@@ -21,7 +21,6 @@ with the camera on again, the 3D view drawn at that device pixel ratio (viser's
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from console.bench.browser import launch
-from console.bench.ui_bench import _late_in, _start_console, _stop
+from console.bench.ui_bench import _late_in, _read_report, _start_console, _stop
 from console.robots.config import Robot
 
 WATCH = """() => {
@@ -82,7 +81,7 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
         page.close()
     finally:
         _stop(proc)
-    data = json.loads(report.read_text())
+    data = _read_report(report)
     n, late = _late_in(data, w[0] - data["t0_perf"], w[1] - data["t0_perf"])
     out: dict = {"camera": camera, "fixed_dpr": fixed_dpr,
                  "seconds": round(w[1] - w[0], 2), "ticks": n,

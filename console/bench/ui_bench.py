@@ -97,6 +97,20 @@ def _watch(page, recorder: WsRecorder, seconds: float) -> list[tuple[float, floa
     return probes
 
 
+def _read_report(path: Path) -> dict:
+    """The console's report (``--report``), with its control loop's tick log; a clear
+    RuntimeError when the console left none (it did not stop cleanly, or its loop did not
+    report back)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RuntimeError(f"the console wrote no readable report ({exc})") from None
+    if "t0_perf" not in data:
+        raise RuntimeError("the console's report has no tick log: its control loop did not "
+                           "report back when it stopped")
+    return dict(data)
+
+
 def _stop(proc: subprocess.Popen) -> None:
     proc.send_signal(signal.SIGINT)
     try:
@@ -150,7 +164,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
             browser.close()
     finally:
         _stop(proc)
-    data = json.loads(report.read_text())
+    data = _read_report(report)
     os.unlink(report)
     if not probes:
         raise RuntimeError("the browser received no scene updates")
