@@ -44,6 +44,7 @@ import websockets.exceptions
 from websockets.asyncio.server import ServerConnection
 from websockets.http11 import Request, Response
 
+from console.web import viser_threads
 from console.web.browser_id import BrowserIds
 from console.web.limits import TokenBucket
 from console.web.origin import OriginPolicy
@@ -324,4 +325,5 @@ def install() -> None:
     _infra.websockets = _Redirect(websockets, {  # type: ignore[attr-defined]
         "asyncio": {"server": {"serve": _guarded_serve(ws_server.serve)}}})
     _infra._message_consumer = _guarded_consumer  # type: ignore[attr-defined]
+    viser_threads.install()  # and its message buffers safe to queue to from any thread
     _installed = True
