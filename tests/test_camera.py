@@ -86,6 +86,9 @@ def test_the_rendered_camera_sees_the_arm_move():
     hdt = load_robot("hdt_adroit")
     q0 = np.concatenate([hdt.initial_joints, hdt.hand_initial])
     arm = arm_in_scene(hdt, q0)
+    # No multisampling, a buffer the image's size: on llvmpipe 4x MSAA tripled the render.
+    assert arm.model.vis.quality.offsamples == 0
+    assert (arm.model.vis.global_.offwidth, arm.model.vis.global_.offheight) == (320, 240)
     stream = cam.CameraStream()
     camera = MujocoCamera(arm, stream, fps=30)
     try:

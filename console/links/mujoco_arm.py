@@ -147,8 +147,12 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
         spec.worldbody.add_light(pos=list(position), dir=list(M.rotation @ np.subtract(
             camera.look_at_m, camera.position_m)), diffuse=[0.9, 0.9, 0.85], castshadow=False)
         spec.visual.headlight.ambient = [0.25, 0.3, 0.35]
-        spec.visual.global_.offwidth = max(camera.width, 640)
-        spec.visual.global_.offheight = max(camera.height, 480)
+        # An offscreen buffer the camera's size, without multisampling: on the CPU (Mesa's
+        # llvmpipe) MuJoCo's default 4x MSAA was two thirds of each frame's render (16 ms
+        # against 5 at 320x240 here), for edges a JPEG of that size blurs anyway.
+        spec.visual.global_.offwidth = camera.width
+        spec.visual.global_.offheight = camera.height
+        spec.visual.quality.offsamples = 0
     try:
         first = spec.compile()
         # Links a joint connects overlap at the joint (a URDF draws them so): never a
