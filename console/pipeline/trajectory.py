@@ -106,7 +106,8 @@ class AccelerationLimiter(_Following):
         scale = float(np.min(cap[moving] / dist[moving])) if np.any(moving) else 0.0
         want = e * scale
         change = want - self._v
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # A change far below the step's room overflows to inf: no limit, as meant.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             room = np.where(np.abs(change) > 0, max_acceleration * dt_s / np.abs(change),
                             np.inf)
         k = float(min(1.0, np.min(room, initial=np.inf)))
