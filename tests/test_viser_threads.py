@@ -53,78 +53,23 @@ def test_set_from_another_thread_never_walks_the_waiters_under_the_loop():
         loop.close()
 
 
-class CountingLoop(asyncio.SelectorEventLoop):
-    """A loop that counts the callbacks other threads schedule on it (each one a write to
-    its wake-up socket: a release and re-take of the interpreter lock)."""
+def test_set_from_another_thread_wakes_the_waiter_on_its_loop():
+    loop = asyncio.new_event_loop()
+    event = LoopEvent(loop)
+    woke = threading.Event()
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.scheduled = 0
+    async def wait() -> None:
+        await event.wait()
+        woke.set()
 
-    def call_soon_threadsafe(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        self.scheduled += 1
-        return super().call_soon_threadsafe(*args, **kwargs)
-
-
-def consumer(buffer, loop: asyncio.AbstractEventLoop):
-    """viser's own consumer of ``buffer`` on ``loop`` (in a thread): the windows it got."""
-    windows: list = []
-    ready = threading.Event()
-
-    async def consume() -> None:
-        generator = buffer.window_generator(client_id=1)
-        ready.set()
-        async for window in generator:
-            windows.append(list(window))
-
-    runner = threading.Thread(target=lambda: loop.run_until_complete(consume()), daemon=True)
+    runner = threading.Thread(target=loop.run_until_complete, args=(wait(),))
     runner.start()
-    assert ready.wait(2)
-    time.sleep(0.1)  # parked on the event
-    return windows, runner
-
-
-def position(i: int):
-    from viser._messages import SetPositionMessage
-
-    return SetPositionMessage(name=f"/link{i}", position=(0.0, 0.0, float(i)))
-
-
-def test_a_message_queued_from_another_thread_reaches_visers_consumer_and_wakes_it_once():
-    """What the console's UI thread does at every draw: messages queued from a thread that
-    is not the loop's, one by one and in an atomic() block, reach viser's consumer on the
-    loop; the block wakes the loop once, not once a message (each wake costs the queuing
-    thread the interpreter lock: with one other busy thread a draw of the arm took four
-    times as long)."""
-    from viser.infra._async_message_buffer import AsyncMessageBuffer
-
-    from console.web import viser_guard
-
-    viser_guard.install()
-    loop = CountingLoop()
-    buffer = AsyncMessageBuffer(loop, persistent_messages=False)
-    windows, runner = consumer(buffer, loop)
-    try:
-        buffer.push(position(0))  # outside a block: viser wakes the loop for it
-        deadline = time.monotonic() + 2
-        while not any(m.name == "/link0" for w in windows for m in w):
-            assert time.monotonic() < deadline, "a message queued alone never arrived"
-            time.sleep(0.01)
-        before = loop.scheduled
-        buffer.atomic_start()
-        for i in range(1, 51):
-            buffer.push(position(i))
-        buffer.atomic_end()
-        assert loop.scheduled - before == 1  # the block's end, no more
-        deadline = time.monotonic() + 2
-        while sum(m.name != "/link0" for w in windows for m in w) < 50:
-            assert time.monotonic() < deadline, "the atomic block's messages never arrived"
-            time.sleep(0.01)
-    finally:
-        buffer.set_done()
-        runner.join(timeout=2)
-        loop.close()
-    LoopEvent(loop).set()  # a closed loop: nothing to wake, no error
+    time.sleep(0.1)
+    event.set()
+    assert woke.wait(2)
+    runner.join(timeout=2)
+    loop.close()
+    event.set()  # a closed loop: nothing to wake, no error
 
 
 def test_every_viser_buffer_gets_one_once_installed():

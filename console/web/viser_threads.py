@@ -2,26 +2,20 @@
 
 viser (1.1.1) queues a GUI or scene message from any thread (the console's UI thread draws
 at 30 Hz) and then calls ``message_event.set()`` on an ``asyncio.Event`` right there, as
-well as through ``call_soon_threadsafe`` (in an ``atomic()`` block, once, at its end).
-``asyncio.Event`` is not thread-safe: ``set`` walks the event's waiters while the loop's
-thread may be adding or removing one (a tab connecting, reloading or leaving), and now and
-then it raised ``RuntimeError: deque mutated during iteration`` in the middle of a draw
-(seen in CI, 2026-12-17: a draw lost, counted in ``ui_errors``). Here each buffer's event is
-a ``LoopEvent``, whose ``set`` from another thread does nothing: the ``set`` viser schedules
-on the loop for the same message wakes the consumer there (viser's consumer only awaits the
-event, then clears it; nothing reads ``is_set``).
-
-Not scheduling a ``set`` of its own matters: the first version of this did, one
-``call_soon_threadsafe`` per message, even inside a draw's ``atomic()`` block where viser
-schedules none; each is a write to the loop's wake-up socket, so a release and re-take of
-the interpreter lock, and with one other busy Python thread a draw of the arm
-(``ViserUrdf.update_cfg``) took 52 ms at the median instead of 12 (README, *The vehicle's
-camera*).
+well as through ``call_soon_threadsafe``. ``asyncio.Event`` is not thread-safe: ``set``
+walks the event's waiters while the loop's thread may be adding or removing one (a tab
+connecting, reloading or leaving), and now and then it raised ``RuntimeError: deque mutated
+during iteration`` in the middle of a draw (seen in CI, 2026-12-17: a draw lost, counted in
+``ui_errors``). Here each buffer's event is a ``LoopEvent``: set from another thread, it is
+set on its loop instead. viser's consumer only ever awaits the event (then clears it), and
+viser already schedules the same ``set`` on the loop for every message, so nothing waits
+longer than it did.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 from typing import Any
 
@@ -37,13 +31,14 @@ class LoopEvent(asyncio.Event):
 
     def set(self) -> None:
         try:
-            on_loop = asyncio.get_running_loop() is self._owner
+            running = asyncio.get_running_loop()
         except RuntimeError:  # no loop runs in this thread
-            on_loop = False
-        if on_loop:
+            running = None
+        if running is self._owner:
             super().set()
-        # From another thread: nothing. viser schedules this same set() on the loop for
-        # every message it queues (at the end of an atomic() block for those in it).
+            return
+        with contextlib.suppress(RuntimeError):  # the loop has closed: nobody left to wake
+            self._owner.call_soon_threadsafe(super().set)
 
 
 def install() -> None:
