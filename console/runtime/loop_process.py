@@ -10,7 +10,9 @@ ros2_control's controller manager is talked to:
   checks each (a bad one is refused and counted, never applied) and queues it for the
   next tick;
 - out: every tick's ``Snapshot`` into shared memory (``snapshot_channel``), the newest
-  wins; the loop never waits for the UI, the UI never blocks the loop.
+  wins; the loop never waits for the UI, the UI never blocks the loop. Each new camera
+  frame also goes, with its tick, into a channel of its own (``CameraPost``), read by the
+  camera's relay process (``console.ui.camera_relay``), not by the UI.
 
 Failures, both ways: the UI sees a loop process that died or stopped publishing
 (``down()``); the child sees its UI gone (the pipe closed, or it was re-parented) and
@@ -30,11 +32,13 @@ import time
 from multiprocessing.connection import Connection
 from typing import Any
 
-from console.pipeline.controller import Command
+from console.links.camera import CameraFrame
+from console.pipeline.controller import Command, TickResult
 from console.runtime import inbox
 from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.priority import raise_priority
 from console.runtime.snapshot_channel import (
+    SLOT_BYTES,
     SnapshotReader,
     SnapshotTooLarge,
     SnapshotWriter,
@@ -48,11 +52,40 @@ INBOX_POLL_S = 0.05
 STOP_TIMEOUT_S = 10.0
 
 
+# A frame that fits the snapshot fits here, with its tick.
+CAMERA_SLOT_BYTES = SLOT_BYTES + 64 * 1024
+
+
 class LoopProcessError(RuntimeError):
     """The loop process could not start, or stopped by itself."""
 
 
-def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer: Any) -> None:
+@dataclasses.dataclass(frozen=True)
+class CameraPost:
+    """A new camera frame, and the tick whose snapshot first carried it (the arm drawn
+    over it is that tick's command)."""
+
+    frame: CameraFrame
+    tick: TickResult | None
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraChannel:
+    """Where a loop process posts each new camera frame (``CameraPost``): shared memory
+    of ``camera_slot_size()`` bytes (the newest wins), and a pipe it writes a byte down for
+    each, to wake the reader. The write never blocks: a reader that stopped reading costs
+    the loop nothing."""
+
+    slot: Any
+    ready: Connection  # the pipe's writing end
+
+
+def camera_slot_size() -> int:
+    return buffer_size(CAMERA_SLOT_BYTES)
+
+
+def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer: Any,
+                camera: CameraChannel | None = None) -> None:
     """The loop process: build the loop from its spec, run it, relay the inbox."""
     # Ctrl-C in a terminal reaches the whole process group: the UI decides when to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -73,13 +106,26 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
         results_out.send(("failed", said))
         return
     writer = SnapshotWriter(buffer)
+    camera_writer = None if camera is None else SnapshotWriter(camera.slot, CAMERA_SLOT_BYTES)
+    if camera is not None:
+        os.set_blocking(camera.ready.fileno(), False)
+    posted: list[CameraFrame | None] = [None]  # the newest frame on the camera's channel
 
     def publish(snap: Snapshot) -> None:
         try:
             writer.publish(snap)
         except SnapshotTooLarge:  # the camera's frame: the tick goes through without it
-            writer.publish(dataclasses.replace(snap, camera=None,
-                                               camera_status="camera frame too large"))
+            snap = dataclasses.replace(snap, camera=None, camera_status="camera frame too large")
+            writer.publish(snap)
+        if camera_writer is not None and snap.camera is not None \
+                and snap.camera is not posted[0]:
+            posted[0] = snap.camera
+            assert camera is not None
+            with contextlib.suppress(SnapshotTooLarge):  # (it fitted the snapshot)
+                camera_writer.publish(CameraPost(snap.camera, snap.tick))
+                # A full pipe (the reader stopped) or a closed one: the frame waits there.
+                with contextlib.suppress(OSError):
+                    os.write(camera.ready.fileno(), b"\0")
 
     loop.on_tick = publish
     loop.start()
@@ -117,7 +163,10 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
 class LoopProcess:
     """The UI's handle on a loop process (``LoopHandle``)."""
 
-    def __init__(self, spec: Any, start_timeout_s: float = START_TIMEOUT_S) -> None:
+    def __init__(self, spec: Any, start_timeout_s: float = START_TIMEOUT_S,
+                 camera: CameraChannel | None = None) -> None:
+        """``camera``: where each new camera frame is posted besides the snapshot (for the
+        camera's relay process), or None."""
         ctx = mp.get_context("spawn")  # a fresh interpreter: nothing of the UI's threads
         self._buffer = ctx.RawArray("B", buffer_size())
         self._reader = SnapshotReader(self._buffer)
@@ -125,7 +174,8 @@ class LoopProcess:
         self._results, results_out = ctx.Pipe(duplex=False)
         self._send_lock = threading.Lock()
         self.process = ctx.Process(target=_child_main, name="control-loop",
-                                   args=(spec, inbox_in, results_out, self._buffer),
+                                   args=(spec, inbox_in, results_out, self._buffer,
+                                         camera),
                                    daemon=True)
         self.process.start()
         # Only the child holds these ends now: when it dies, our reads see it.

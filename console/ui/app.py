@@ -16,6 +16,7 @@ emergency stop, which any signed-in tab may press.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import secrets
 import threading
@@ -44,7 +45,8 @@ from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
-from console.ui.camera_socket import CameraSocket, CameraStream
+from console.ui.camera_relay import CameraRelay, RelayConfig
+from console.ui.camera_socket import CameraStream
 from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
@@ -66,7 +68,6 @@ from console.web.tls import TlsFiles
 log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
 CAMERA_POLL_S = 0.005  # between draws, how often the UI looks for a new camera frame
-CAMERA_FEED_POLL_S = 0.003  # how often the camera's socket is fed the newest frame
 UI_ERRORS_LOGGED = 5  # a drawing failure repeating at 30 Hz is logged this often, then counted
 MIN_TOKEN_CHARS = 12
 
@@ -128,12 +129,24 @@ class ConsoleApp:
         self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
         self._countdown_at = 0.0  # when the take-over countdown is next redrawn
         self._camera_seq = -1  # the newest camera frame every tab has been sent
+        self._camera_down_said = False
         self.web_page: str | None = None  # the webcam or gamepad page's address, if any
         # Each signed-in tab's key to the camera's socket (while the tab is open).
         self._camera_streams: dict[int, CameraStream] = {}
-        self.camera_socket: CameraSocket | None = None
+        # The camera's socket, in a process of its own (console.ui.camera_relay): started
+        # now, so that it loads while the loop does; it serves once the loop runs.
+        self.camera_socket: CameraRelay | None = None
+        if self._camera_may_come():
+            self.camera_socket = CameraRelay(RelayConfig(
+                options.host, options.camera_port, options.port, options.allow_origins,
+                options.web_tls))
         # The loop first: an input that cannot start is one error, before any server runs.
-        loop = self._start_loop(robot, input_spec)
+        try:
+            loop = self._start_loop(robot, input_spec)
+        except BaseException:
+            if self.camera_socket is not None:
+                self.camera_socket.close()
+            raise
         self.guard = viser_guard.protect(
             options.host, options.port, options.allow_origins,
             options.web_tls.context() if options.web_tls is not None else None)
@@ -152,12 +165,9 @@ class ConsoleApp:
             light_scene(self.server)
             self.sign_in = SignIn(options.token, self.guard.address_of, self._signed_in,
                                   self._lock)
-            if self._camera_may_come():
+            if self.camera_socket is not None:
                 ensure_port_free(options.host, options.camera_port, "--camera-port")
-                self.camera_socket = CameraSocket(
-                    options.host, options.camera_port, camera_overlay(robot),
-                    console_port=options.port, allow_origins=options.allow_origins,
-                    tls=options.web_tls)
+                self.camera_socket.serve()
             self._build(robot, input_spec, loop)
         except BaseException:
             loop.stop()
@@ -173,6 +183,8 @@ class ConsoleApp:
                                              options.foxglove_port)
             except BaseException:
                 self.loop.stop()
+                if self.camera_socket is not None:
+                    self.camera_socket.close()
                 self.server.stop()
                 viser_guard.release(self.guard)
                 raise
@@ -181,11 +193,6 @@ class ConsoleApp:
         self.server.on_client_disconnect(self._client_disconnected)
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui", daemon=True)
         self._ui_thread.start()
-        self._camera_thread: threading.Thread | None = None
-        if self.camera_socket is not None:
-            self._camera_thread = threading.Thread(target=self._feed_camera, name="camera-feed",
-                                                   daemon=True)
-            self._camera_thread.start()
 
     def _camera_may_come(self) -> bool:
         """A camera's frames may come: MuJoCo's, or a camera's on the Zenoh link."""
@@ -215,7 +222,8 @@ class ConsoleApp:
             robot.settings, self.params, run,
             trial=trial if input_spec == "demo" else None, keep_out=keep_out, resume=resume,
             gizmo_target=inbox.GizmoTarget.of(gizmo_target.rotation, gizmo_target.translation)
-            if input_spec == "gizmo" and gizmo_target is not None else None))
+            if input_spec == "gizmo" and gizmo_target is not None else None),
+            camera=self.camera_socket.channel if self.camera_socket is not None else None)
         self._record_path = None  # a recording covers the robot and input it started with
         return loop
 
@@ -224,7 +232,7 @@ class ConsoleApp:
         """The scene and every signed-in tab's panels, over a loop that runs."""
         self.robot = robot
         if self.camera_socket is not None:
-            self.camera_socket.overlay = camera_overlay(robot)
+            self.camera_socket.set_robot(robot.settings)
         self.input_spec = input_spec
         if self.foxglove is not None and self.foxglove.robot is not robot:
             self.foxglove.set_robot(robot)
@@ -569,24 +577,23 @@ class ConsoleApp:
                 self._draw_new_camera_frame()
                 delay = next_t - time.perf_counter()
 
-    def _feed_camera(self) -> None:
-        """Each new camera frame to the camera's socket as soon as a snapshot carries it,
-        without the UI's lock (a draw holds it for milliseconds): the pilot works from it."""
-        assert self.camera_socket is not None
-        while not self._stop.wait(CAMERA_FEED_POLL_S):
-            try:
-                snap = self.loop.snapshot()  # the loop handle is replaced whole on a switch
-                if snap is not None and snap.camera is not None:
-                    self.camera_socket.publish(snap.camera, snap.tick)
-            except Exception as exc:  # (a loop being replaced) counted, and on
-                self.ui_errors += 1
-                if self.ui_errors <= UI_ERRORS_LOGGED:
-                    log.exception("the camera feed failed: %s", exc)
+    def _camera_checked(self, snap: Snapshot | None) -> Snapshot | None:
+        """The snapshot, with no camera frame (and why) when the relay that sends the
+        frames to the tabs is gone: a tab never shows a frozen frame as live."""
+        if snap is None or self.camera_socket is None:
+            return snap
+        reason = self.camera_socket.down()
+        if reason is None:
+            return snap
+        if not self._camera_down_said:
+            self._camera_down_said = True
+            log.error("%s: no camera in the tabs", reason)
+        return dataclasses.replace(snap, camera=None, camera_status=reason)
 
     def _draw_new_camera_frame(self) -> None:
         try:
             with self._lock:
-                snap = self.loop.snapshot()
+                snap = self._camera_checked(self.loop.snapshot())
                 if snap is None or snap.camera is None or snap.camera.seq == self._camera_seq:
                     return
                 for console in self.consoles.values():
@@ -599,7 +606,7 @@ class ConsoleApp:
 
     def _draw(self) -> None:
         """Draw the newest snapshot in the scene and every tab's panels."""
-        snap = self.loop.snapshot()
+        snap = self._camera_checked(self.loop.snapshot())
         if snap is None:
             return
         measured = snap.measured.position if snap.measured is not None else None
@@ -633,8 +640,6 @@ class ConsoleApp:
         if self.foxglove is not None:
             self.foxglove.close()
         self._ui_thread.join(timeout=2)
-        if self._camera_thread is not None:
-            self._camera_thread.join(timeout=2)
         with self._lock:
             self._stop_loop()
         self.server.stop()

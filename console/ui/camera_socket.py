@@ -36,7 +36,8 @@ import struct
 import threading
 import time
 from collections import Counter
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from http import HTTPStatus
 from urllib.parse import parse_qs, urlsplit
 
@@ -74,6 +75,31 @@ class CameraStream:
     url: str
     show_arm: bool = True
     pages: int = 0  # the pages connected with this key now
+    # Told of a change (the camera's relay process, which serves the frames elsewhere).
+    changed: Callable[[CameraStream], None] | None = field(default=None, repr=False,
+                                                          compare=False)
+
+    def set_show_arm(self, show: bool) -> None:
+        self.show_arm = bool(show)
+        if self.changed is not None:
+            self.changed(self)
+
+
+def page_url_base(policy: OriginPolicy, scheme: str, host: str, port: int,
+                  page_host: str | None = None) -> str:
+    """The camera's server's address as a tab that reached the console by ``page_host`` can
+    reach it too (a console on 0.0.0.0 is reached by some name of the machine's); the
+    bound address when that name is not one of the server's."""
+    name = page_host.lower() if page_host else ""
+    if name not in policy.names:
+        name = host
+    return f"{scheme}://{'[' + name + ']' if ':' in name else name}:{port}"
+
+
+def new_stream(url_base: str) -> CameraStream:
+    """A new key, for one tab, and the page it opens."""
+    key = secrets.token_urlsafe(18)
+    return CameraStream(key, f"{url_base}/{PAGE}?key={key}")
 
 
 @dataclass
@@ -116,26 +142,33 @@ class CameraSocket:
     # The UI's side ---------------------------------------------------------------------
 
     def url_base(self, page_host: str | None = None) -> str:
-        """This server's address as a tab that reached the console by ``page_host`` can
-        reach it too (a console on 0.0.0.0 is reached by some name of the machine's); the
-        bound address when that name is not one of this server's."""
-        name = page_host.lower() if page_host else ""
-        if name not in self.policy.names:
-            name = self.host
-        return f"{self._scheme}://{'[' + name + ']' if ':' in name else name}:{self.port}"
+        """This server's address for a tab that reached the console by ``page_host``."""
+        return page_url_base(self.policy, self._scheme, self.host, self.port, page_host)
 
     def stream_for(self, page_host: str | None = None) -> CameraStream:
         """A new key, for one tab (which reached the console by ``page_host``)."""
-        key = secrets.token_urlsafe(18)
-        stream = CameraStream(key, f"{self.url_base(page_host)}/{PAGE}?key={key}")
-        with self._lock:
-            self._streams[key] = stream
+        stream = new_stream(self.url_base(page_host))
+        self.add(stream)
         return stream
+
+    def add(self, stream: CameraStream) -> None:
+        """A tab's key (made elsewhere: the camera's relay process is told of it)."""
+        with self._lock:
+            self._streams[stream.key] = stream
+
+    def show_arm(self, key: str, show: bool) -> None:
+        with self._lock:
+            stream = self._streams.get(key)
+            if stream is not None:
+                stream.show_arm = bool(show)
 
     def drop(self, stream: CameraStream) -> None:
         """The tab is gone: its key opens nothing more, and its pages are closed."""
+        self.drop_key(stream.key)
+
+    def drop_key(self, key: str) -> None:
         with self._lock:
-            self._streams.pop(stream.key, None)
+            self._streams.pop(key, None)
         self._wake()
 
     def publish(self, frame: CameraFrame, tick: TickResult | None) -> None:
@@ -147,9 +180,9 @@ class CameraSocket:
                   "width": int(frame.width), "height": int(frame.height),
                   "arm": None, "joints": [], "target": None}
         with_arm = dict(header)
-        if self.overlay is not None and tick is not None \
-                and self.overlay.fits(frame.width, frame.height):
-            shapes = self.overlay.shapes(tick, frame.width, frame.height)
+        overlay = self.overlay  # (the relay process replaces it from another thread)
+        if overlay is not None and tick is not None and overlay.fits(frame.width, frame.height):
+            shapes = overlay.shapes(tick, frame.width, frame.height)
             with_arm.update(arm=shapes.runs, joints=shapes.joints, target=shapes.target)
         with self._lock:
             self._frame = _Frame(frame.seq, frame.stamp_s, frame.jpeg, header, with_arm)

@@ -160,7 +160,7 @@ class CameraView:
         self.large.on_update(lambda _e: self._large_changed())
         self.show_arm.on_update(lambda _e: self._arm_changed())
         if stream is not None:  # a panel built anew (a switch) starts as its checkbox does
-            stream.show_arm = bool(self.show_arm.value)
+            stream.set_show_arm(bool(self.show_arm.value))
         self._overlay_note = ""
         self._shown_seq = -1
         self._counted_seq = -1
@@ -177,7 +177,7 @@ class CameraView:
 
     def _arm_changed(self) -> None:
         if self._stream is not None:
-            self._stream.show_arm = bool(self.show_arm.value)
+            self._stream.set_show_arm(bool(self.show_arm.value))
         self._redraw()
 
     def _redraw(self) -> None:

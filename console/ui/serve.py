@@ -22,6 +22,7 @@ def write_report(app: ConsoleApp, path: Path) -> None:
                 loop_restarts=app.loop_restarts,
                 camera_sent_ages_ms=app.camera_sent_ages_ms + [
                     a for c in app.consoles.values() for a in c.panel.camera_view.sent_ages_ms]
+                # The relay's (stopped with the app: what it sent, all of it).
                 + (app.camera_socket.sent_ages_ms if app.camera_socket is not None else []))
     path.write_text(json.dumps(data))
 

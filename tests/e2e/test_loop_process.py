@@ -257,3 +257,42 @@ def test_a_switch_that_cannot_start_says_so_and_goes_on_with_what_ran(tmp_path):
             assert state(app) is State.WAITING
     finally:
         blocker.close()
+
+
+def test_each_new_camera_frame_is_posted_and_a_reader_that_stopped_costs_the_loop_nothing():
+    """With MuJoCo's camera, each new frame goes to the camera's channel with its tick, and
+    a byte down its pipe; with the pipe full (its reader stopped) the loop goes on and the
+    newest frame is still there to read."""
+    from console.runtime.loop_process import (
+        CAMERA_SLOT_BYTES,
+        CameraChannel,
+        CameraPost,
+        camera_slot_size,
+    )
+
+    ctx = mp.get_context("spawn")
+    ready_in, ready_out = ctx.Pipe(duplex=False)
+    os.set_blocking(ready_out.fileno(), False)
+    with pytest.raises(BlockingIOError):  # the reader stopped: nothing more fits
+        while True:
+            os.write(ready_out.fileno(), b"\0" * 4096)
+    os.set_blocking(ready_out.fileno(), True)  # as the loop is given it
+    channel = CameraChannel(ctx.RawArray("B", camera_slot_size()), ready_out)
+    robot = load_robot("hdt_adroit")
+    lp = LoopProcess(LoopSpec(robot.settings, Params(),
+                              RunOptions(input_spec="demo", sim="mujoco", camera=True)),
+                     camera=channel)
+    try:
+        reader = SnapshotReader(channel.slot, CAMERA_SLOT_BYTES)
+        eventually(lambda: reader.seq >= 10, 30)  # 10 frames posted into a full pipe
+        start = SnapshotReader(lp._buffer).seq
+        time.sleep(1.0)
+        assert SnapshotReader(lp._buffer).seq - start > 60  # ticking on at 120 Hz
+        assert lp.down() is None
+        post = reader.read()
+        assert isinstance(post, CameraPost) and post.tick is not None
+        assert post.frame.jpeg[:2] == b"\xff\xd8" and (post.frame.width, post.frame.height) \
+            == (robot.settings.camera.width, robot.settings.camera.height)
+    finally:
+        lp.stop()
+        ready_in.close()

@@ -1,0 +1,251 @@
+"""The camera's socket in a process of its own: frames to the tabs without waiting for the
+UI process's interpreter lock.
+
+In the UI process a frame crossed three threads there (the feed reading the loop's
+snapshot, the socket's event loop, and, between them, viser's drawing thread), all under
+one interpreter lock; on a loaded machine a draw holding it (``ViserUrdf.update_cfg`` took
+52 ms under contention) kept the frame waiting (README, *The vehicle's camera*). Here the
+camera's socket (``camera_socket.CameraSocket``, unchanged: who gets frames, what they
+carry) runs in a child process of the UI's:
+
+- frames: the loop process writes each new camera frame, with the tick it first went out
+  with, into a shared-memory channel of its own (``CameraChannel``: the newest wins, and a
+  byte down a pipe wakes this process); the UI process never touches a frame;
+- in, down a pipe from the UI process, in order: ``serve`` (bind the port), the robot (for
+  the arm drawn over the frames), each tab's key as it opens, its "arm over it" choice,
+  its going, ``stop``;
+- out: ``ready`` or ``failed`` (with the reason) for ``serve``; on stopping, what it sent
+  (``bench camera`` reads the frames' ages).
+
+The UI is its parent: when the pipe closes or it is re-parented, it stops serving. It
+never drives the arm: it reads frames and sends them, nothing else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import multiprocessing.connection as mpc
+import os
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+from console.runtime.loop_process import (
+    CAMERA_SLOT_BYTES,
+    CameraChannel,
+    CameraPost,
+    camera_slot_size,
+)
+from console.runtime.snapshot_channel import SnapshotReader
+from console.ui.camera_socket import (
+    CameraSocketError,
+    CameraStream,
+    new_stream,
+    page_url_base,
+)
+from console.ui.ports import CAMERA_PORT
+from console.web.origin import OriginPolicy
+from console.web.tls import TlsFiles
+
+WAKE_S = 0.5  # with nothing to do, how often it looks whether its UI is still there
+START_TIMEOUT_S = 60.0  # a cold machine: imports, the robot's model
+STOP_TIMEOUT_S = 5.0
+
+
+@dataclass(frozen=True)
+class RelayConfig:
+    host: str = "127.0.0.1"
+    port: int = CAMERA_PORT
+    console_port: int = 8080
+    allow_origins: tuple[str, ...] = ()
+    tls: TlsFiles | None = None
+
+
+def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Connection,
+                replies: Connection) -> None:
+    """The relay process: wait for ``serve``, then feed the socket each new frame."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the UI decides when to stop
+    parent = os.getppid()
+    from console.robots.config import build_robot
+    from console.ui.camera_socket import CameraSocket
+    from console.ui.camera_view import camera_overlay
+
+    overlay_lock = threading.Lock()
+    robots_told = [0]  # only the robot told last is drawn, however the builds end
+
+    def set_overlay(socket: CameraSocket, settings: Any, told: int) -> None:
+        with overlay_lock:
+            try:
+                overlay = camera_overlay(build_robot(settings))
+            except Exception:  # the frames go on, without the arm drawn over them
+                overlay = None
+            if told == robots_told[0]:
+                socket.overlay = overlay
+
+    reader = SnapshotReader(slot, CAMERA_SLOT_BYTES)
+    socket: CameraSocket | None = None
+    fed = 0  # the channel's number of the last frame fed to the socket
+    os.set_blocking(ready.fileno(), False)
+    message: Any = None
+    try:
+        while os.getppid() == parent:
+            woken = mpc.wait([commands, ready], timeout=WAKE_S)
+            if ready in woken:
+                try:
+                    while os.read(ready.fileno(), 4096):
+                        pass
+                    break  # read nothing at all: every loop and the UI are gone
+                except BlockingIOError:
+                    pass  # all read
+            try:
+                message = commands.recv() if commands in woken else None
+            except (EOFError, OSError):
+                break  # the UI is gone
+            if message is not None:
+                kind = message[0]
+                if kind == "stop":
+                    break
+                if kind == "serve":
+                    try:
+                        socket = CameraSocket(config.host, config.port, None,
+                                              console_port=config.console_port,
+                                              allow_origins=config.allow_origins,
+                                              tls=config.tls)
+                    except CameraSocketError as exc:
+                        replies.send(("failed", str(exc)))
+                        return
+                    replies.send(("ready", None))
+                elif socket is None:
+                    pass  # nothing is served yet: there is no tab to tell
+                elif kind == "robot":
+                    # Built aside (a URDF to load): meanwhile tabs open and frames go on.
+                    robots_told[0] += 1
+                    threading.Thread(target=set_overlay,
+                                     args=(socket, message[1], robots_told[0]),
+                                     name="overlay", daemon=True).start()
+                elif kind == "open":
+                    _, key, url, show_arm = message
+                    socket.add(CameraStream(key, url, show_arm))
+                elif kind == "show_arm":
+                    socket.show_arm(message[1], message[2])
+                elif kind == "drop":
+                    socket.drop_key(message[1])
+            if socket is not None and reader.seq != fed:
+                post = reader.read()
+                fed = reader.seq
+                if isinstance(post, CameraPost):
+                    socket.publish(post.frame, post.tick)
+    finally:
+        stats: dict[str, Any] = {}
+        if socket is not None:
+            socket.close()
+            stats = {"sent_ages_ms": list(socket.sent_ages_ms),
+                     "frames_sent": socket.frames_sent, "refused": dict(socket.refused)}
+        with contextlib.suppress(OSError, ValueError):
+            replies.send(("stopped", stats))
+
+
+class CameraRelay:
+    """The UI's handle on the camera's relay process (the ``CameraSocket`` side the UI
+    uses: ``stream_for``, ``drop``; a tab's "arm over it" goes through its stream)."""
+
+    def __init__(self, config: RelayConfig) -> None:
+        self.config = config
+        ctx = mp.get_context("spawn")
+        # Made before any loop process, which is given it whole at its start.
+        self.slot = ctx.RawArray("B", camera_slot_size())
+        ready_in, ready_out = ctx.Pipe(duplex=False)
+        self.channel = CameraChannel(self.slot, ready_out)
+        self._policy = OriginPolicy.for_server(config.host, config.port, config.allow_origins)
+        self._scheme = "https" if config.tls is not None else "http"
+        commands_in, self._commands = ctx.Pipe(duplex=False)
+        self._replies, replies_out = ctx.Pipe(duplex=False)
+        self._send_lock = threading.Lock()
+        self.process = ctx.Process(target=_relay_main, name="camera-relay",
+                                   args=(config, self.slot, ready_in, commands_in,
+                                         replies_out),
+                                   daemon=True)
+        self.process.start()
+        commands_in.close()
+        replies_out.close()
+        ready_in.close()
+        self.serving = False
+        self.stats: dict[str, Any] = {}  # what it sent, once stopped
+
+    @property
+    def sent_ages_ms(self) -> list[float]:
+        return list(self.stats.get("sent_ages_ms", []))
+
+    def _send(self, *message: Any) -> None:
+        with self._send_lock, contextlib.suppress(OSError, ValueError):  # gone: down()
+            self._commands.send(message)
+
+    def serve(self, timeout_s: float = START_TIMEOUT_S) -> None:
+        """Bind the camera's port; CameraSocketError with the reason when it cannot."""
+        self._send("serve")
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                if self._replies.poll(0.05):
+                    kind, said = self._replies.recv()
+                    if kind == "ready":
+                        self.serving = True
+                        return
+                    raise CameraSocketError(str(said))
+            except (EOFError, OSError):
+                break
+            if not self.process.is_alive():
+                break
+        self.kill()
+        raise CameraSocketError("the camera's relay process did not start "
+                                f"(exit code {self.process.exitcode})")
+
+    def set_robot(self, settings: Any) -> None:
+        """The robot whose commanded arm is drawn over the frames (its camera's pose)."""
+        self._send("robot", settings)
+
+    def stream_for(self, page_host: str | None = None) -> CameraStream:
+        """A new key for one tab (which reached the console by ``page_host``)."""
+        stream = new_stream(page_url_base(self._policy, self._scheme, self.config.host,
+                                          self.config.port, page_host))
+        stream.changed = self._changed
+        self._send("open", stream.key, stream.url, stream.show_arm)
+        return stream
+
+    def _changed(self, stream: CameraStream) -> None:
+        self._send("show_arm", stream.key, stream.show_arm)
+
+    def drop(self, stream: CameraStream) -> None:
+        self._send("drop", stream.key)
+
+    def down(self) -> str | None:
+        """Why the relay is not serving (its process exited), or None."""
+        if self.serving and not self.process.is_alive():
+            return f"the camera's relay process exited (code {self.process.exitcode})"
+        return None
+
+    def close(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
+        """Stop it (its port closed); what it sent, in ``stats``."""
+        if self.process.is_alive():
+            self._send("stop")
+            deadline = time.monotonic() + timeout_s
+            with contextlib.suppress(EOFError, OSError):
+                while time.monotonic() < deadline and self._replies.poll(
+                        max(0.0, deadline - time.monotonic())):
+                    kind, value = self._replies.recv()
+                    if kind == "stopped":
+                        self.stats = dict(value)
+                        break
+            self.process.join(timeout=max(0.1, deadline - time.monotonic()))
+        self.kill()
+        self._commands.close()
+        self.channel.ready.close()
+
+    def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join(timeout=5)
