@@ -88,7 +88,7 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
 
     reader = SnapshotReader(slot, CAMERA_SLOT_BYTES)
     socket: CameraSocket | None = None
-    fed = 0  # the channel's number of the last frame fed to the socket
+    fed: object | None = None  # the last post fed to the socket
     os.set_blocking(ready.fileno(), False)
     message: Any = None
     try:
@@ -134,10 +134,12 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
                     socket.show_arm(message[1], message[2])
                 elif kind == "drop":
                     socket.drop_key(message[1])
-            if socket is not None and reader.seq != fed:
+            if socket is not None:
+                # The newest whole post (the same object when none came since): a frame
+                # written while this one was read is read at its own wake.
                 post = reader.read()
-                fed = reader.seq
-                if isinstance(post, CameraPost):
+                if post is not fed and isinstance(post, CameraPost):
+                    fed = post
                     socket.publish(post.frame, post.tick)
     finally:
         stats: dict[str, Any] = {}
