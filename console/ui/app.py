@@ -147,9 +147,15 @@ class ConsoleApp:
             if self.camera_socket is not None:
                 self.camera_socket.close()
             raise
-        self.guard = viser_guard.protect(
-            options.host, options.port, options.allow_origins,
-            options.web_tls.context() if options.web_tls is not None else None)
+        try:
+            self.guard = viser_guard.protect(
+                options.host, options.port, options.allow_origins,
+                options.web_tls.context() if options.web_tls is not None else None)
+        except BaseException:  # (a TLS file that does not load, say): nothing left running
+            loop.stop()
+            if self.camera_socket is not None:
+                self.camera_socket.close()
+            raise
         server: viser.ViserServer | None = None
         try:
             self.server = server = viser.ViserServer(host=options.host, port=options.port,

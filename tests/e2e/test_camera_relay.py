@@ -115,3 +115,24 @@ def test_it_stops_when_its_ui_is_gone(relay):
     relay.process.join(timeout=10)
     assert not relay.process.is_alive()
     assert relay.down() is not None  # and the UI, were it there, would say so
+
+
+def test_a_console_that_cannot_start_its_guard_leaves_no_loop_or_relay_running(tmp_path):
+    """TLS files that do not load fail the console after its loop and relay have started:
+    both are stopped, none is left holding the arm or the camera's port."""
+    import multiprocessing as mp
+
+    from console.params import Params
+    from console.ui.app import ConsoleApp, UiOptions
+    from console.web.tls import TlsError, TlsFiles
+
+    (tmp_path / "cert.pem").write_text("not a certificate")
+    (tmp_path / "key.pem").write_text("not a key")
+    before = {p.pid for p in mp.active_children()}
+    with pytest.raises(TlsError, match="cannot use the certificate"):
+        ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
+                   UiOptions(port=free_port(), camera_port=free_port(), sim="mujoco",
+                             sessions=tmp_path / "sessions", auto_start=False,
+                             web_tls=TlsFiles(tmp_path / "cert.pem", tmp_path / "key.pem")))
+    left = [p for p in mp.active_children() if p.pid not in before and p.is_alive()]
+    assert left == [], left
