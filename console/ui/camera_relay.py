@@ -10,7 +10,7 @@ carry) runs in a child process of the UI's:
 
 - frames: the loop process writes each new camera frame, with the tick it first went out
   with, into a shared-memory channel of its own (``CameraChannel``: the newest wins, and a
-  byte down a pipe wakes this process); the UI process never touches a frame;
+  byte down a pipe wakes this process); no frame goes to a tab through the UI process;
 - in, down a pipe from the UI process, in order: ``serve`` (bind the port), the robot (for
   the arm drawn over the frames), each tab's key as it opens, its "arm over it" choice,
   its going, ``stop``;

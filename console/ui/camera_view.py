@@ -252,7 +252,6 @@ class CameraView:
                 self._set_background(rgb)
         if frame.seq == self._shown_seq and now < self._age_at:
             return
-            # data-stamp: when the image was taken (bench camera measures its way here).
         self._age_at = now + AGE_EVERY_S
         if not self._live:
             taken = time.strftime("%H:%M:%S", time.localtime(frame.stamp_s))
