@@ -5,16 +5,17 @@ operator driving the arm, with headless Chromium connected. The camera renders i
 control loop's process, on a thread of its own. Each frame carries the wall time it was
 taken; the panel's camera iframe (its worker) logs the browser's clock at the first
 animation frame after it drew one, when the canvas has gone to the compositor: latency =
-shown - taken, on this one machine's clock, render, JPEG, snapshot, UI process, the
-camera's socket, the JPEG's decoding and the drawing included; beside it, each frame's age
-when the UI process sent it to the tab (the render's, the loop's and the UI's share).
+shown - taken, on this one machine's clock, render, JPEG, snapshot, the camera's relay
+process and its socket, the JPEG's decoding and the drawing included; beside it, each
+frame's age when the relay sent it to the tab (the render's, the loop's and the relay's
+share).
 Frames a second = frames drawn / window. The
 same console with ``--no-camera``, side by side in one run (alternating windows of
 ``seconds``), gives the loop's late ticks with the camera off against on.
 
 Where the time goes, per frame (medians and p95 over a window's run, ms since the image
 was taken): accepted (rendered, JPEG-encoded and checked), first carried by the loop's
-snapshot, sent to the tab by the UI process, shown by the browser. ``fixed_dpr``: windows
+snapshot, sent to the tab by the camera's relay, shown by the browser. ``fixed_dpr``: windows
 with the camera on again, the 3D view drawn at that device pixel ratio (viser's
 ``?fixedDpr=`` page option): how much of the browser's share is its drawing of the scene.
 """
@@ -95,8 +96,8 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
         out.update(frames_shown=len(shown), frames_per_s=round(len(shown) / (w[1] - w[0]), 2),
                    latency_ms_median=shown_ms and shown_ms["median"],
                    latency_ms_p95=shown_ms and shown_ms["p95"],
-                   # The same frames' age when the UI process sent them to the tab: the
-                   # render, the loop and the UI's share; the rest is viser and the browser.
+                   # The same frames' age when the camera's relay process sent them to the
+                   # tab: the render, the loop and the relay's share; the rest is the browser's.
                    frames_sent=len(sent),
                    sent_age_ms_median=sent_ms and sent_ms["median"],
                    sent_age_ms_p95=sent_ms and sent_ms["p95"],

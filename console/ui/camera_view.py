@@ -166,7 +166,7 @@ class CameraView:
         self._counted_seq = -1
         self._age_at = 0.0
         self.frames_shown = 0
-        # Each new frame's age when this tab was sent it (render to UI process), the
+        # Each new frame's age when this tab was sent it as an <img> (no camera socket), the
         # newest thousand: bench camera reads them beside the browser's own.
         self.sent_ages_ms: list[float] = []
 
