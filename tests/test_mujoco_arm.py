@@ -180,3 +180,25 @@ def test_the_scene_is_placed_from_the_base_frame_into_the_urdfs_root(hdt):
     forward = M.rotation @ np.subtract(mount.look_at_m, mount.position_m)
     # MuJoCo's camera looks along its -z.
     assert np.allclose(-cam.xmat.reshape(3, 3)[:, 2], forward / np.linalg.norm(forward))
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5", "kinova"])
+def test_each_robot_loads_holds_still_and_stops_short_only_against_something(name):
+    """Every robot, not only the HDT arm: held still it does not sag (nor wobble), and each
+    joint moved 0.2 rad alone gets there unless a contact with the scene is reported (the
+    model stays stable however small a link is; Kinova's COLLADA meshes are read)."""
+    robot = load_robot(name)
+    q0 = initial(robot)
+    arm = arm_in_scene(robot, q0)
+    t = drive(arm, q0, 1.0)
+    assert np.max(np.abs(arm.q - q0)) < 1e-3
+    for j in range(len(robot.initial_joints)):
+        arm.drain_events()
+        goal = q0.copy()
+        goal[j] += 0.2
+        t = drive(arm, goal, 1.5, t)
+        error = float(np.max(np.abs(arm.q - goal)))
+        touched = any(e["touching"] for e in arm.drain_events())
+        assert error < 0.01 or touched, (j, error)
+        t = drive(arm, q0, 1.5, t)
+        assert np.all(np.isfinite(arm.q))

@@ -11,7 +11,7 @@ and a position actuator holds the joint to the setpoint with a limited torque:
 
 ``kp`` = 300 N m/rad and ``kv`` = 12 N m s/rad for the arm's joints (±40 N m), 5 and 0.2 for
 the fingers (±2 N m); each joint has 0.5 N m s/rad of damping (the water's drag, roughly)
-and 0.01 kg m^2 of armature (the motor's rotor). Free, the arm tracks a command as the
+and 0.02 kg m^2 of armature (the motor's rotor). Free, the arm tracks a command as the
 servo model does; pushed against something it stops short, so the console's tracking
 check has something true to find.
 
@@ -59,7 +59,11 @@ CAMERA_FPS = 15.0
 ARM_GAINS = (300.0, 12.0, 40.0)  # kp N m/rad, kv N m s/rad, torque limit N m
 FINGER_GAINS = (5.0, 0.2, 2.0)
 JOINT_DAMPING = 0.5
-ARMATURE = 0.01
+# The rotor's inertia, at least kv timestep / 1.2: MuJoCo's Euler takes the drive's kv
+# explicitly, stable only while kv timestep / inertia < 2, which a small last link alone
+# does not give (the UR5's wrist, ~1e-4 kg m^2, diverged at 0.01). The implicit integrator
+# would too, at twice the physics' cost (the water's drag derivatives).
+ARMATURE = 0.02
 CONTACT_MIN_N = 0.5  # lighter touches than this are not reported
 CONTACT_END_S = 0.25  # a contact ends when it has not been seen for this long
 
@@ -83,6 +87,23 @@ def _wxyz(rotation: np.ndarray) -> list[float]:
     return [q.w, q.x, q.y, q.z]
 
 
+def _mesh_from_collada(mesh: Any, path: Path) -> None:
+    """A COLLADA mesh (which MuJoCo does not read; Kinova's are) given to MuJoCo as its
+    vertices and faces, read by trimesh (its scene's transforms and unit applied), in
+    place of the file."""
+    import trimesh
+
+    try:
+        loaded = trimesh.load(str(path), force="mesh")
+    except Exception as exc:  # trimesh raises what pycollada or its own parser does
+        raise MujocoUnavailable(f"cannot read the mesh {path.name}: {exc}") from exc
+    if len(loaded.faces) == 0:
+        raise MujocoUnavailable(f"the mesh {path.name} has no faces")
+    mesh.file = ""
+    mesh.uservert = np.asarray(loaded.vertices, dtype=np.float64).ravel().tolist()
+    mesh.userface = np.asarray(loaded.faces, dtype=np.int64).ravel().tolist()
+
+
 def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
                 obstacles: Sequence[Obstacle], camera: CameraMount | None = None,
                 root_M_base: pin.SE3 | None = None) -> Any:
@@ -102,6 +123,8 @@ def build_model(urdf: Path, names: Sequence[str], finger_names: Sequence[str],
         path = resolve_package_uri(uri)
         if path is not None:
             mesh.file = str(path)
+        if Path(mesh.file).suffix.lower() == ".dae":
+            _mesh_from_collada(mesh, Path(mesh.file))
     # URDF import fuses bodies without joints into their parents: keep the obstacles and
     # the URDF's fixed links as bodies, so that contacts name them.
     spec.compiler.fusestatic = False
