@@ -202,3 +202,27 @@ def test_each_robot_loads_holds_still_and_stops_short_only_against_something(nam
         assert error < 0.01 or touched, (j, error)
         t = drive(arm, q0, 1.5, t)
         assert np.all(np.isfinite(arm.q))
+
+
+def test_physics_that_diverges_says_so_and_writes_no_log_file(monkeypatch, tmp_path):
+    """An armature too small for the drives' kv (the UR5's light last wrist link, as it was
+    before 0.02): MuJoCo resets the arm. The reset is an event and the Link line says
+    where; MuJoCo's own note goes to the log, not to a MUJOCO_LOG.TXT where it ran."""
+    import console.links.mujoco_arm as mujoco_arm
+
+    monkeypatch.setattr(mujoco_arm, "ARMATURE", 0.01)
+    monkeypatch.chdir(tmp_path)
+    ur5 = load_robot("ur5")
+    q0 = initial(ur5)
+    link = MujocoLink(arm_in_scene(ur5, q0), camera=False)
+    assert "diverged" not in link.describe()
+    goal = q0.copy()
+    goal[5] += 0.2
+    t = 0.0
+    for _ in range(round(0.5 / DT)):
+        t += DT
+        link.send(JointState(t, ur5.joint_names, goal, np.zeros(len(goal))))
+    resets = [e for e in link.drain_events() if e["event"] == "physics_reset"]
+    assert resets and resets[0]["joint"] == ur5.joint_names[5]
+    assert f"diverged at {ur5.joint_names[5]}" in link.describe()  # the first, the cause
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -186,7 +186,11 @@ class ArmSimProcess:
         self.model.advance(now)
         if isinstance(self.model, MujocoArm):
             for event in self.model.drain_events():
-                if event["touching"]:
+                if event["event"] == "physics_reset":
+                    self.counts["physics_resets"] += 1
+                    if event["resets"] == 1:  # a diverging model resets every step or so
+                        print(f"warning: {self.model.diverged}", flush=True)
+                elif event["touching"]:
                     self.counts["contacts"] += 1
                     print(f"contact: {event['body']} on {event['with']}, "
                           f"{event['force_n']:.1f} N", flush=True)

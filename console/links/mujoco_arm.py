@@ -53,6 +53,22 @@ from console.pipeline.camera_projection import look_at_rotation  # noqa: E402
 from console.robots.config import CameraMount, Robot  # noqa: E402
 from console.robots.paths import resolve_package_uri  # noqa: E402
 
+log = logging.getLogger(__name__)
+_warnings_said: set[str] = set()
+
+
+def _on_mujoco_warning(message: str) -> None:
+    """MuJoCo's warnings to the log, each kind once, not to stderr and a MUJOCO_LOG.TXT in
+    whatever directory the console was started from (a diverging model warns every step;
+    ``MujocoArm`` counts its resets and says so where they happen)."""
+    kind = message.split(" Time =")[0]
+    if kind not in _warnings_said:
+        _warnings_said.add(kind)
+        log.warning("MuJoCo: %s (said once)", message)
+
+
+mujoco.set_mju_user_warning(_on_mujoco_warning)
+
 TIMESTEP_S = 0.002
 CAMERA_NAME = "vehicle_camera"
 CAMERA_FPS = 15.0
@@ -217,6 +233,9 @@ class MujocoArm:
         self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
         self._in_contact: dict[tuple[str, str], float] = {}  # pair -> last seen, sim s
         self._events: list[dict[str, Any]] = []
+        self.diverged = ""  # why the physics was reset, the last time it was
+        self._resets_seen = 0
+        self._first_diverged = ""
 
     @property
     def q(self) -> np.ndarray:
@@ -241,6 +260,7 @@ class MujocoArm:
                 self.drive.advance(self._sim_t)
                 self.data.ctrl[:] = self.drive.q
                 mujoco.mj_step(self.model, self.data)
+                self._watch_divergence()
             self._watch_contacts()
 
     def state(self) -> JointState:
@@ -266,6 +286,22 @@ class MujocoArm:
             key = (self._body_name(b1), self._body_name(b2))
             out[key] = out.get(key, 0.0) + abs(float(force[0]))
         return out
+
+    def _watch_divergence(self) -> None:
+        """A model the step cannot hold (an acceleration gone to inf or NaN) is reset by
+        MuJoCo to its zero pose, silently: say so, as an event and in ``diverged``, so that
+        the jump the console's tracking check sees has its cause beside it."""
+        warning = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+        if warning.number == 0:
+            return
+        warning.number = 0  # counted here: the reset itself may or may not clear it
+        self._resets_seen += 1
+        joint = str(self.model.joint(int(self.model.dof_jntid[warning.lastinfo])).name)
+        first = self._first_diverged = self._first_diverged or joint  # the cause; then more
+        self.diverged = (f"the physics diverged at {first} and MuJoCo reset the arm to its "
+                         f"zero pose ({self._resets_seen} times)")
+        self._events.append({"event": "physics_reset", "joint": joint,
+                             "resets": self._resets_seen})
 
     def _watch_contacts(self) -> None:
         t = self._sim_t
@@ -418,7 +454,10 @@ class MujocoLink:
     def describe(self) -> str:
         with self._lock:
             touching = self.arm.touching
+            diverged = self.arm.diverged
         said = "simulated arm in MuJoCo (in this process)"
+        if diverged:
+            said += f"; {diverged}"
         if touching:
             said += "; touching " + ", ".join(f"{a} on {b}" for a, b in touching)
         return said
