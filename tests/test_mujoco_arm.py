@@ -224,5 +224,8 @@ def test_physics_that_diverges_says_so_and_writes_no_log_file(monkeypatch, tmp_p
         link.send(JointState(t, ur5.joint_names, goal, np.zeros(len(goal))))
     resets = [e for e in link.drain_events() if e["event"] == "physics_reset"]
     assert resets and resets[0]["joint"] == ur5.joint_names[5]
+    assert len(resets) <= round(0.5 / DT)  # one a tick at most, not one a physics step
+    counts = [e["resets"] for e in resets]
+    assert counts == sorted(counts) and counts[-1] >= len(resets)
     assert f"diverged at {ur5.joint_names[5]}" in link.describe()  # the first, the cause
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

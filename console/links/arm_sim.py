@@ -187,9 +187,9 @@ class ArmSimProcess:
         if isinstance(self.model, MujocoArm):
             for event in self.model.drain_events():
                 if event["event"] == "physics_reset":
-                    self.counts["physics_resets"] += 1
-                    if event["resets"] == 1:  # a diverging model resets every step or so
+                    if not self.counts["physics_resets"]:  # said once: it resets every tick
                         print(f"warning: {self.model.diverged}", flush=True)
+                    self.counts["physics_resets"] = event["resets"]
                 elif event["touching"]:
                     self.counts["contacts"] += 1
                     print(f"contact: {event['body']} on {event['with']}, "

@@ -78,7 +78,7 @@ JOINT_DAMPING = 0.5
 # The rotor's inertia, at least kv timestep / 1.2: MuJoCo's Euler takes the drive's kv
 # explicitly, stable only while kv timestep / inertia < 2, which a small last link alone
 # does not give (the UR5's wrist, ~1e-4 kg m^2, diverged at 0.01). The implicit integrator
-# would too, at twice the physics' cost (the water's drag derivatives).
+# would hold it as well, at twice the physics' cost (the water's drag derivatives).
 ARMATURE = 0.02
 CONTACT_MIN_N = 0.5  # lighter touches than this are not reported
 CONTACT_END_S = 0.25  # a contact ends when it has not been seen for this long
@@ -233,7 +233,7 @@ class MujocoArm:
         self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
         self._in_contact: dict[tuple[str, str], float] = {}  # pair -> last seen, sim s
         self._events: list[dict[str, Any]] = []
-        self.diverged = ""  # why the physics was reset, the last time it was
+        self.diverged = ""  # where the physics first diverged, and how often it was reset
         self._resets_seen = 0
         self._first_diverged = ""
 
@@ -255,12 +255,16 @@ class MujocoArm:
         # Catch up at most 0.5 s (after a stall of our own the physics does not race).
         target = min(target, self._sim_t + 0.5)
         with self.lock:
+            diverged_at: list[str] = []
             while self._sim_t + TIMESTEP_S <= target + 1e-12:
                 self._sim_t += TIMESTEP_S
                 self.drive.advance(self._sim_t)
                 self.data.ctrl[:] = self.drive.q
                 mujoco.mj_step(self.model, self.data)
-                self._watch_divergence()
+                self._watch_divergence(diverged_at)
+            if diverged_at:  # one event a call, however many steps were reset in it
+                self._events.append({"event": "physics_reset", "joint": diverged_at[0],
+                                     "resets": self._resets_seen})
             self._watch_contacts()
 
     def state(self) -> JointState:
@@ -287,10 +291,11 @@ class MujocoArm:
             out[key] = out.get(key, 0.0) + abs(float(force[0]))
         return out
 
-    def _watch_divergence(self) -> None:
+    def _watch_divergence(self, diverged_at: list[str]) -> None:
         """A model the step cannot hold (an acceleration gone to inf or NaN) is reset by
-        MuJoCo to its zero pose, silently: say so, as an event and in ``diverged``, so that
-        the jump the console's tracking check sees has its cause beside it."""
+        MuJoCo to its zero pose, silently: say so, in ``diverged`` and (from ``advance``) as
+        an event, so that the jump the console's tracking check sees has its cause beside
+        it. The joint where it happened is added to ``diverged_at``."""
         warning = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         if warning.number == 0:
             return
@@ -300,8 +305,7 @@ class MujocoArm:
         first = self._first_diverged = self._first_diverged or joint  # the cause; then more
         self.diverged = (f"the physics diverged at {first} and MuJoCo reset the arm to its "
                          f"zero pose ({self._resets_seen} times)")
-        self._events.append({"event": "physics_reset", "joint": joint,
-                             "resets": self._resets_seen})
+        diverged_at.append(joint)
 
     def _watch_contacts(self) -> None:
         t = self._sim_t
