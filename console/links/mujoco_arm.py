@@ -233,9 +233,8 @@ class MujocoArm:
         self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
         self._in_contact: dict[tuple[str, str], float] = {}  # pair -> last seen, sim s
         self._events: list[dict[str, Any]] = []
-        self.diverged = ""  # where the physics first diverged, and how often it was reset
         self._resets_seen = 0
-        self._first_diverged = ""
+        self._first_diverged = ""  # the joint: the cause (a reset arm may diverge elsewhere)
 
     @property
     def q(self) -> np.ndarray:
@@ -255,15 +254,15 @@ class MujocoArm:
         # Catch up at most 0.5 s (after a stall of our own the physics does not race).
         target = min(target, self._sim_t + 0.5)
         with self.lock:
-            diverged_at: list[str] = []
+            diverged_at = ""
             while self._sim_t + TIMESTEP_S <= target + 1e-12:
                 self._sim_t += TIMESTEP_S
                 self.drive.advance(self._sim_t)
                 self.data.ctrl[:] = self.drive.q
                 mujoco.mj_step(self.model, self.data)
-                self._watch_divergence(diverged_at)
+                diverged_at = diverged_at or self._watch_divergence()
             if diverged_at:  # one event a call, however many steps were reset in it
-                self._events.append({"event": "physics_reset", "joint": diverged_at[0],
+                self._events.append({"event": "physics_reset", "joint": diverged_at,
                                      "resets": self._resets_seen})
             self._watch_contacts()
 
@@ -291,21 +290,27 @@ class MujocoArm:
             out[key] = out.get(key, 0.0) + abs(float(force[0]))
         return out
 
-    def _watch_divergence(self, diverged_at: list[str]) -> None:
+    def _watch_divergence(self) -> str:
         """A model the step cannot hold (an acceleration gone to inf or NaN) is reset by
-        MuJoCo to its zero pose, silently: say so, in ``diverged`` and (from ``advance``) as
-        an event, so that the jump the console's tracking check sees has its cause beside
-        it. The joint where it happened is added to ``diverged_at``."""
+        MuJoCo to its zero pose, silently: count it and return the joint where it happened
+        ("" when it did not), so that the jump the console's tracking check sees has its
+        cause beside it (``diverged``, and an event from ``advance``)."""
         warning = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         if warning.number == 0:
-            return
+            return ""
         warning.number = 0  # counted here: the reset itself may or may not clear it
         self._resets_seen += 1
         joint = str(self.model.joint(int(self.model.dof_jntid[warning.lastinfo])).name)
-        first = self._first_diverged = self._first_diverged or joint  # the cause; then more
-        self.diverged = (f"the physics diverged at {first} and MuJoCo reset the arm to its "
-                         f"zero pose ({self._resets_seen} times)")
-        diverged_at.append(joint)
+        self._first_diverged = self._first_diverged or joint
+        return joint
+
+    @property
+    def diverged(self) -> str:
+        """Where the physics first diverged and how often it was reset ("" if never)."""
+        if not self._resets_seen:
+            return ""
+        return (f"the physics diverged at {self._first_diverged} and MuJoCo reset the arm "
+                f"to its zero pose ({self._resets_seen} times)")
 
     def _watch_contacts(self) -> None:
         t = self._sim_t
