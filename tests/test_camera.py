@@ -129,6 +129,8 @@ def test_the_rendered_camera_sees_the_arm_move():
 
 
 def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
+    import zenoh
+
     from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
     from console.ui.ports import free_port
 
@@ -161,8 +163,10 @@ def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
                bytes(store.serialize_cdr(png, cam.COMPRESSED_IMAGE)),  # wrong format
                b"\x00" * (cam.MAX_JPEG_BYTES + 10_000),  # huge
                b"\x00\x01\x00\x00not an image"]
+        # Blocking, not dropped when Zenoh's queue is full: on a loaded machine a dropped
+        # sample would never be counted (seen in CI), and this counts every one.
         for payload in bad:
-            driver.put(key, payload)
+            driver.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
         deadline = time.monotonic() + 10
         while sum(link.camera.dropped.values()) < len(bad):
             assert time.monotonic() < deadline

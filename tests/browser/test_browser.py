@@ -167,11 +167,21 @@ def test_switching_robots_reloads_the_scene(console):
     wait_for(page, lambda: app.robot.name == "panda", 30)
     wait_for(page, lambda: app.loop.snapshot() is not None
              and app.loop.snapshot().joint_names[0] == "panda_joint1", 30)
-    page.wait_for_timeout(1500)
-    names = {m["name"] for _, msgs in recorder.take() for m in msgs
-             if isinstance(m.get("name"), str)}
-    assert any("panda_link" in n for n in names)
-    assert page.get_by_role("button", name="Start (S)").count() == 1
+    # Until the browser gets the new robot's links (waited for, not a fixed time: on a
+    # loaded machine a fixed wait is what made the ghost's test fail).
+    names: set[str] = set()
+
+    def the_browser_got_pandas_links() -> bool:
+        names.update(m["name"] for _, msgs in recorder.take() for m in msgs
+                     if isinstance(m.get("name"), str))
+        return any("panda_link" in n for n in names)
+
+    wait_for(page, the_browser_got_pandas_links, 30)
+    # The panel is built again for the new robot: one Start button, not none or two.
+    start = page.get_by_role("button", name="Start (S)")
+    wait_for(page, lambda: start.count() > 0, 30)
+    page.wait_for_timeout(500)
+    assert start.count() == 1
     # The open tab is reframed on the new robot (from where the operator sits), not left
     # where the old robot was.
     from console.ui.scene import operator_view
@@ -257,11 +267,18 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
         # simulated servos trail the command while it moves.
         wait_for(page, lambda: app.scene._ghost_shown, 30)
-        page.wait_for_timeout(500)
-        shown = [m for _, msgs in recorder.take() for m in msgs
-                 if m.get("type") == "SetSceneNodeVisibilityMessage"
-                 and str(m.get("name", "")).startswith("/ghost") and m.get("visible")]
-        assert shown, "the browser never got the ghost made visible"
+        # Then the browser gets it: within a fixed half second it did not on a loaded CI
+        # machine, so wait for it (a ghost shown and hidden again before viser's flush is
+        # sent as hidden only; the next move shows it again).
+        shown: list[dict] = []
+
+        def the_browser_got_the_ghost_made_visible() -> bool:
+            shown.extend(m for _, msgs in recorder.take() for m in msgs
+                         if m.get("type") == "SetSceneNodeVisibilityMessage"
+                         and str(m.get("name", "")).startswith("/ghost") and m.get("visible"))
+            return bool(shown)
+
+        wait_for(page, the_browser_got_the_ghost_made_visible, 30)
     finally:
         page.close()
         app.close()
