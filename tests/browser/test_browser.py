@@ -227,14 +227,14 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
     page.get_by_role("button", name="Pause / Resume (space)").click()
     wait_for(page, lambda: state(app) is State.LOCKED)
     wait_for(page, lambda: app.scene.lock_sphere.visible)
-    page.wait_for_timeout(800)
+    # Waited for in the picture, not a fixed time (a loaded machine draws late).
+    wait_for(page, lambda: _greens(page) > before + 300, 10)
+    page.wait_for_timeout(300)
     locked = _greens(page)
-    assert locked > before + 300
     app.move_gizmo(here)  # back over the sphere
     wait_for(page, lambda: state(app) is State.RUNNING)
     wait_for(page, lambda: not app.scene.lock_sphere.visible)
-    page.wait_for_timeout(800)
-    assert _greens(page) < locked - 300
+    wait_for(page, lambda: _greens(page) < locked - 300, 10)
 
 
 def test_a_taken_port_is_an_error_not_a_drift():
