@@ -167,8 +167,8 @@ def test_switching_robots_reloads_the_scene(console):
     wait_for(page, lambda: app.robot.name == "panda", 30)
     wait_for(page, lambda: app.loop.snapshot() is not None
              and app.loop.snapshot().joint_names[0] == "panda_joint1", 30)
-    # Until the browser gets the new robot's links (waited for, not a fixed time: on a
-    # loaded machine a fixed wait is what made the ghost's test fail).
+    # Until the browser gets the new robot's links (waited for, not a fixed time: a
+    # loaded machine delivers late).
     names: set[str] = set()
 
     def the_browser_got_pandas_links() -> bool:
@@ -267,9 +267,9 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
         # simulated servos trail the command while it moves.
         wait_for(page, lambda: app.scene._ghost_shown, 30)
-        # Then the browser gets it: within a fixed half second it did not on a loaded CI
-        # machine, so wait for it (a ghost shown and hidden again before viser's flush is
-        # sent as hidden only; the next move shows it again).
+        # Then the browser gets it, waited for: in one CI run it had not within a fixed
+        # half second (late on a loaded machine, or shown and hidden again before viser's
+        # flush, which then sends it hidden only; the next move shows it again).
         shown: list[dict] = []
 
         def the_browser_got_the_ghost_made_visible() -> bool:
