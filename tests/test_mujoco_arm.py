@@ -229,3 +229,23 @@ def test_physics_that_diverges_says_so_and_writes_no_log_file(monkeypatch, tmp_p
     assert counts == sorted(counts) and counts[-1] >= len(resets)
     assert f"diverged at {ur5.joint_names[5]}" in link.describe()  # the first, the cause
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_every_reset_is_counted_however_many_fall_in_one_tick(monkeypatch):
+    """Ticks of 0.1 s (50 physics steps each, a console stalled): the model diverges several
+    times in one; each reset is counted, still one event a tick."""
+    import console.links.mujoco_arm as mujoco_arm
+
+    monkeypatch.setattr(mujoco_arm, "ARMATURE", 0.01)
+    ur5 = load_robot("ur5")
+    q0 = initial(ur5)
+    link = MujocoLink(arm_in_scene(ur5, q0), camera=False)
+    goal = q0.copy()
+    goal[5] += 0.2
+    ticks = 5
+    for k in range(1, ticks + 1):
+        link.send(JointState(0.1 * k, ur5.joint_names, goal, np.zeros(len(goal))))
+    resets = [e for e in link.drain_events() if e["event"] == "physics_reset"]
+    assert 0 < len(resets) <= ticks
+    assert resets[-1]["resets"] > ticks  # more resets than ticks: several in one counted
+    assert f"({resets[-1]['resets']} times)" in link.describe()

@@ -260,7 +260,9 @@ class MujocoArm:
                 self.drive.advance(self._sim_t)
                 self.data.ctrl[:] = self.drive.q
                 mujoco.mj_step(self.model, self.data)
-                diverged_at = diverged_at or self._watch_divergence()
+                # Every step watched (each reset counted), the first joint kept for the event.
+                joint = self._watch_divergence()
+                diverged_at = diverged_at or joint
             if diverged_at:  # one event a call, however many steps were reset in it
                 self._events.append({"event": "physics_reset", "joint": diverged_at,
                                      "resets": self._resets_seen})
