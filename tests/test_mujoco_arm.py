@@ -204,20 +204,29 @@ def test_each_robot_loads_holds_still_and_stops_short_only_against_something(nam
         assert np.all(np.isfinite(arm.q))
 
 
-def test_physics_that_diverges_says_so_and_writes_no_log_file(monkeypatch, tmp_path):
-    """An armature too small for the drives' kv (the UR5's light last wrist link, as it was
-    before 0.02): MuJoCo resets the arm. The reset is an event and the Link line says
-    where; MuJoCo's own note goes to the log, not to a MUJOCO_LOG.TXT where it ran."""
+@pytest.fixture
+def diverging_ur5(monkeypatch):
+    """The UR5 at the armature it had before 0.02, too small for its light last wrist link
+    (MuJoCo resets it), with a goal that moves that joint: (robot, link, goal)."""
     import console.links.mujoco_arm as mujoco_arm
 
     monkeypatch.setattr(mujoco_arm, "ARMATURE", 0.01)
-    monkeypatch.chdir(tmp_path)
     ur5 = load_robot("ur5")
     q0 = initial(ur5)
-    link = MujocoLink(arm_in_scene(ur5, q0), camera=False)
-    assert "diverged" not in link.describe()
     goal = q0.copy()
     goal[5] += 0.2
+    link = MujocoLink(arm_in_scene(ur5, q0), camera=False)
+    yield ur5, link, goal
+    link.close()
+
+
+def test_physics_that_diverges_says_so_and_writes_no_log_file(diverging_ur5, monkeypatch,
+                                                                tmp_path):
+    """The reset is an event and the Link line says where; MuJoCo's own note goes to the
+    log, not to a MUJOCO_LOG.TXT where it ran."""
+    monkeypatch.chdir(tmp_path)
+    ur5, link, goal = diverging_ur5
+    assert "diverged" not in link.describe()
     t = 0.0
     for _ in range(round(0.5 / DT)):
         t += DT
@@ -231,17 +240,10 @@ def test_physics_that_diverges_says_so_and_writes_no_log_file(monkeypatch, tmp_p
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
-def test_every_reset_is_counted_however_many_fall_in_one_tick(monkeypatch):
+def test_every_reset_is_counted_however_many_fall_in_one_tick(diverging_ur5):
     """Ticks of 0.1 s (50 physics steps each, a console stalled): the model diverges several
     times in one; each reset is counted, still one event a tick."""
-    import console.links.mujoco_arm as mujoco_arm
-
-    monkeypatch.setattr(mujoco_arm, "ARMATURE", 0.01)
-    ur5 = load_robot("ur5")
-    q0 = initial(ur5)
-    link = MujocoLink(arm_in_scene(ur5, q0), camera=False)
-    goal = q0.copy()
-    goal[5] += 0.2
+    ur5, link, goal = diverging_ur5
     ticks = 5
     for k in range(1, ticks + 1):
         link.send(JointState(0.1 * k, ur5.joint_names, goal, np.zeros(len(goal))))
