@@ -23,6 +23,7 @@ from console.runner import RunOptions, TrialOptions
 from console.runtime.priority import LOOP_NICE, raise_priority
 from console.ui.ports import CAMERA_PORT
 from console.web.tls import TlsError, TlsFiles, certificate_for
+from console.web.watch_socket import DEFAULT_PORT as WATCH_PORT
 
 
 def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
@@ -52,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                "Leap service: python -m console leap-service --help. The simulated arm as "
                "its own process: python -m console arm-sim --help. A recording played back "
                "in the browser: python -m console replay FILE.mcap. Benchmarks: "
-               "python -m console bench {ik,pipeline,ui,fidelity,estop} --help",
+               "python -m console bench {ik,pipeline,ui,camera,fidelity,estop,input} --help",
     )
     add_console_arguments(p)
     return p
@@ -82,6 +83,11 @@ def add_console_arguments(p: Any) -> None:
     p.add_argument("--camera-port", type=int, default=CAMERA_PORT,
                    help="port of the camera's frames to the console's tabs, when a camera "
                         f"may come (default {CAMERA_PORT})")
+    p.add_argument("--watch-port", type=int, default=WATCH_PORT,
+                   help="the control loop's watch socket (default %(default)s): each tab "
+                        "reports there what it shows (the arm holds while the tab in "
+                        "control shows nothing fresh) and may stop the arm there, whatever "
+                        "the UI process does")
     p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
                    help=f"the Leap service's WebSocket (default {LEAP_URL}); "
                         "`python -m console leap-service FILE` serves a recording there")
@@ -178,6 +184,19 @@ def access_token(args: argparse.Namespace) -> str | None:
     if token is None and not is_loopback(args.host):
         token = secrets.token_urlsafe(12)
     return token
+
+
+def page_key(args: argparse.Namespace) -> str | None:
+    """A headless console's key for its webcam, gamepad and headset pages: None on
+    loopback without a token (any page of its own origin drives the arm), else a random
+    key of its own, printed with the page's address; never the access token, which would
+    then sit in the page's address (and the browser's history)."""
+    from console.web.origin import is_loopback
+
+    access_token(args)  # (a short --token is still an error)
+    if args.token is None and is_loopback(args.host):
+        return None
+    return secrets.token_urlsafe(16)
 
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions | None:
@@ -277,7 +296,7 @@ def run_trial_command(argv: list[str]) -> int:
     try:
         params, robot = _params_and_robot(args)
         spec = trial_spec(robot.settings.trial, args)
-        web_key = access_token(args)
+        web_key = page_key(args)
         zenoh = zenoh_options(args)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -302,7 +321,7 @@ def run_trial_command(argv: list[str]) -> int:
     print(raise_priority(args.loop_nice), file=out, flush=True)
     try:
         code, result = run_trial_headless(robot, params, options, trial, out=out)
-    except (ValueError, RuntimeError) as exc:
+    except (ValueError, RuntimeError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
@@ -340,7 +359,8 @@ def _serve(args: argparse.Namespace, params: Params, robot: Robot,
             sessions=args.sessions, trial=trial, leap_url=args.leap_url,
             web_port=args.web_port, camera_port=args.camera_port, token=access_token(args),
             allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove,
-            web_tls=web_tls(args), loop_nice=args.loop_nice), report=args.report)
+            web_tls=web_tls(args), loop_nice=args.loop_nice, watch_port=args.watch_port),
+            report=args.report)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -392,6 +412,14 @@ def build_bench_parser() -> argparse.ArgumentParser:
     fi.add_argument("--presets", metavar="A,B",
                     help="only these comparison presets (adaptive and study always run)")
     fi.add_argument("--json", action="store_true", help="print one JSON object")
+    hi = sub.add_parser("input", help="the loop's late ticks against hostile Leap services, "
+                                      "side by side with a real one")
+    hi.add_argument("--robot", default="hdt_adroit")
+    hi.add_argument("--seconds", type=float, default=10.0,
+                    help="each window's measuring time (default 10)")
+    hi.add_argument("--runs", type=int, default=1,
+                    help="rounds of every hostile service, each after a quiet window")
+    hi.add_argument("--json", action="store_true", help="print one JSON object")
     es = sub.add_parser("estop", help="the e-stop's way to the loop, quiet and while "
                                       "signed-out clients flood the sign-in")
     es.add_argument("--robot", default="hdt_adroit")
@@ -412,7 +440,13 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message="Queued a GuiUpdateMessage on a closed",
                             category=UserWarning)
     with stop_on_terminate():
-        return _main(sys.argv[1:] if argv is None else argv)
+        try:
+            return _main(sys.argv[1:] if argv is None else argv)
+        except KeyboardInterrupt as exc:
+            # A signal before the console had started (what had started has been stopped
+            # by the way out): one line, not a traceback.
+            print(f"stopped ({exc or 'SIGINT'}) while starting", file=sys.stderr)
+            return 130
 
 
 def _main(argv: list[str]) -> int:
@@ -449,7 +483,7 @@ def _main(argv: list[str]) -> int:
     from console.runner import run_headless
 
     try:
-        options = run_options(args, access_token(args), zenoh_options(args))
+        options = run_options(args, page_key(args), zenoh_options(args))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -460,6 +494,6 @@ def _main(argv: list[str]) -> int:
     print(raise_priority(args.loop_nice), flush=True)
     try:
         return run_headless(robot, params, options)
-    except (ValueError, RuntimeError) as exc:
+    except (ValueError, RuntimeError, OSError) as exc:  # (a web page's port taken, say)
         print(f"error: {exc}", file=sys.stderr)
         return 2

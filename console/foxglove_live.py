@@ -20,15 +20,20 @@ published protocol) decodes them as it decodes a ROS 2 bag:
 It reads what the control loop's snapshot (or, in the replay, the recording) carries,
 through ``LiveFrame``, on a thread of its own at ``RATE_HZ``: the UI's view of the run,
 not every tick (the MCAP recording has every tick). The camera, when the link has one, on
-``/camera/image/compressed`` (sensor_msgs/CompressedImage, each new frame). The server
-listens on loopback only; foxglove-sdk has no client
-authentication, so the console's token cannot guard it, and a remote Foxglove reaches it
-through an SSH tunnel (``ssh -L 8765:127.0.0.1:8765 <console machine>``).
+``/camera/image/compressed`` (sensor_msgs/CompressedImage, each new frame).
+
+Who may connect: the server listens on loopback only, behind the console's own front
+(``console.web.foxglove_front``): foxglove-sdk's server sits on a private TLS port, and
+the public port checks ``Host`` and ``Origin`` first (native clients, which send no
+``Origin``, and web pages of hosts allowed with ``--allow-origin``), speaking both names of
+the protocol. foxglove-sdk has no client authentication, so the console's token cannot
+guard it, and a remote Foxglove reaches it through an SSH tunnel
+(``ssh -L 8765:127.0.0.1:8765 <console machine>``). Assets: only the running robot's
+own files (its URDF's folder and the folders of the meshes it names).
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import logging
@@ -60,8 +65,9 @@ from console.links.camera import CameraFrame, compressed_image_cdr
 from console.links.ros_cdr import encode_joint_state
 from console.params import Params
 from console.robots.config import Robot
-from console.robots.paths import example_robot_data_dir, resolve_package_uri
+from console.robots.paths import resolve_package_uri
 from console.runtime.loop import Snapshot
+from console.web.foxglove_front import FoxgloveFront, PrivateTls
 
 DEFAULT_PORT = 8765
 RATE_HZ = 30.0
@@ -230,6 +236,28 @@ def asset_path(uri: str, roots: list[Path]) -> Path | None:
     return None
 
 
+def robot_asset_roots(urdf: Path) -> list[Path]:
+    """The folders a robot's assets may come from: its URDF's own, and each folder of a
+    mesh (or texture) the URDF names; never a whole package of other robots."""
+    roots = [urdf.parent.resolve()]
+    try:
+        root = ElementTree.parse(urdf).getroot()
+    except (ElementTree.ParseError, OSError):
+        return roots
+    for mesh in root.iter("mesh"):
+        uri = mesh.get("filename", "")
+        path = resolve_package_uri(uri)
+        if path is None and uri.startswith("file://"):
+            path = Path(uri[len("file://"):])
+        elif path is None and "://" not in uri and uri:
+            path = urdf.parent / uri
+        if path is not None:
+            folder = path.resolve().parent
+            if folder not in roots:
+                roots.append(folder)
+    return roots
+
+
 def _parameter(name: str, value: Any) -> Parameter:
     if isinstance(value, float):  # a whole-valued float is not an integer
         return Parameter(name, value=value, type=ParameterType.Float64)
@@ -269,7 +297,8 @@ class FoxgloveLive:
 
     def __init__(self, robot: Robot, frames: Callable[[], LiveFrame | None],
                  port: int = DEFAULT_PORT, *, name: str = "gesture-console",
-                 on_subscribe: Callable[[], None] | None = None) -> None:
+                 on_subscribe: Callable[[], None] | None = None,
+                 allow_origins: tuple[str, ...] = ()) -> None:
         self._frames = frames
         self.on_subscribe = on_subscribe  # someone watches (a replay starts playing)
         self._lock = threading.Lock()
@@ -288,21 +317,29 @@ class FoxgloveLive:
                                     schema=foxglove.Schema(name=typename, encoding="ros2msg",
                                                            data=msgdef(typename).encode()))
             for topic, typename in TOPICS.items()}
+        tls = PrivateTls()
         self.server = foxglove.start_server(
-            name=name, host="127.0.0.1", port=port, context=self._ctx,
+            name=name, host="127.0.0.1", port=0, context=self._ctx,
             capabilities=[Capability.Parameters], server_listener=_Listener(self),
-            asset_handler=self._asset, supported_encodings=["cdr"])
+            asset_handler=self._asset, supported_encodings=["cdr"],
+            tls_cert=tls.cert_pem, tls_key=tls.key_pem)
+        try:
+            self.front = FoxgloveFront(port, int(self.server.port), tls, allow_origins)
+        except BaseException:
+            self.server.stop()
+            raise
         self._stop = threading.Event()
         self._seen_events: deque[str] = deque(maxlen=256)
         self._camera_seq = 0
+        self._last_t: float | None = None  # the newest frame published
+        self._last_state: tuple[str, str] | None = None
+        self._next_description = self._next_state = 0.0
         self._thread = threading.Thread(target=self._run, name="foxglove-live", daemon=True)
         self._thread.start()
 
     def set_robot(self, robot: Robot) -> None:
         """Show another robot from now on (the console switched)."""
-        roots = [robot.settings.urdf.parent.resolve()]
-        with contextlib.suppress(FileNotFoundError):  # no example-robot-data: no meshes
-            roots.append(example_robot_data_dir().resolve())
+        roots = robot_asset_roots(robot.settings.urdf)
         with self._lock:
             self.robot = robot
             self._tf = JointTransforms(robot)
@@ -313,7 +350,8 @@ class FoxgloveLive:
 
     @property
     def port(self) -> int:
-        return int(self.server.port)
+        """The public port (the front's)."""
+        return self.front.port
 
     @property
     def url(self) -> str:
@@ -333,39 +371,45 @@ class FoxgloveLive:
 
     def _run(self) -> None:
         period = 1.0 / RATE_HZ
-        last_t: float | None = None
-        last_state: tuple[str, str] | None = None
-        next_description = next_state = 0.0
         while not self._stop.wait(period):
             try:
-                frame = self._frames()
-            except Exception:  # a source gone (a loop restarting): wait for the next
-                frame = None
-            now = time.monotonic()
-            with self._lock:
-                if self.resend_description.is_set() or now >= next_description:
-                    self.resend_description.clear()
-                    next_description = now + DESCRIPTION_EVERY_S
-                    self.channels["/robot_description"].log(string_cdr(self._urdf))
-                if self.resend_events.is_set():
-                    self.resend_events.clear()
-                    for text in self._seen_events:
-                        self.channels["/console/events"].log(string_cdr(text))
-                if frame is None or frame.time_s == last_t:
-                    continue
-                last_t = frame.time_s
-                self._params = dict(frame.params)
-                t_ns = time.time_ns()
-                if (frame.state, frame.message) != last_state or now >= next_state:
-                    last_state, next_state = (frame.state, frame.message), now + STATE_EVERY_S
-                    self.channels["/console/state"].log(string_cdr(json.dumps(
-                        {"state": frame.state, "message": frame.message})), log_time=t_ns)
-                try:
-                    self.publish(frame, t_ns)
-                except (ValueError, TypeError, KeyError) as exc:
-                    # A frame of the robot switched from (its joints): skip it, say so once.
-                    self.skipped_frames += 1
-                    self.last_skip = f"{type(exc).__name__}: {exc}"
+                self._step()
+            except Exception as exc:  # never ends the thread: counted, said, go on
+                self.skipped_frames += 1
+                self.last_skip = f"{type(exc).__name__}: {exc}"[:200]
+
+    def _step(self) -> None:
+        """One look at the run: what is new goes to the channels."""
+        try:
+            frame = self._frames()
+        except Exception:  # a source gone (a loop restarting): wait for the next
+            frame = None
+        now = time.monotonic()
+        with self._lock:
+            if self.resend_description.is_set() or now >= self._next_description:
+                self.resend_description.clear()
+                self._next_description = now + DESCRIPTION_EVERY_S
+                self.channels["/robot_description"].log(string_cdr(self._urdf))
+            if self.resend_events.is_set():
+                self.resend_events.clear()
+                for text in self._seen_events:
+                    self.channels["/console/events"].log(string_cdr(text))
+            if frame is None or frame.time_s == self._last_t:
+                return
+            self._last_t = frame.time_s
+            self._params = dict(frame.params)
+            t_ns = time.time_ns()
+            if (frame.state, frame.message) != self._last_state or now >= self._next_state:
+                self._last_state = (frame.state, frame.message)
+                self._next_state = now + STATE_EVERY_S
+                self.channels["/console/state"].log(string_cdr(json.dumps(
+                    {"state": frame.state, "message": frame.message})), log_time=t_ns)
+            try:
+                self.publish(frame, t_ns)
+            except (ValueError, TypeError, KeyError) as exc:
+                # A frame of the robot switched from (its joints): skip it, say so once.
+                self.skipped_frames += 1
+                self.last_skip = f"{type(exc).__name__}: {exc}"
 
     def publish(self, frame: LiveFrame, t_ns: int) -> None:
         names = self.robot.joint_names
@@ -395,4 +439,5 @@ class FoxgloveLive:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2)
+        self.front.close()
         self.server.stop()

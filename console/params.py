@@ -114,6 +114,10 @@ class Params:
     max_palm_speed_m_s: float = 5.0
     # The link: no measured state for this long is a lost link (hold; lock on return).
     link_timeout_s: float = 0.5
+    # The browser console: the tab in control showing nothing fresher than this, the arm
+    # holds (lock when seen again). A page drawing the 3D view in software, on a machine
+    # with no GPU and busy, shows state up to about 0.7 s old (measured): raise it there.
+    view_timeout_s: float = 1.0
     # A measured joint further than this from its command for longer than the time after
     # it is a tracking fault (the arm is stuck or pushed): hold where it is.
     tracking_tolerance_rad: float = 0.3
@@ -134,7 +138,7 @@ class Params:
             "scale_m_per_mm", "ik_budget_s", "ik_tolerance", "sample_time_s",
             "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
             "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
-            "link_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
+            "link_timeout_s", "view_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
             "pose_mismatch_rad", "one_euro_min_cutoff_hz", "one_euro_d_cutoff_hz",
             "one_euro_rot_min_cutoff_hz", "ik_budget_unreachable_s",
             "acceleration_limit_rad_s2", "jerk_limit_rad_s3",

@@ -42,6 +42,7 @@ from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
+from console.runtime.watch import Watch
 from console.web.origin import is_loopback
 from console.web.tls import TlsFiles
 
@@ -65,8 +66,8 @@ class RunOptions:
     leap_url: str = LEAP_URL
     web_host: str = "127.0.0.1"
     web_port: int = WEB_PORT
-    # The key a webcam or gamepad page must carry (a headless console's access token);
-    # None: on loopback any page of the console's own origin drives the arm, elsewhere none.
+    # The key a webcam or gamepad page must carry (a headless console's own page key, not
+    # its token); None: on loopback any page of the console's own origin drives the arm.
     web_key: str | None = None
     web_open: bool = False  # no key needed (a loopback console without a token)
     web_tls: TlsFiles | None = None  # serve the web pages over HTTPS with these
@@ -78,6 +79,11 @@ class RunOptions:
     # The loop's process runs at this nice value when allowed (console.runtime.priority).
     loop_nice: int = LOOP_NICE
     foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
+    # The browser console's loop: its watch socket's port (the tabs report what they show
+    # and may stop the arm there; the arm holds while nobody sees it), and the console's
+    # own port, whose pages alone may use it. None: nothing watches (headless).
+    watch_port: int | None = None
+    console_port: int = 8080
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -176,13 +182,14 @@ def loop_source(robot: Robot, spec: LoopSpec, out: TextIO | None = None) -> Inpu
 
 
 def build_loop(spec: LoopSpec, robot: Robot | None = None,
-               out: TextIO | None = None) -> ControlLoop:
-    """The loop a spec describes (the robot built from its settings unless given)."""
+               out: TextIO | None = None, watch: Watch | None = None) -> ControlLoop:
+    """The loop a spec describes (the robot built from its settings unless given);
+    ``watch``: who watches its arm (the browser console's loop process), None: nobody."""
     robot = robot if robot is not None else build_robot(spec.robot)
     source = loop_source(robot, spec, out)
     try:
         return make_loop(robot, spec.params, spec.options, source, keep_out=spec.keep_out,
-                         resume=spec.resume)
+                         resume=spec.resume, watch=watch)
     except BaseException:
         source.close()
         raise
@@ -190,7 +197,7 @@ def build_loop(spec: LoopSpec, robot: Robot | None = None,
 
 def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSource | None,
               *, keep_out: tuple[KeepOutBox, ...] | None = None,
-              resume: ResumePoint | None = None) -> ControlLoop:
+              resume: ResumePoint | None = None, watch: Watch | None = None) -> ControlLoop:
     controller = Controller(robot, params)
     controller.states.set_input(input_kind(options.input_spec))
     if keep_out is not None:
@@ -207,7 +214,7 @@ def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSo
             "params": json.dumps(params.to_dict()),
         })
     return ControlLoop(controller, source, link, rate_hz=options.rate_hz, recorder=recorder,
-                       auto_start=options.auto_start)
+                       auto_start=options.auto_start, watch=watch)
 
 
 class StatusPrinter:
@@ -268,7 +275,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     foxglove = None
     if options.foxglove_port is not None:
         foxglove = FoxgloveLive(robot, lambda: live_frame(loop.snapshot()),
-                                options.foxglove_port)
+                                options.foxglove_port, allow_origins=options.allow_origins)
         print(f"foxglove at {foxglove.url}", file=out, flush=True)
     loop.start()
     ended_at: float | None = None

@@ -8,9 +8,15 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from console.params import Params
 from console.ui.app import ConsoleApp
 
 VIEW = {"width": 1400, "height": 850}
+# This machine draws each page's 3D view in software (no GPU): busy, a page shows the
+# console's state up to about a second old (measured with a CPU burner beside it). The
+# browser tests that are not about the tab's watch give it longer, so that a slow frame
+# does not hold the arm under them; tests/browser/test_watch.py keeps the default.
+SOFTWARE_VIEW = Params(view_timeout_s=5.0)
 GIZMO_SCALE = 0.25  # the scene's transform-controls scale
 
 
@@ -21,6 +27,13 @@ def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0) -> Non
             return
         page.wait_for_timeout(50)
     assert predicate(), "condition not met in time"
+
+
+def wait_seen(page, app: ConsoleApp, timeout_s: float = 30.0) -> None:
+    """Until the tab in control has shown the arm (its watch reported it): before that the
+    arm does not start (S is refused, the demo waits)."""
+    wait_for(page, lambda: (snap := app.loop.snapshot()) is not None and snap.unseen is None,
+             timeout_s)
 
 
 def rotation(wxyz) -> np.ndarray:

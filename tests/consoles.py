@@ -32,6 +32,7 @@ def running_console(tmp: Path, input_spec: str = "gizmo", robot: str = "hdt_adro
     options.setdefault("port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("auto_start", False)
     options.setdefault("camera_port", free_port(options.get("host", "127.0.0.1")))
+    options.setdefault("watch_port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("sessions", tmp / "sessions")
     app = ConsoleApp(load_robot(robot), Params(), input_spec, UiOptions(**options))
     try:
@@ -55,6 +56,13 @@ def signed_in(app: ConsoleApp, wire: ViserWire) -> bool:
         return False
     eventually(lambda: app.sign_in.signed <= set(app.consoles))
     return True
+
+
+def seen(app: ConsoleApp) -> bool:
+    """The tab in control has shown the arm (its watch reported it): until then the arm
+    does not start (S is refused, the demo and ``auto_start`` wait)."""
+    snap = app.loop.snapshot()
+    return snap is not None and snap.unseen is None
 
 
 def state(app: ConsoleApp) -> State:

@@ -101,7 +101,12 @@ def _bad(mutate):
     (_bad(lambda f: f.__setitem__("hands", [])), "no_hand"),
     (_bad(lambda f: f["pointables"][0].pop("tipPosition")), "missing_field"),
     (_bad(lambda f: f.__setitem__("timestamp", "soon")), "bad_field"),
-    ("[" * 100000, "malformed_json"),
+    ("[" * 60000, "malformed_json"),  # nested too deep (and under the size bound)
+    ("[" * 100000, "frame_too_large"),  # refused by its size, before it is read
+    (json.dumps({"timestamp": 1, "hands": [hand_json(hand_id=k) for k in range(5)]}),
+     "too_many_hands"),
+    (json.dumps({"timestamp": 1, "hands": [hand_json()], "pointables": [{}] * 33}),
+     "too_many_fingers"),
     (_bad(lambda f: f["hands"][0].__setitem__("palmPosition", [1e300, 0, 0])), "out_of_range"),
 ])
 def test_bad_frames_get_a_reason_and_never_raise(text, reason):

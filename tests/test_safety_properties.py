@@ -2,10 +2,12 @@
 
 Whatever arrives — good frames, garbage, NaN, the wrong hand, two hands, impossible
 jumps, time running backwards, operator commands at any moment, the link dropping,
-parameters changing — every command stays inside the joint limits, no joint moves faster
-than its limit, no command brings any two parts (links, the vehicle) closer than the stop
-distance or closer than they already were, and nothing moves while paused, locked,
-waiting, hand-lost, link-lost or emergency-stopped.
+parameters changing, nobody seeing the arm for a while (the browser console's watch) —
+every command stays inside the joint limits, no joint moves faster than its limit, no
+command brings any two parts (links, the vehicle) closer than the stop distance or closer
+than they already were, nothing moves while paused, locked, waiting, hand-lost, link-lost
+or emergency-stopped, nothing moves at all while nobody sees the arm, and an arm seen
+again follows only after it was locked.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from hypothesis import strategies as st
 from console.inputs.replay import load_leap_recording, recording_path
 from console.params import PRESETS, OutputLimit, SolveMode
 from console.pipeline.controller import Command, Controller
-from console.pipeline.states import HOLDING, State
+from console.pipeline.states import FOLLOWING, HOLDING, State, Unseen
 from console.robots import load_robot
 from tests.frames import frame_dict, hand_json
 
@@ -76,6 +78,7 @@ def scenario(draw):
     n_ticks = draw(st.integers(20, 160))
     palm = np.array([0.0, 200.0, 0.0])
     ticks = []
+    unseen: Unseen | None = None
     for k in range(n_ticks):
         t = (k + 1) * DT
         # A wandering hand: mostly small moves, sometimes a fast sweep out of reach.
@@ -103,9 +106,16 @@ def scenario(draw):
                 prediction_s=draw(st.floats(0.0, 0.1)),
                 ik_budget_s=0.002,
             )
-        ticks.append((frames, cmd, link, params))
+        # Nobody sees the arm for a while now and then (a frozen display, a hidden tab).
+        if draw(st.integers(0, 25)) == 0:
+            unseen = None if unseen is not None else draw(st.sampled_from(UNSEEN))
+        ticks.append((frames, cmd, link, params, unseen))
     # Start early so that the stream exercises running, not only waiting.
-    return [([json.dumps(frame_dict(0.0))], Command.START, True, None), *ticks]
+    return [([json.dumps(frame_dict(0.0))], Command.START, True, None, None), *ticks]
+
+
+UNSEEN = [Unseen("display_stopped", "The console's display stopped drawing"),
+          Unseen("view_stale", "The tab in control stopped showing the arm")]
 
 
 def accelerated_too_much(c: Controller, robot, steps: list[np.ndarray], results) -> bool:
@@ -144,13 +154,14 @@ def test_invariants_hold_on_any_stream(robot_name, preset, events):
     prev_state = c.states.state
     prev_clearance = robot.collision.clearance(prev_q).distance_m
     n_arm = kin.n
-    for k, (frames, cmd, link, params) in enumerate(events):
+    held_unseen = False  # held for nobody seeing it, and not locked since
+    for k, (frames, cmd, link, params, unseen) in enumerate(events):
         if params is not None:
             c.set_params(params)
             params_changed_at = k
         if cmd is not None:
             c.command(cmd)
-        r = c.tick(k * DT, DT, frames, link)
+        r = c.tick(k * DT, DT, frames, link, unseen=unseen)
         q = r.q
         assert np.all(np.isfinite(q)) and np.all(np.isfinite(r.velocity))
         assert np.all(q >= lower - 1e-12) and np.all(q <= upper + 1e-12), "outside limits"
@@ -163,6 +174,19 @@ def test_invariants_hold_on_any_stream(robot_name, preset, events):
         passed_moving = prev_state in MOVING or any(t.after in MOVING for t in r.transitions)
         if r.state in HOLDING and not passed_moving:
             assert np.array_equal(q, prev_q), f"moved while {r.state.value}: {r.transitions}"
+        if unseen is not None:
+            assert np.array_equal(q, prev_q), f"moved while unseen: {r.transitions}"
+            assert r.state not in FOLLOWING and r.state is not State.HOMING
+        # Held for nobody seeing it: it follows again only once it has been locked (or
+        # started anew from waiting, or homed).
+        for t in r.transitions:
+            if t.after is State.DISPLAY_STOPPED:
+                held_unseen = True
+            elif t.after in (State.LOCKED, State.WAITING, State.PAUSED, State.ESTOP):
+                held_unseen = False
+            elif t.after in FOLLOWING and t.before is not State.UNREACHABLE \
+                    and t.before is not State.RUNNING:
+                assert not held_unseen, f"followed again without the lock: {r.transitions}"
         # Measured by the robot's own checker, not the controller's (1e-5 m: the distance
         # solvers' tolerance).
         clearance = robot.collision.clearance(q).distance_m

@@ -95,3 +95,29 @@ def test_tls_options_on_the_command_line(tmp_path):
     assert "xr page: https://127.0.0.1:" in proc.stdout
     proc = run("--tls-cert", str(tmp_path / "tls" / "console.crt"))
     assert proc.returncode == 2 and "need --tls" in proc.stderr
+
+
+def test_a_key_others_can_read_or_a_link_in_its_place_is_refused(tmp_path):
+    import os
+
+    from console.web.tls import KeyNotPrivate
+
+    files, _ = certificate_for(tmp_path, ("127.0.0.1",))
+    os.chmod(files.key, 0o644)
+    with pytest.raises(KeyNotPrivate, match="chmod 600"):
+        certificate_for(tmp_path, ("127.0.0.1",))  # never silently made again
+    with pytest.raises(KeyNotPrivate):
+        certificate_for(tmp_path, (), files.cert, files.key)  # a given key as well
+    # A link at the key's name (someone's planted file elsewhere): refused, nothing
+    # written through it.
+    target = tmp_path / "elsewhere"
+    target.write_text("not a key")
+    files.key.unlink()
+    files.key.symlink_to(target)
+    with pytest.raises(TlsError, match="symbolic link"):
+        certificate_for(tmp_path, ("127.0.0.1",))
+    assert target.read_text() == "not a key"
+    # Made anew (the link removed): a private plain file.
+    files.key.unlink()
+    made, fresh = certificate_for(tmp_path, ("127.0.0.1",))
+    assert fresh and not made.key.is_symlink() and made.key.stat().st_mode & 0o077 == 0

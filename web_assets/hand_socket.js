@@ -48,9 +48,18 @@ export function handSocket(pageInput, pairing) {
       });
       show();
     };
-    socket.onclose = () => {
+    socket.onclose = (event) => {
       status.connected = false;
       status.driving = false;
+      if (event.code === 4001) {
+        // This page's key is not the console's (said in the status just before): trying
+        // it again would only count as another wrong key.
+        if (pairing) {
+          pairing.textContent = `Not driving: ${status.why || "this page's key is refused"}`;
+          pairing.style.color = "#b00020";
+        }
+        return;
+      }
       show();
       setTimeout(connect, 1000);
     };

@@ -1,4 +1,4 @@
-"""``python -m console bench {ik,pipeline,ui,estop}``."""
+"""``python -m console bench {ik,pipeline,ui,camera,fidelity,estop,input}``."""
 
 from __future__ import annotations
 
@@ -57,6 +57,13 @@ def run_bench(args: argparse.Namespace) -> int:
         from console.bench.estop_bench import run_estop_bench
 
         result = run_estop_bench(robot, args.presses, args.sockets)
+    elif args.bench == "input":
+        from console.bench.input_bench import run_input_bench
+
+        if args.seconds <= 0 or args.runs < 1:
+            print("error: --seconds must be > 0 and --runs >= 1")
+            return 2
+        result = run_input_bench(robot, args.seconds, args.runs)
     else:
         from console.bench.pipeline_bench import run_pipeline_bench
 

@@ -11,14 +11,25 @@ closes it. Each press: latency = the time
 the loop applied the e-stop (its transition's loop time on the machine's clock) - the
 time the click left the operator's socket. Between presses the operator resets and waits
 a random 0.1-0.3 s. A new tab's wait for its sign-in field is measured in both phases.
+
+A third phase, ``ui_frozen``: the console as a process of its own (``python -m console``),
+the operator's tab signed in and in control, and for each press the console's UI process
+stopped (SIGSTOP; its loop process runs on) until the loop has held the arm for the frozen
+display, then the stop sent as the tab's watch script sends it, on the loop's own watch
+socket (``ViserWire``'s ``WatchWire``). Latency = the time the loop applied the e-stop (the
+socket's word ``since``, on the machine's clock) - the time the stop left. Then the UI
+process goes on (SIGCONT) and the operator resets.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import os
 import random
 import secrets
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -124,14 +135,91 @@ def _figures(xs: list[float]) -> dict[str, float]:
 def run_estop_bench(robot: Robot, presses: int = 20, sockets: int = 8) -> dict[str, Any]:
     # viser prints each connection; the result is the only thing for stdout.
     with contextlib.redirect_stdout(sys.stderr):
-        return _run(robot, presses, sockets)
+        result = _run(robot, presses, sockets)
+        result["ui_frozen"] = _run_frozen(robot, presses)
+        return result
+
+
+def _wait(predicate: Any, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{what} did not happen in {timeout_s:g} s")
+        time.sleep(0.002)
+
+
+def _run_frozen(robot: Robot, presses: int) -> dict[str, Any]:
+    """The e-stop on the watch socket while the console's UI process is stopped."""
+    token = secrets.token_urlsafe(12)
+    port, watch_port = free_port(), free_port()
+    with tempfile.TemporaryDirectory() as tmp:
+        console = subprocess.Popen(
+            [sys.executable, "-m", "console", "--robot", robot.name, "--input", "gizmo",
+             "--token", token, "--port", str(port), "--watch-port", str(watch_port),
+             "--web-port", str(free_port()), "--camera-port", str(free_port()),
+             "--sessions", tmp], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        operator: ViserWire | None = None
+        try:
+            url = f"http://127.0.0.1:{port}"
+            deadline = time.monotonic() + 120
+            while operator is None:
+                try:
+                    operator = ViserWire(url)
+                except OSError:
+                    if console.poll() is not None or time.monotonic() > deadline:
+                        raise RuntimeError("the console did not start") from None
+                    time.sleep(0.2)
+            operator.set("Access token", token)
+            operator.click("Sign in")
+            if operator.find("EMERGENCY STOP (Esc)", timeout_s=30) is None:
+                raise RuntimeError("the operator's tab did not sign in")
+            _wait(lambda: operator.watch is not None and operator.watch.connected()
+                  and operator.watch.loop.get("state") == "waiting", 30,
+                  "the tab's watch socket")
+            watch = operator.watch
+            assert watch is not None
+            latencies: list[float] = []
+            for _ in range(presses):
+                os.kill(console.pid, signal.SIGSTOP)
+                stopped = time.perf_counter()
+                try:
+                    # The display stopped: the loop says so (it holds a running arm).
+                    _wait(lambda t=stopped + 0.7: watch.loop.get("tick", 0.0) > t, 10,
+                          "a tick after the UI process stopped")
+                    before = watch.loop.get("since", 0.0)
+                    sent = time.perf_counter()
+                    if not watch.estop():
+                        raise RuntimeError("the watch socket is not open")
+                    _wait(lambda t=before: watch.loop.get("state") == "estop"
+                          and watch.loop.get("since", 0.0) > t, 10,
+                          "the e-stop on the watch socket")
+                    latencies.append(float(watch.loop["since"]) - sent)
+                finally:
+                    os.kill(console.pid, signal.SIGCONT)
+                operator.click("Reset after emergency stop")
+                _wait(lambda: watch.loop.get("state") == "waiting", 10, "the reset")
+                time.sleep(random.uniform(0.1, 0.3))
+            return {"estop": _figures(latencies),
+                    "path": "the tab's watch socket, served by the loop process",
+                    "ui_stopped_s_before_each_press": 0.7}
+        finally:
+            if operator is not None:
+                operator.close()
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(console.pid, signal.SIGCONT)
+            console.terminate()
+            try:
+                console.wait(15)
+            except subprocess.TimeoutExpired:
+                console.kill()
 
 
 def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
     token = secrets.token_urlsafe(12)
     with tempfile.TemporaryDirectory() as tmp:
         app = ConsoleApp(robot, Params(), "gizmo", UiOptions(
-            port=free_port(), auto_start=False, token=token, sessions=Path(tmp)))
+            port=free_port(), auto_start=False, token=token, sessions=Path(tmp),
+            watch_port=free_port()))
         try:
             operator = ViserWire(app.url)
             operator.set("Access token", token)

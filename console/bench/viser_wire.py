@@ -4,10 +4,18 @@ that try what a script (or an attacker) could send a console.
 It speaks viser's wire format: msgpack messages to the server, zstd-compressed msgpack
 frames back (``browser.decode_frame``). It keeps the GUI elements and commands the server
 announces, by label, so ``click("Sign in")`` sends what a click in a real tab sends.
+
+A signed-in tab's page runs the console's watch script (``web_assets/watch.js``); this
+client does what it does (``watch=True``, the default): reads the tab's socket and key
+from the script it is sent, and reports on that socket, ten times a second, the stamp of
+the snapshot it was last sent (``data-console-shown``), as the page reports what it shows.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
+import re
 import socket
 import threading
 import time
@@ -28,6 +36,95 @@ def encode(message: vm.Message) -> bytes:
     return msgspec.msgpack.encode(message.as_serializable_dict())
 
 
+WATCH_CONFIG = re.compile(r"const CONFIG = (\{.*?\});")
+SHOWN = re.compile(r'data-console-shown="([0-9.eE+-]+)"')
+WATCH_EVERY_S = 0.1
+
+
+class WatchWire:
+    """What a tab's watch script does (``web_assets/watch.js``), from Python: its socket
+    to the loop, its reports of what the tab shows (``shown()`` gives the stamp), and the
+    emergency stop sent there."""
+
+    def __init__(self, url: str, key: str, origin: str | None,
+                 shown: Any, timeout_s: float = 10.0) -> None:
+        self.url, self.key = url, key
+        self._origin = origin
+        self._shown = shown
+        self.timeout_s = timeout_s
+        self.loop: dict[str, Any] = {}  # the loop's newest word on the socket
+        self.reports = 0
+        self.refused = False  # closed with the dead-key code: it stops, as the page does
+        self.paused = threading.Event()  # a tab that stops painting: no reports
+        self._stop = threading.Event()
+        self._ws: ClientConnection | None = None
+        self._send_lock = threading.Lock()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        backoff = 0.2
+        while not self._stop.is_set() and not self.refused:
+            try:
+                ws = connect(f"{self.url}?key={self.key}", origin=self._origin,  # type: ignore[arg-type]
+                             open_timeout=self.timeout_s, compression=None)
+            except Exception:
+                self._stop.wait(backoff)
+                backoff = min(backoff * 2, 2.0)
+                continue
+            backoff = 0.2
+            self._ws = ws
+            reader = threading.Thread(target=self._read, args=(ws,), daemon=True)
+            reader.start()
+            try:
+                while not self._stop.is_set() and reader.is_alive():
+                    stamp = self._shown()
+                    if stamp is not None and not self.paused.is_set():
+                        with self._send_lock:
+                            ws.send(json.dumps({"shown": stamp}))
+                        self.reports += 1
+                    self._stop.wait(WATCH_EVERY_S)
+            except ConnectionClosed:
+                pass
+            finally:
+                self._ws = None
+                ws.close()
+                reader.join(timeout=2)
+
+    def _read(self, ws: ClientConnection) -> None:
+        try:
+            for data in ws:
+                if isinstance(data, str):
+                    with contextlib.suppress(ValueError):
+                        self.loop = json.loads(data)
+        except ConnectionClosed:
+            pass
+        if ws.close_code == 4001:  # the tab is gone, or its key never was one
+            self.refused = True
+
+    def estop(self) -> bool:
+        """Send the emergency stop on the watch socket (False when it is not open)."""
+        ws = self._ws
+        if ws is None:
+            return False
+        try:
+            with self._send_lock:
+                ws.send(json.dumps({"estop": True}))
+        except ConnectionClosed:
+            return False
+        return True
+
+    def connected(self) -> bool:
+        return self._ws is not None
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=3)
+
+
 class ViserWire:
     """One connection to a viser server. ``origin``: the page it claims to be from
     ("auto": the server's own; None: none at all). ``source_address``: the local address
@@ -36,10 +133,13 @@ class ViserWire:
 
     def __init__(self, url: str, origin: str | None = "auto", timeout_s: float = 10.0,
                  hello: bool = True, source_address: str | None = None,
-                 headers: dict[str, str] | None = None) -> None:
+                 headers: dict[str, str] | None = None, watch: bool = True) -> None:
         parts = urlsplit(url)
         if origin == "auto":
             origin = f"http://{parts.netloc}"
+        self.origin = origin
+        self._watch_on = watch
+        self.watch: WatchWire | None = None  # the watch script's part, once it is sent
         ws_url = f"ws://{parts.netloc}/"
         sock = None
         if source_address is not None:
@@ -97,6 +197,14 @@ class ViserWire:
             self.theme = m
         elif kind == "ResetGuiMessage":
             self.gui.clear()
+        elif kind == "RunJavascriptMessage" and self._watch_on:
+            config = WATCH_CONFIG.search(str(m.get("source", "")))
+            if config is not None:
+                cfg = json.loads(config.group(1))
+                if self.watch is not None:  # a newer script replaces the old
+                    self.watch.stop()  # (not joined: its thread may wait for this lock)
+                self.watch = WatchWire(cfg["url"], cfg["key"], self.origin,
+                                       self.shown_stamp, self.timeout_s)
         elif kind.startswith("Gui") and "uuid" in m and isinstance(m.get("props"), dict):
             self.gui[m["uuid"]] = {"type": kind, "props": dict(m["props"]),
                                    "value": m.get("value")}
@@ -143,6 +251,15 @@ class ViserWire:
             return [str(el["props"].get("_markdown", "")) for el in self.gui.values()
                     if el["type"] == "GuiMarkdownMessage"]
 
+    def shown_stamp(self) -> float | None:
+        """The stamp of the snapshot this tab was last sent (``data-console-shown``)."""
+        with self._lock:
+            for el in self.gui.values():
+                found = SHOWN.search(str(el["props"].get("content", "")))
+                if found is not None:
+                    return float(found.group(1))
+        return None
+
     def click(self, label: str) -> bool:
         uuid = self.find(label)
         if uuid is None:
@@ -158,5 +275,7 @@ class ViserWire:
         return True
 
     def close(self) -> None:
+        if self.watch is not None:
+            self.watch.close()
         self.ws.close()
         self._reader.join(timeout=2)

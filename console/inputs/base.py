@@ -68,6 +68,7 @@ class ServingAPage(Protocol):
 @runtime_checkable
 class KeyedPage(Protocol):
     accept_key: str | None  # the key of the tab in control: its page's frames are taken
+    known_keys: tuple[str, ...]  # every signed-in tab's page key (any other is wrong)
 
 
 @runtime_checkable

@@ -8,24 +8,43 @@ focused, as compact JSON: the bridge compares these strings exactly, so no space
 
 A thread runs the connection (asyncio + websockets); the control thread only drains a
 bounded queue in ``poll``. When the service goes away the client says so and reconnects
-with exponential backoff (0.25 s doubling to 4 s). Frames go to the pipeline untouched
-(it validates and counts every bad one); greetings and events are consumed here. A service
-that stops sending makes the console go to hand-lost after its timeout; frames that come
-back (a reconnect) make it lock, not jump, through the same state machine.
+with exponential backoff (0.25 s doubling to 4 s). Greetings and events are consumed
+here; each frame is parsed here too, on the connection's thread (``ParsedFrame``: the
+pipeline picks the operating hand and counts every bad frame by its reason), so that a
+frame's cost never lands on the control thread. A service that stops sending makes the
+console go to hand-lost after its timeout; frames that come back (a reconnect) make it
+lock, not jump, through the same state machine.
+
+A hostile or broken service cannot slow the loop or stop the input: a frame larger than a
+real one is dropped unread (``leap.MAX_FRAME_BYTES``; over ``MAX_MESSAGE_BYTES`` the
+connection is dropped, and made again), more than ``FRAMES_PER_S`` frames a second are
+dropped unread, each counted by reason (``counts``) and said; anything a message makes the
+client raise is counted and said, and the client goes on (and reconnects, when it was the
+connection's).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import threading
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 from websockets.asyncio.client import connect
-from websockets.exceptions import InvalidHandshake, InvalidURI, WebSocketException
+from websockets.exceptions import (
+    ConnectionClosed,
+    InvalidHandshake,
+    InvalidURI,
+    WebSocketException,
+)
+from websockets.frames import CloseCode
 
 from console.inputs.base import FrameQueue
+from console.pipeline.leap import MAX_FRAME_BYTES, ParsedFrame
+from console.web.limits import TokenBucket
 
 DEFAULT_URL = "ws://127.0.0.1:6437/v6.json"
 # The exact strings the Ultraleap bridge matches.
@@ -36,6 +55,9 @@ BACKOFF_START_S = 0.25
 BACKOFF_MAX_S = 4.0
 GREETING_TIMEOUT_S = 2.0
 QUEUE_FRAMES = 512  # about 4 s of frames; older ones go first if the loop stalls
+MAX_MESSAGE_BYTES = 1 << 20  # larger: the connection is dropped before the message is read
+FRAMES_PER_S = 400.0  # a Leap streams 90-200 frames a second
+FRAMES_BURST = 400
 
 
 @dataclass(frozen=True)
@@ -61,6 +83,8 @@ class LeapServiceSource:
         self._frames = 0
         self._connects = 0
         self._message = f"connecting to the Leap service at {url}"
+        self.dropped: Counter[str] = Counter()  # messages dropped unread, by reason
+        self._bucket = TokenBucket(FRAMES_BURST, FRAMES_PER_S)
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task[None] | None = None
@@ -69,8 +93,8 @@ class LeapServiceSource:
 
     # InputSource -------------------------------------------------------------------------
 
-    def poll(self, now_s: float) -> list[str]:
-        return self.queue.drain()
+    def poll(self, now_s: float) -> list[ParsedFrame]:  # type: ignore[override]
+        return self.queue.drain()  # type: ignore[return-value]
 
     @property
     def finished(self) -> bool:
@@ -80,8 +104,14 @@ class LeapServiceSource:
         self._stop.set()
         loop, task = self._loop, self._task
         if loop is not None and task is not None:
-            loop.call_soon_threadsafe(task.cancel)
+            with contextlib.suppress(RuntimeError):  # its loop has closed already
+                loop.call_soon_threadsafe(task.cancel)
         self._thread.join(timeout=3)
+
+    def counts(self) -> dict[str, int]:
+        """Frames received, and messages dropped unread by reason."""
+        with self._lock:
+            return {"frames": self._frames, **self.dropped}
 
     @property
     def status(self) -> LeapStatus:
@@ -90,7 +120,15 @@ class LeapServiceSource:
                               self._message)
 
     def describe(self) -> str:
-        return self.status.message
+        with self._lock:
+            dropped = sum(self.dropped.values())
+            why = ", ".join(f"{k} {v}" for k, v in sorted(self.dropped.items()))
+        note = f" ({dropped} messages dropped: {why})" if dropped else ""
+        return self.status.message + note
+
+    def _drop(self, reason: str) -> None:
+        with self._lock:
+            self.dropped[reason] += 1
 
     # The connection thread -----------------------------------------------------------------
 
@@ -107,6 +145,10 @@ class LeapServiceSource:
             loop.run_until_complete(self._task)
         except asyncio.CancelledError:
             pass
+        except BaseException as exc:  # never silently: the operator is told
+            self._drop("client_error")
+            self._set(connected=False, message=f"the Leap client stopped: "
+                      f"{type(exc).__name__}: {exc}"[:200])
         finally:
             loop.close()
 
@@ -115,7 +157,7 @@ class LeapServiceSource:
         while not self._stop.is_set():
             try:
                 async with connect(self.url, open_timeout=GREETING_TIMEOUT_S,
-                                   max_size=2**22) as ws:
+                                   max_size=MAX_MESSAGE_BYTES) as ws:
                     greeting = await asyncio.wait_for(ws.recv(), GREETING_TIMEOUT_S)
                     version = _version(greeting)
                     if version != PROTOCOL_VERSION:
@@ -127,16 +169,30 @@ class LeapServiceSource:
                               message="connected to the Leap service; waiting for frames")
                     backoff = BACKOFF_START_S
                     async for message in ws:
-                        self._receive(message if isinstance(message, str)
-                                      else message.decode("utf-8", "replace"))
+                        try:
+                            self._receive(message)
+                        except Exception as exc:  # one message's fault: counted, said
+                            self._drop("internal_error")
+                            self._set(message=f"a Leap message the client could not read "
+                                      f"({type(exc).__name__}); going on")
                 reason = "the Leap service closed the connection"
             except asyncio.CancelledError:
                 raise
             except _ProtocolError as exc:
                 reason = str(exc)
+            except ConnectionClosed as exc:
+                if exc.sent is not None and exc.sent.code == CloseCode.MESSAGE_TOO_BIG:
+                    self._drop("frame_too_large")
+                    reason = (f"the Leap service sent a message over {MAX_MESSAGE_BYTES} "
+                              "bytes (a frame is a few kilobytes)")
+                else:
+                    reason = f"the Leap service's connection ended ({type(exc).__name__})"
             except (OSError, TimeoutError, InvalidURI, InvalidHandshake,
                     WebSocketException) as exc:
                 reason = f"no Leap service at {self.url} ({type(exc).__name__})"
+            except Exception as exc:  # whatever else a hostile service causes: reconnect
+                self._drop("client_error")
+                reason = f"the Leap connection failed ({type(exc).__name__})"
             self._set(connected=False, device="unknown",
                       message=f"{reason}; retrying in {backoff:.2g} s")
             # Sleep in short steps so close() is prompt.
@@ -145,7 +201,15 @@ class LeapServiceSource:
                 await asyncio.sleep(0.05)
             backoff = min(backoff * 2, BACKOFF_MAX_S)
 
-    def _receive(self, text: str) -> None:
+    def _receive(self, message: str | bytes) -> None:
+        # Bounded before anything is read: the size, then the rate.
+        if len(message) > MAX_FRAME_BYTES:
+            self._drop("frame_too_large")
+            return
+        if not self._bucket.take():
+            self._drop("flood")
+            return
+        text = message if isinstance(message, str) else message.decode("utf-8", "replace")
         kind, detail = _classify(text)
         if kind == "event":
             attached = bool(detail.get("attached", False))
@@ -155,7 +219,7 @@ class LeapServiceSource:
             return
         if kind == "greeting":
             return
-        self.queue.push(text)
+        self.queue.push(ParsedFrame.of(text))  # type: ignore[arg-type]
         with self._lock:
             self._frames += 1
             if self._frames == 1 or not self._message.startswith("receiving"):
@@ -170,7 +234,7 @@ class _ProtocolError(Exception):
 def _version(text: str | bytes) -> object:
     try:
         data = json.loads(text)
-    except (ValueError, TypeError):
+    except (ValueError, TypeError, RecursionError):
         return None
     return data.get("version") if isinstance(data, dict) else None
 
@@ -183,7 +247,7 @@ def _classify(text: str) -> tuple[str, dict]:
         return "frame", {}
     try:
         data = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: nested too deep
         return "frame", {}
     if isinstance(data, dict):
         event = data.get("event")

@@ -37,17 +37,26 @@ Who may drive the arm: only pages of this server's own origin (``console.web.ori
 a page on any other site is refused at the handshake), and, unless the source is open
 (a headless console on loopback), only a page opened with the key in force
 (``accept_key``: the browser console sets it to the key of the tab in control, None while
-nobody is; a headless console on another address, to its access token).
+nobody is; a headless console on another address, to a key of its own, printed with the
+page's address; never the access token).
+
+A page's key is judged once, at its handshake, as a sign-in try is (``KeyTries``: per
+address, three wrong keys, then a lockout that doubles from 2 s to 5 min, during which no
+key is judged). A key that is no signed-in tab's (``known_keys``) gets one status saying
+so, and its socket is closed with ``KEY_REFUSED``; the page stops trying it.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hmac
 import json
 import math
 import mimetypes
 import threading
+import time
+import weakref
 from collections import Counter
 from http import HTTPStatus
 from pathlib import Path
@@ -64,7 +73,7 @@ from console.inputs.gamepad import GamepadJog
 from console.inputs.landmarks import CameraModel, landmarks_to_frame
 from console.inputs.xr_hands import xr_frame
 from console.robots.paths import REPO_ROOT
-from console.web.limits import TokenBucket
+from console.web.limits import KeyTries, TokenBucket, key_matches
 from console.web.origin import OriginPolicy
 from console.web.server_thread import ServerThread, refusal
 from console.web.tls import TlsFiles
@@ -78,8 +87,19 @@ QUEUE_FRAMES = 256
 MESSAGES_BURST = 480
 MESSAGES_PER_S = 240.0
 STATUS_EVERY_S = 0.25  # how often each page's status is looked at (sent when it changed)
+KEY_REFUSED = 4001  # the close code for a key no signed-in tab has: the page stops trying
+WRONG_KEY = ("this page's key is not one of this console's (its tab is gone, or the console "
+             "restarted): open the page again from the link under Control in the console's "
+             "tab")
 mimetypes.add_type("text/javascript", ".mjs")
 mimetypes.add_type("application/wasm", ".wasm")
+
+
+def _key_of(path: str) -> str:
+    try:
+        return parse_qs(urlsplit(path).query).get("key", [""])[0][:128]
+    except ValueError:
+        return ""
 
 
 def static_file(root: Path, url_path: str) -> Path | None:
@@ -116,7 +136,12 @@ class BrowserHandSource:
         # Only a page opened with ?key=<accept_key> drives the arm; None: no page does.
         # open_access (a headless console on loopback): any page of this origin does.
         self.accept_key = accept_key
+        # Every signed-in tab's page key (the browser console's), besides ``accept_key``:
+        # a page with one of them is a page of this console, driving or not.
+        self.known_keys: tuple[str, ...] = ()
         self.open_access = open_access
+        self.keys = KeyTries()
+        self._wrong_key: weakref.WeakSet[ServerConnection] = weakref.WeakSet()
         self.queue = FrameQueue(QUEUE_FRAMES)
         self._lock = threading.Lock()
         self._jog = GamepadJog()
@@ -124,6 +149,9 @@ class BrowserHandSource:
         self.last_error = ""
         self._clients = 0
         self._frames = 0
+        # When the page in control last sent a frame (perf s): the headset page makes one
+        # for each frame it shows in the headset, where it shows the console's state too.
+        self.frame_perf: float | None = None
         self._state = ("", "")  # the arm's state and its message (``tell_state``)
         self._lock_hint: dict[str, Any] | None = None  # where the lock sphere is, if locked
         try:
@@ -183,20 +211,41 @@ class BrowserHandSource:
 
     # Server ---------------------------------------------------------------------------------
 
+    def key_known(self, key: str) -> bool:
+        """Whether a page's key is one of this console's (the tab in control's or another
+        signed-in tab's)."""
+        accept = self.accept_key
+        return bool(key) and key_matches(key, (*self.known_keys,
+                                               *((accept,) if accept else ())))
+
     def _http(self, connection: ServerConnection, request: Request) -> Response | None:
         websocket = request.path.split("?", 1)[0] == "/hand"
         refused = refusal(self.policy, connection, request, websocket, self._count_refusal)
         if refused is not None:
             return refused
         if websocket:
+            key = _key_of(request.path)
+            if self.open_access or not key:
+                return None  # (no key: no guess; the page is told it has none)
+            address = str(connection.remote_address[0]) if connection.remote_address \
+                else "?"
+            verdict = self.keys.judge(address, lambda: self.key_known(key))
+            if verdict.locked_out:
+                self._count_refusal("locked_out")
+                return connection.respond(HTTPStatus.TOO_MANY_REQUESTS, "refused: too many "
+                                          f"wrong keys; try again in {verdict.wait_s:.0f} s\n")
+            if not verdict.right:
+                self._count_refusal("wrong_key")
+                self._wrong_key.add(connection)
             return None
         path = static_file(self.assets, request.path)
         if path is None:
             return connection.respond(HTTPStatus.NOT_FOUND, "not found\n")
         body = path.read_bytes()
         ctype = mimetypes.guess_type(path.name)[0] or "application/octet-stream"
+        # No Referer leaves a page (its address carries the tab's key).
         headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))),
-                           ("Cache-Control", "no-cache")])
+                           ("Cache-Control", "no-cache"), ("Referrer-Policy", "no-referrer")])
         return Response(HTTPStatus.OK.value, "OK", headers, body)
 
     def _count_refusal(self, reason: str) -> None:
@@ -242,8 +291,14 @@ class BrowserHandSource:
             return
 
     async def _handler(self, ws: ServerConnection) -> None:
-        query = parse_qs(urlsplit(ws.request.path if ws.request else "").query)
-        key = query.get("key", [""])[0]
+        key = _key_of(ws.request.path if ws.request else "")
+        if ws in self._wrong_key:
+            with contextlib.suppress(ConnectionClosed):
+                await ws.send(json.dumps({"kind": "status", "driving": False, "why": WRONG_KEY,
+                                          "input": self.kind, "hand": self.hand_type,
+                                          "state": "", "message": "", "lock": None}))
+                await ws.close(KEY_REFUSED, "not one of this console's keys")
+            return
         with self._lock:
             self._clients += 1
         teller = asyncio.create_task(self._tell(ws, key))
@@ -323,6 +378,7 @@ class BrowserHandSource:
         self.queue.push(json.dumps(frame))
         with self._lock:
             self._frames += 1
+            self.frame_perf = time.perf_counter()
 
     def _gamepad(self, msg: dict[str, Any], t_s: float) -> dict[str, Any] | None:
         axes = [float(a) for a in msg["axes"]]

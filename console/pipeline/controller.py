@@ -40,7 +40,7 @@ from console.pipeline.link_health import TrackingMonitor
 from console.pipeline.mapping import Baseline, hand_offset, target_pose
 from console.pipeline.output_stage import OutputStage
 from console.pipeline.singularity import assess
-from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Transition
+from console.pipeline.states import FOLLOWING, OperatorStateMachine, State, Transition, Unseen
 from console.robots.config import Robot
 
 # The velocity-limited step lands on its goal (to rounding) once within one step's reach.
@@ -272,12 +272,12 @@ class Controller:
         self._output.reset(self.q_arm)
         self._q_ik = self.q_arm.copy()
 
-    def _apply_command(self, cmd: Command, now_s: float,
-                       measured_q: np.ndarray | None) -> Transition | None:
+    def _apply_command(self, cmd: Command, now_s: float, measured_q: np.ndarray | None,
+                       unseen: Unseen | None = None) -> Transition | None:
         sm = self.states
         if cmd is Command.START:
             hand_present = self.latest_hand is not None and self._hand_fresh(now_s)
-            t = sm.start(now_s, hand_present)
+            t = sm.start(now_s, hand_present, unseen)
             if t is not None and t.after is State.RUNNING:
                 assert self.latest_hand is not None
                 self._baseline = Baseline.of(self.latest_hand)
@@ -432,10 +432,12 @@ class Controller:
         return self._hand_joints.step(self.q_hand, goal, dt_s)
 
     def tick(self, now_s: float, dt_s: float, frames: Sequence[Any] = (),
-             link_connected: bool = True, measured_q: np.ndarray | None = None) -> TickResult:
+             link_connected: bool = True, measured_q: np.ndarray | None = None,
+             unseen: Unseen | None = None) -> TickResult:
         """One control step. ``link_connected``: measured states are coming (the loop's
         watchdog); ``measured_q``: the newest of them, ``Robot.joint_names`` order, or None
-        when there is none to go by."""
+        when there is none to go by; ``unseen``: why nobody can see the arm now (the
+        browser console's watch), None while it is seen (or nothing watches: headless)."""
         p = self.params
         sm = self.states
         sm.hand = p.operating_hand.value
@@ -473,13 +475,19 @@ class Controller:
             self._take_measured_pose(now_s, measured_q, note)
         self._linked_before = self._linked_before or link_connected
         while self._pending:
-            note(self._apply_command(self._pending.pop(0), now_s, measured_q))
+            note(self._apply_command(self._pending.pop(0), now_s, measured_q, unseen))
         if self._last_hand_time_s is not None:
             note(sm.hand_missing_for(now_s, now_s - self._last_hand_time_s,
                                      p.hand_lost_timeout_s))
         elif sm.state in FOLLOWING:
             note(sm.hand_missing_for(now_s, math.inf, p.hand_lost_timeout_s))
         self._check_tracking(now_s, link_connected, measured_q, note)
+        # Nobody can see the arm: hold it, before the lock, the IK and the way to the goal.
+        watched = sm.watch(now_s, unseen)
+        if watched is not None and watched.after is State.LOCKED:
+            self._reset_output_filters()
+            self.last_valid_ee_m = self.kin.fk(self.q_arm).translation.copy()
+        note(watched)
 
         # 3. Target, lock and IK.
         target: pin.SE3 | None = None

@@ -7,6 +7,12 @@ hand in it is refused whole); ``parse_frame`` the operating hand of a frame on i
 (the control path chooses across frames, ``pipeline.hand_select``). What cannot be used
 gives a ``Rejection`` with a short machine-readable reason and a sentence for the
 operator; nothing here raises on bad input.
+
+A frame's cost is bounded before it is read: a real v6 frame is a few kilobytes with one
+or two hands (the bundled recordings: 3.5-6.7 kB); one over ``MAX_FRAME_BYTES``, with more
+than ``MAX_HANDS`` hands or ``MAX_POINTABLES`` fingers, is refused by its reason before
+any hand in it is parsed. A live source parses its frames on its own thread
+(``ParsedFrame``), so that the control thread only picks the operating hand.
 """
 
 from __future__ import annotations
@@ -23,6 +29,9 @@ from console.pipeline.hand import FINGER_NAMES, Finger, HandFrame
 MM_TO_M = 1e-3
 # Leap's tracking range is 25-600 mm; a palm reported further than this is not a hand.
 MAX_RANGE_M = 1.5
+MAX_FRAME_BYTES = 64 * 1024  # ten times the largest real frame
+MAX_HANDS = 4  # the Leap tracks two; a frame with more is not a tracker's
+MAX_POINTABLES = 8 * MAX_HANDS  # five fingers a hand, and a tool or two
 
 
 @dataclass(frozen=True)
@@ -32,6 +41,19 @@ class Rejection:
 
 
 ParseResult = HandFrame | Rejection
+
+
+@dataclass(frozen=True)
+class ParsedFrame:
+    """A frame as it came (what the recording keeps) and what ``parse_hands`` made of
+    it, parsed on the source's own thread."""
+
+    raw: str
+    hands: tuple[HandFrame, ...] | Rejection
+
+    @classmethod
+    def of(cls, raw: str) -> ParsedFrame:
+        return cls(raw, parse_hands(raw))
 
 
 class _Bad(Exception):
@@ -97,6 +119,9 @@ def _finger(p: dict[str, Any], direction: np.ndarray) -> Finger:
 
 
 def _decoded(frame: Any) -> Any:
+    if isinstance(frame, bytes | bytearray | str) and len(frame) > MAX_FRAME_BYTES:
+        raise _Bad("frame_too_large", f"a frame of {len(frame)} bytes (a real one is a few "
+                   f"kilobytes; at most {MAX_FRAME_BYTES} are read)")
     if isinstance(frame, bytes | bytearray):
         frame = frame.decode("utf-8")
     if isinstance(frame, str):
@@ -108,7 +133,10 @@ def _decoded(frame: Any) -> Any:
 
 
 def parse_hands(frame: Any) -> tuple[HandFrame, ...] | Rejection:
-    """Every hand of one v6 frame (JSON text, bytes or an already-decoded dict)."""
+    """Every hand of one v6 frame (JSON text, bytes, an already-decoded dict, or a
+    ``ParsedFrame``, whose hands were parsed already)."""
+    if isinstance(frame, ParsedFrame):
+        return frame.hands
     try:
         return _parse_dict(_decoded(frame))
     except _Bad as bad:
@@ -152,9 +180,13 @@ def _parse_dict(frame: Any) -> tuple[HandFrame, ...]:
         raise _Bad("bad_field", "frame.hands is not a list")
     if not hands:
         raise _Bad("no_hand", "no hand in view")
+    if len(hands) > MAX_HANDS:
+        raise _Bad("too_many_hands", f"{len(hands)} hands in one frame (a tracker sees two)")
     pointables = frame.get("pointables", [])
     if not isinstance(pointables, list):
         raise _Bad("bad_field", "frame.pointables is not a list")
+    if len(pointables) > MAX_POINTABLES:
+        raise _Bad("too_many_fingers", f"{len(pointables)} fingers in one frame")
     frame_id = int(_number(frame, "id", "frame", default=0.0))
     return tuple(_parse_hand(h, pointables, timestamp_us, frame_id, len(hands))
                  for h in hands)

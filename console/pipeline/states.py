@@ -9,9 +9,17 @@
         (or WAITING), from the pose the arm is at
     any --emergency stop--> ESTOP --reset--> WAITING
     any but ESTOP --home--> HOMING --arrived--> WAITING
+    RUNNING/UNREACHABLE/LOCKED/HAND_LOST/HOMING --nobody can see the arm--> DISPLAY_STOPPED
+        --seen again--> LOCKED (or WAITING before any start)
 
 Only RUNNING follows the hand and only HOMING moves towards home; every other state holds
 the last command. Every transition is recorded as an event carrying the operator message.
+
+"Seen" (``Unseen``): in the browser console the arm may move only while the console's
+display is drawing and the tab in control shows fresh state (``console.runtime.watch``
+decides); while it is not, the states that could move the arm become DISPLAY_STOPPED, and
+Start (and the demo's own start) waits. Back in view, the arm is locked: the hand finds the
+sphere before it moves again.
 """
 
 from __future__ import annotations
@@ -32,6 +40,16 @@ class State(StrEnum):
     ESTOP = "estop"
     HOMING = "homing"
     POSE_MISMATCH = "pose_mismatch"
+    DISPLAY_STOPPED = "display_stopped"
+
+
+@dataclass(frozen=True)
+class Unseen:
+    """Why nobody can see the arm now (the console's display stopped drawing, the tab in
+    control shows nothing fresh, no tab is in control): the arm must not move."""
+
+    cause: str  # "display_stopped", "view_stale", "no_view": recorded with the transition
+    detail: str  # a sentence for the operator (and the recording)
 
 
 MESSAGES: dict[State, str] = {
@@ -49,6 +67,8 @@ MESSAGES: dict[State, str] = {
     State.POSE_MISMATCH: "The arm is far from where the console last had it: nothing is "
                          "sent; check it is the right arm, then press space to go on from "
                          "where it is",
+    State.DISPLAY_STOPPED: "Nobody can see the arm: it holds where it is until the display "
+                           "is back, then locks",
 }
 
 # What the operator drives with changes what they are told: a hand over the Leap (the
@@ -101,15 +121,19 @@ def input_kind(input_spec: str) -> str:
 FOLLOWING = frozenset({State.RUNNING, State.UNREACHABLE})
 HOLDING = frozenset(
     {State.WAITING, State.PAUSED, State.LOCKED, State.HAND_LOST, State.LINK_LOST, State.ESTOP,
-     State.TRACKING_FAULT, State.POSE_MISMATCH}
+     State.TRACKING_FAULT, State.POSE_MISMATCH, State.DISPLAY_STOPPED}
 )
+# The states that move the arm, or go on to move it with no operator command (the hand on
+# the sphere, the hand back): held while nobody can see the arm.
+MOVES_UNSEEN = FOLLOWING | {State.LOCKED, State.HAND_LOST, State.HOMING}
 NO_LINK_YET = "Waiting for the arm: no joint states from the link yet"
 
 # The states in which each operator command does something (what a panel enables).
 STARTS = frozenset({State.WAITING})
-PAUSES = FOLLOWING | {State.LOCKED, State.PAUSED, State.TRACKING_FAULT, State.POSE_MISMATCH}
+PAUSES = FOLLOWING | {State.LOCKED, State.PAUSED, State.TRACKING_FAULT, State.POSE_MISMATCH,
+                     State.DISPLAY_STOPPED}
 HOMES = frozenset(State) - {State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT,
-                            State.POSE_MISMATCH}
+                            State.POSE_MISMATCH, State.DISPLAY_STOPPED}
 RESETS = frozenset({State.ESTOP})
 
 
@@ -131,6 +155,7 @@ class OperatorStateMachine:
         self.message = MESSAGES[State.WAITING]
         self.started = False  # a baseline exists
         self.linked = False  # measured states have come at least once
+        self._unseen_cause = ""  # why the arm is held unseen (DISPLAY_STOPPED)
         self.events: list[Transition] = [
             Transition(now_s, State.WAITING, State.WAITING, "init", self.message)
         ]
@@ -161,9 +186,14 @@ class OperatorStateMachine:
 
     # Operator commands ---------------------------------------------------------------
 
-    def start(self, now_s: float, hand_present: bool) -> Transition | None:
+    def start(self, now_s: float, hand_present: bool,
+              unseen: Unseen | None = None) -> Transition | None:
         if self.state is not State.WAITING:
             return None
+        if unseen is not None:
+            # Stay waiting: an arm nobody can see does not start.
+            return self._go(State.WAITING, now_s, "start_unseen",
+                            f"Not started: {unseen.detail}")
         if not hand_present:
             # Stay waiting, but say why S did nothing.
             return self._go(State.WAITING, now_s, "start_without_hand",
@@ -172,7 +202,7 @@ class OperatorStateMachine:
         return self._go(State.RUNNING, now_s, "start")
 
     def toggle_pause(self, now_s: float) -> Transition | None:
-        if self.state in FOLLOWING or self.state is State.LOCKED:
+        if self.state in FOLLOWING or self.state in (State.LOCKED, State.DISPLAY_STOPPED):
             return self._go(State.PAUSED, now_s, "pause")
         if self.state is State.PAUSED:
             return self._go(State.LOCKED, now_s, "resume")
@@ -193,7 +223,8 @@ class OperatorStateMachine:
 
     def hold_for_nobody(self, now_s: float) -> Transition | None:
         """Nobody is in control (released, or the operator's tab went away): pause."""
-        if self.state in FOLLOWING or self.state in (State.HOMING, State.LOCKED):
+        if self.state in FOLLOWING or self.state in (State.HOMING, State.LOCKED,
+                                                     State.DISPLAY_STOPPED):
             return self._go(State.PAUSED, now_s, "nobody_in_control",
                             "Paused: nobody is in control. Take control to go on")
         return None
@@ -216,8 +247,7 @@ class OperatorStateMachine:
         return self._go(State.WAITING, now_s, "reset")
 
     def home(self, now_s: float) -> Transition | None:
-        if self.state in (State.ESTOP, State.HOMING, State.LINK_LOST, State.TRACKING_FAULT,
-                          State.POSE_MISMATCH):
+        if self.state not in HOMES:
             return None
         self.started = False
         return self._go(State.HOMING, now_s, "home")
@@ -268,6 +298,23 @@ class OperatorStateMachine:
             if self.state is State.LINK_LOST:
                 return self._go(State.LOCKED if self.started else State.WAITING, now_s,
                                 "link_back")
+        return None
+
+    def watch(self, now_s: float, unseen: Unseen | None) -> Transition | None:
+        """Hold an arm nobody can see (``unseen``: why not); lock it once it is seen again
+        (the hand must find the sphere), or wait when it had not been started."""
+        if unseen is not None:
+            # Into the hold; or still unseen for another reason, which the operator is told.
+            if self.state in MOVES_UNSEEN or (self.state is State.DISPLAY_STOPPED
+                                              and self._unseen_cause != unseen.cause):
+                self._unseen_cause = unseen.cause
+                return self._go(State.DISPLAY_STOPPED, now_s, unseen.cause,
+                                f"{unseen.detail}: the arm holds where it is, and locks once "
+                                "it is seen again")
+            return None
+        if self.state is State.DISPLAY_STOPPED:
+            self._unseen_cause = ""
+            return self._go(State.LOCKED if self.started else State.WAITING, now_s, "seen_again")
         return None
 
     def tracking_fault(self, now_s: float, detail: str) -> Transition | None:

@@ -19,26 +19,25 @@ from __future__ import annotations
 import json
 import os
 import queue
-import struct
 import threading
 import time
+from collections import Counter
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
 from mcap.records import Channel, Metadata, Schema
 from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
 from console.links.base import JointState
+from console.pipeline.leap import ParsedFrame
 from console.recording import msgdefs
+from console.recording.bounded_mcap import RecordStream
 
 _STOP = object()
 FLUSH_EVERY_S = 1.0
@@ -138,7 +137,9 @@ class McapRecorder:
         self._queue.put(("/camera/image/compressed", "image", (jpeg, stamp_wall_s), t_s))
 
     def hand(self, raw: Any, t_s: float) -> None:
-        text = raw if isinstance(raw, str) else json.dumps(raw)
+        """A hand frame as it came (a ``ParsedFrame``'s text, a frame's text or its dict)."""
+        text = raw if isinstance(raw, str) else raw.raw if isinstance(raw, ParsedFrame) \
+            else json.dumps(raw)
         self._queue.put(("/hand", "string", text, t_s))
 
     def _encode(self, kind: str, payload: Any, t_ns: int) -> Any:
@@ -206,55 +207,53 @@ class ReadMessages:
 
     messages: list[tuple[str, int, Any]]
     metadata: dict[str, dict[str, str]]
-    cut: bool  # no summary: the recorder was killed; read up to its last whole chunk
+    cut: bool  # the file ends before its footer: the recorder was killed; read up to there
+    # Messages that could not be decoded (a foreign or damaged file), by topic: dropped,
+    # the rest read.
+    dropped: dict[str, int] = field(default_factory=dict)
 
 
 def read_messages(path: Path, topics: list[str] | None = None) -> ReadMessages:
     """Every message of a console recording, or of one cut short (read on from the start
-    until the file ends). McapError when it is not an MCAP file at all."""
+    until the file ends), with every size bounded whatever the file claims
+    (``bounded_mcap``). McapError (an ``McapRefused`` naming the record and the reason)
+    when it is not an MCAP file, or has a record that is not read."""
     wanted = None if topics is None else set(topics)
     out: list[tuple[str, int, Any]] = []
     metadata: dict[str, dict[str, str]] = {}
-    with path.open("rb") as fh:
-        try:
-            reader = SeekingReader(fh, decoder_factories=[DecoderFactory()])
-            summary = reader.get_summary()
-        except (McapError, ValueError, OSError, EOFError):
-            summary = None
-        if summary is not None:
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            for _, channel, message, decoded in reader.iter_decoded_messages(
-                    topics=topics, log_time_order=True):
-                out.append((channel.topic, message.log_time, decoded))
-            return ReadMessages(out, metadata, cut=False)
-        # No summary: read the records from the start for as long as they are whole.
-        fh.seek(0)
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        decoders: dict[int, Any] = {}
-        factory = DecoderFactory()
-        try:
-            for record in StreamReader(fh).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Metadata):
-                    metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, McapMessage):
-                    channel = channels[record.channel_id]
-                    if wanted is not None and channel.topic not in wanted:
-                        continue
-                    decode = decoders.get(channel.id)
-                    if decode is None:
-                        decode = decoders[channel.id] = factory.decoder_for(
-                            channel.message_encoding, schemas.get(channel.schema_id))
-                    out.append((channel.topic, record.log_time, decode(record.data)))
-        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
-            if not out and not schemas:
-                raise McapError(f"{path}: not an MCAP recording ({exc})") from exc
+    dropped: Counter[str] = Counter()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    decoders: dict[int, Any] = {}
+    factory = DecoderFactory()
+    stream = RecordStream(path)
+    for item in stream.records():
+        record = item.record
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+        elif isinstance(record, McapMessage):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                dropped["(no channel)"] += 1
+                continue
+            if wanted is not None and channel.topic not in wanted:
+                continue
+            try:
+                decode = decoders.get(channel.id)
+                if decode is None:
+                    decode = decoders[channel.id] = factory.decoder_for(
+                        channel.message_encoding, schemas.get(channel.schema_id))
+                if decode is None:
+                    raise ValueError(f"no decoder for {channel.message_encoding!r}")
+                out.append((channel.topic, record.log_time, decode(record.data)))
+            except Exception:  # a message of a damaged or foreign file: dropped, counted
+                dropped[channel.topic] += 1
     out.sort(key=lambda m: m[1])
-    return ReadMessages(out, metadata, cut=True)
+    return ReadMessages(out, metadata, cut=stream.cut, dropped=dict(dropped))
 
 
 def read_hand_frames(path: Path) -> Iterator[tuple[float, str]]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import bisect
 import json
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from console.links.camera import BadImage, CameraFrame, check_jpeg
+from console.recording.bounded_mcap import McapRefused
 from console.recording.mcap_recorder import read_messages
 
 
@@ -79,6 +81,18 @@ class RecordedRun:
     topics: dict[str, int] = field(default_factory=dict)  # message counts
     camera: Track = field(default_factory=lambda: _track([]))  # CameraFrames
     cut: bool = False  # the console was killed while recording: read up to its last chunk
+    # Messages that could not be read (damaged, foreign, nested too deep), by topic:
+    # dropped, the rest played.
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def dropped_said(self) -> str:
+        """The dropped messages in words ("" when none)."""
+        if not self.dropped:
+            return ""
+        n = sum(self.dropped.values())
+        by = ", ".join(f"{topic} {k}" for topic, k in sorted(self.dropped.items()))
+        return f"{n} unreadable message{'s' if n != 1 else ''} dropped ({by})"
 
     @classmethod
     def load(cls, path: Path) -> RecordedRun:
@@ -88,8 +102,12 @@ class RecordedRun:
         raw: dict[str, list[tuple[int, Any]]] = {}
         try:
             read = read_messages(path)
+        except McapRefused as exc:  # it names the file, the record and why
+            raise ValueError(str(exc)) from exc
         except Exception as exc:  # the mcap readers raise many types on foreign files
-            raise ValueError(f"{path}: not a readable MCAP recording ({exc})") from exc
+            raise ValueError(f"{path}: not a readable MCAP recording "
+                             f"({type(exc).__name__}: {exc})") from exc
+        dropped = Counter(read.dropped)
         metadata = read.metadata.get("console", {})
         for topic, t, decoded in read.messages:
             raw.setdefault(topic, []).append((t, decoded))
@@ -116,16 +134,19 @@ class RecordedRun:
             try:
                 d = json.loads(m.data)
                 states.append((s(t), (str(d["state"]), str(d.get("message", "")))))
-            except (ValueError, KeyError, TypeError):
-                continue  # a foreign string on the topic: skip it, keep the rest
+            except (ValueError, KeyError, TypeError, RecursionError):
+                # A foreign string on the topic (nested too deep, say): dropped, counted.
+                dropped["/console/state"] += 1
         events = []
         for t, m in raw.get("/console/events", []):
             try:
                 d = json.loads(m.data)
-            except ValueError:
-                continue
+            except (ValueError, TypeError, RecursionError):
+                d = None
             if isinstance(d, dict):
                 events.append((s(t), d))
+            else:
+                dropped["/console/events"] += 1
         frames = []
         for t, m in raw.get("/camera/image/compressed", []):
             try:  # checked whole, as a live frame is: a file is from anywhere
@@ -143,7 +164,7 @@ class RecordedRun:
             ees=_track([(s(t), _pose(m)) for t, m in raw.get("/ee_pose", [])]),
             states=_track(states), events=_track(events),
             hand_frames=len(raw.get("/hand", [])), wall_start_ns=t0,
-            topics={k: len(v) for k, v in raw.items()}, cut=read.cut,
+            topics={k: len(v) for k, v in raw.items()}, cut=read.cut, dropped=dict(dropped),
         )
 
     def at(self, t_s: float, n_events: int = 4) -> RunMoment:

@@ -76,9 +76,20 @@ class GizmoTarget:
 @dataclass(frozen=True)
 class WebKey:
     """The key a webcam or gamepad page must carry to drive the arm (the tab in control's);
-    None: no page drives it."""
+    None: no page drives it. ``known``: every signed-in tab's page key (a page with one is
+    this console's, driving or not; any other key is a wrong one, judged as a sign-in try)."""
 
     key: str | None
+    known: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Viewers:
+    """The signed-in tabs' watch keys (each tab's page reports on the loop's watch socket
+    what it shows, and may stop the arm there), and the tab in control's, None: nobody."""
+
+    keys: tuple[str, ...]
+    holder: str | None
 
 
 @dataclass(frozen=True)
@@ -96,9 +107,10 @@ class Stop:
 
 
 InboxMessage = (SendCommand | SetParams | SetKeepOut | StartTrial | AbortTrial | GizmoTarget
-                | WebKey | RecordEvent | Stop)
+                | WebKey | Viewers | RecordEvent | Stop)
 MESSAGE_TYPES = (SendCommand, SetParams, SetKeepOut, StartTrial, AbortTrial, GizmoTarget,
-                 WebKey, RecordEvent, Stop)
+                 WebKey, Viewers, RecordEvent, Stop)
+MAX_VIEWERS = 256
 
 
 def _finite(values: tuple[Any, ...]) -> bool:
@@ -133,9 +145,21 @@ def refusal(message: object) -> str | None:
             rotation = np.allclose(r @ r.T, np.eye(3), atol=1e-6) and np.linalg.det(r) > 0
         if not rotation:
             return "the gizmo's rotation is not a rotation"
-    if isinstance(message, WebKey) and message.key is not None and not (
-            isinstance(message.key, str) and 0 < len(message.key) <= MAX_KEY_CHARS):
-        return "a web key is a short non-empty string or None"
+    if isinstance(message, WebKey):
+        if message.key is not None and not (
+                isinstance(message.key, str) and 0 < len(message.key) <= MAX_KEY_CHARS):
+            return "a web key is a short non-empty string or None"
+        if not (isinstance(message.known, tuple) and len(message.known) <= MAX_VIEWERS
+                and all(isinstance(k, str) and 0 < len(k) <= MAX_KEY_CHARS
+                        for k in message.known)):
+            return f"known web keys are a tuple of at most {MAX_VIEWERS} short keys"
+    if isinstance(message, Viewers):
+        keys = message.keys
+        if not (isinstance(keys, tuple) and len(keys) <= MAX_VIEWERS
+                and all(isinstance(k, str) and 0 < len(k) <= MAX_KEY_CHARS for k in keys)):
+            return f"viewers are a tuple of at most {MAX_VIEWERS} short non-empty keys"
+        if message.holder is not None and message.holder not in keys:
+            return "the viewer in control must be one of the viewers"
     if isinstance(message, RecordEvent):
         if message.topic not in RECORD_TOPICS:
             return f"events of topic {message.topic!r} are not the UI's to record"

@@ -48,12 +48,13 @@ from console.pipeline.controller import Command, Controller, ResumePoint, TickRe
 from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.link_health import StateWatchdog
 from console.pipeline.mapping import palm_offset_mm
-from console.pipeline.states import State, Transition
+from console.pipeline.states import State, Transition, Unseen
 from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
 from console.runtime import inbox
 from console.runtime.priority import raise_thread_priority
+from console.runtime.watch import Watch
 
 # A tick that starts later than this fraction of a period after its slot is late.
 LATE_FRACTION = 0.5
@@ -126,6 +127,10 @@ class Snapshot:
     t0_perf: float = 0.0  # the time.perf_counter() reading tick times count from
     camera: CameraFrame | None = None  # the newest camera frame, when the link has a camera
     camera_status: str = ""  # what the camera says of itself ("" without one)
+    # Why nobody can see the arm (the browser console's watch), None while the tab in
+    # control does or nothing watches (headless); the age of what that tab last showed.
+    unseen: Unseen | None = None
+    view_age_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -191,7 +196,10 @@ class ControlLoop:
         auto_start: bool = False,
         on_tick: Callable[[Snapshot], None] | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        watch: Watch | None = None,
     ) -> None:
+        """``watch``: who watches the arm (the browser console's loop process); the arm is
+        held while nobody can see it. None: nothing watches (headless, tests)."""
         if rate_hz <= 0:
             raise ValueError("rate_hz must be > 0")
         self.controller = controller
@@ -252,6 +260,7 @@ class ControlLoop:
         self._source_page = source if isinstance(source, TellingTheState) else None
         self._recording = str(recorder.path) if recorder is not None else None
         self._closed = False
+        self.watch = watch
 
     # Thread-safe entry points ---------------------------------------------------------
 
@@ -276,7 +285,15 @@ class ControlLoop:
         if isinstance(message, inbox.WebKey):
             # At once, not at the next tick: the web input's own thread reads it.
             if isinstance(self.source, KeyedPage):
+                self.source.known_keys = message.known
                 self.source.accept_key = message.key
+            return None
+        if isinstance(message, inbox.Viewers):
+            # At once too: the watch socket's thread reads them.
+            if self.watch is not None:
+                self.watch.set_viewers(message.keys, message.holder)
+            else:
+                self.refused["no watch"] += 1
             return None
         self._inbox.put(message)  # type: ignore[arg-type]
         return None
@@ -440,9 +457,12 @@ class ControlLoop:
         names = self.controller.robot.joint_names
         measured_q = measured.position if fresh and measured is not None \
             and measured.names == names else None
-        tick = self.controller.tick(now_s, dt_s, frames, fresh, measured_q)
+        unseen = self.watch.unseen(self._clock(), self.controller.params.view_timeout_s) \
+            if self.watch is not None else None
+        tick = self.controller.tick(now_s, dt_s, frames, fresh, measured_q, unseen)
+        # The demo's own start (as if S were pressed) waits until someone sees the arm.
         if self.auto_start and not self._auto_started and tick.state is State.WAITING \
-                and tick.hand is not None:
+                and tick.hand is not None and unseen is None:
             self._auto_started = True
             self.controller.command(Command.START)
         command = JointState(now_s, names, tick.q, tick.velocity)
@@ -531,7 +551,9 @@ class ControlLoop:
                         recording=self._recording,
                         events=self._events, refused=dict(self.refused),
                         resume=self.controller.resume_point(), t0_perf=self.t0_perf,
-                        camera=camera, camera_status=self._camera_said)
+                        camera=camera, camera_status=self._camera_said, unseen=unseen,
+                        view_age_s=self.watch.view_age_s() if self.watch is not None
+                        else None)
         self._snapshot = snap
         if self.on_tick is not None:
             self.on_tick(snap)

@@ -15,9 +15,14 @@ ros2_control's controller manager is talked to:
   camera's relay process (``console.ui.camera_relay``), not by the UI.
 
 Failures, both ways: the UI sees a loop process that died or stopped publishing
-(``down()``); the child sees its UI gone (the pipe closed, or it was re-parented) and
-pauses the arm (``Command.HOLD``), keeps recording the hold for ``ORPHAN_EXIT_S``, then
-stops cleanly: an arm is never left running unattended.
+(``down()``, judged by the loop's own clock in the snapshots' header, so that a UI back
+from a stall of its own kills nothing); the child sees its UI gone (the pipe closed, or it
+was re-parented) and pauses the arm (``Command.HOLD``), keeps recording the hold for
+``ORPHAN_EXIT_S``, then stops cleanly: an arm is never left running unattended. A UI that
+is there but frozen stops stamping its draws (``drawn()``, a shared double), and the
+child's watch (``console.runtime.watch``) holds the arm; the child also serves the watch
+socket (``console.web.watch_socket``), where each tab reports what it shows and may stop
+the arm without the UI process.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import time
 from multiprocessing.connection import Connection
 from typing import Any
 
+from console.inputs.web_input import BrowserHandSource
 from console.links.camera import CameraFrame
 from console.pipeline.controller import Command, TickResult
 from console.runtime import inbox
@@ -44,6 +50,7 @@ from console.runtime.snapshot_channel import (
     SnapshotWriter,
     buffer_size,
 )
+from console.runtime.watch import UiBeat, Watch
 
 START_TIMEOUT_S = 90.0  # a cold machine: imports, the robot's models, the IK's compiled code
 STALE_S = 0.4  # no new snapshot for this long: the loop is stuck (or gone)
@@ -84,9 +91,34 @@ def camera_slot_size() -> int:
     return buffer_size(CAMERA_SLOT_BYTES)
 
 
+def loop_view(snap: Snapshot | None) -> Any:
+    """What the watch socket tells the tabs' pages of the loop (``LoopView``)."""
+    from console.web.watch_socket import LoopView
+
+    if snap is None:
+        return None
+    since = snap.events[-1].time_s if snap.events else 0.0
+    return LoopView(snap.tick.state.value, snap.tick.message, snap.t0_perf + snap.tick.time_s,
+                    snap.t0_perf + since)
+
+
+def _start_watch(spec: Any, loop: Any) -> Any:
+    """The loop's watch socket (``console.web.watch_socket``): the tabs report there what
+    they show, and may stop the arm; OSError when it cannot be served."""
+    from console.web.watch_socket import WatchSocket
+
+    o = spec.options
+    return WatchSocket(loop.watch, lambda: loop.post(inbox.SendCommand(Command.ESTOP)),
+                       lambda: loop_view(loop.snapshot()), o.web_host, o.watch_port,
+                       console_port=o.console_port, allow_origins=o.allow_origins,
+                       tls=o.web_tls)
+
+
 def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer: Any,
-                camera: CameraChannel | None = None) -> None:
-    """The loop process: build the loop from its spec, run it, relay the inbox."""
+                camera: CameraChannel | None = None, ui_beat: Any = None) -> None:
+    """The loop process: build the loop from its spec, run it, relay the inbox.
+    ``ui_beat``: the UI's draw stamp (a shared double), watched with the tabs' views when
+    the spec names a watch port."""
     # Ctrl-C in a terminal reaches the whole process group: the UI decides when to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     terminated = threading.Event()
@@ -97,8 +129,21 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     results_out.send(("priority", raise_priority(spec.options.loop_nice)))
     from console.runner import build_loop
 
+    watch = None
+    if spec.options.watch_port is not None:
+        watch = Watch(UiBeat(ui_beat).last if ui_beat is not None else None)
+    watch_socket = None
     try:
-        loop = build_loop(spec)
+        loop = build_loop(spec, watch=watch)
+        source = loop.source
+        if watch is not None and isinstance(source, BrowserHandSource) and source.kind == "xr":
+            # The headset's page is the operator's view while they are in it.
+            watch.headset_shown = lambda: source.frame_perf
+        try:
+            watch_socket = _start_watch(spec, loop) if watch is not None else None
+        except BaseException:
+            loop.stop()
+            raise
     except BaseException as exc:  # told to the UI, which shows it
         # A bad input, robot or port says what is wrong itself; anything else names its kind.
         said = str(exc) if isinstance(exc, ValueError | OSError) and str(exc) \
@@ -156,6 +201,8 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
                     break
     finally:
         report = loop.stop()
+        if watch_socket is not None:
+            watch_socket.close()
         with contextlib.suppress(OSError):  # the UI is gone: the recording says what happened
             results_out.send(("stopped", report))
 
@@ -173,9 +220,12 @@ class LoopProcess:
         inbox_in, self._inbox = ctx.Pipe(duplex=False)
         self._results, results_out = ctx.Pipe(duplex=False)
         self._send_lock = threading.Lock()
+        # The UI's draw stamp, read by the loop's watch: stamped now (the UI is here).
+        beat = ctx.RawValue("d", time.perf_counter())
+        self._beat = UiBeat(beat)
         self.process = ctx.Process(target=_child_main, name="control-loop",
                                    args=(spec, inbox_in, results_out, self._buffer,
-                                         camera),
+                                         camera, beat),
                                    daemon=True)
         self.process.start()
         # Only the child holds these ends now: when it dies, our reads see it.
@@ -184,25 +234,30 @@ class LoopProcess:
         self.report: LoopReport | None = None
         self.failure: str | None = None
         self.priority = ""  # what the loop's process got of its priority, in words
-        self._last_seq = 0
-        self._seq_seen_at = time.monotonic()
         deadline = time.monotonic() + start_timeout_s
-        while self.snapshot() is None:
-            self._collect()
-            if self.failure is not None or not self.process.is_alive():
-                self.process.join(timeout=5)
-                raise LoopProcessError(self.failure or "the control loop process exited "
-                                       f"at start (code {self.process.exitcode})")
-            if time.monotonic() > deadline:
-                self.kill()
-                raise LoopProcessError("the control loop process did not start in "
-                                       f"{start_timeout_s:g} s")
-            time.sleep(0.01)
-        self._seq_seen_at = time.monotonic()
+        try:
+            while self.snapshot() is None:
+                self._collect()
+                if self.failure is not None or not self.process.is_alive():
+                    self.process.join(timeout=5)
+                    raise LoopProcessError(self.failure or "the control loop process exited "
+                                           f"at start (code {self.process.exitcode})")
+                if time.monotonic() > deadline:
+                    raise LoopProcessError("the control loop process did not start in "
+                                           f"{start_timeout_s:g} s")
+                time.sleep(0.01)
+        except BaseException:  # (a signal while it starts, too): no loop left behind
+            self.kill()
+            raise
 
     @property
     def pid(self) -> int | None:
         return self.process.pid
+
+    def drawn(self) -> None:
+        """The UI drew a snapshot now (its thread calls this each draw): while it does not
+        for ``watch.UI_TIMEOUT_S``, the loop holds the arm."""
+        self._beat.beat()
 
     # In ----------------------------------------------------------------------------------
 
@@ -237,18 +292,19 @@ class LoopProcess:
         return 0.0 if snap is None else time.perf_counter() - snap.t0_perf
 
     def down(self) -> str | None:
-        """Why the loop is not running (it exited, or stopped publishing), or None."""
+        """Why the loop is not running (it exited, or stopped publishing), or None.
+
+        Judged by when the loop itself last published, on its own clock: a UI that was
+        stalled (stopped, swapped out) and looks again sees the loop's newest snapshot,
+        written while it was away, and never takes its own stall for the loop's."""
         self._collect()
         if self.failure is not None:
             return self.failure
         if not self.process.is_alive():
             return f"the control loop process exited (code {self.process.exitcode})"
-        seq = self._reader.seq
-        now = time.monotonic()
-        if seq != self._last_seq:
-            self._last_seq, self._seq_seen_at = seq, now
-        elif now - self._seq_seen_at > STALE_S:
-            return f"the control loop has published nothing for {now - self._seq_seen_at:.1f} s"
+        silent_s = time.perf_counter() - self._reader.published_perf
+        if silent_s > STALE_S:
+            return f"the control loop has published nothing for {silent_s:.1f} s"
         return None
 
     def _collect(self) -> None:

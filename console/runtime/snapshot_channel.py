@@ -4,22 +4,28 @@ The loop writes every tick's snapshot and never waits; the UI reads whenever it 
 never blocks the writer. Two slots and a sequence number (a seqlock):
 
     writer, snapshot n:  slot = n mod 2;  slot.seq <- 0;  slot.data <- bytes;
-                         slot.seq <- n;   header.seq <- n
+                         slot.seq <- n;   header <- (n, now)
     reader:              n <- header.seq;  a <- slot(n).seq;  copy slot(n).data;
                          b <- slot(n).seq;  keep the copy only if a == b == n
 
 A slot being rewritten while the reader copies it has changed its ``seq`` (to 0, then to
 n + 2), so a torn copy is never used; the reader tries again. Snapshots are pickled; the
 UI process is the loop's own parent, the only one that can map this memory.
+
+The header also holds when the newest snapshot was written (``time.perf_counter``, the
+machine's monotonic clock, the same in every process): a reader judges the writer's
+health by the writer's own clock, so a reader that was itself stalled (stopped, swapped
+out) never takes its own stall for the writer's.
 """
 
 from __future__ import annotations
 
 import pickle
 import struct
+import time
 from typing import Any
 
-HEADER = struct.Struct("<Q")
+HEADER = struct.Struct("<Qd")  # seq, when it was written (perf_counter s)
 SLOT_HEADER = struct.Struct("<QI")  # seq, length
 SLOT_BYTES = 256 * 1024
 READ_TRIES = 5
@@ -58,7 +64,7 @@ class SnapshotWriter:
         start = off + SLOT_HEADER.size
         self._mem[start:start + len(data)] = data
         SLOT_HEADER.pack_into(self._mem, off, seq, len(data))
-        HEADER.pack_into(self._mem, 0, seq)
+        HEADER.pack_into(self._mem, 0, seq, time.perf_counter())
         self.seq = seq
 
 
@@ -73,9 +79,22 @@ class SnapshotReader:
 
     @property
     def seq(self) -> int:
-        """The newest snapshot's number (it counts ticks): the loop's heartbeat."""
+        """The newest snapshot's number (it counts ticks)."""
         seq: int = HEADER.unpack_from(self._mem, 0)[0]
         return seq
+
+    @property
+    def published_perf(self) -> float:
+        """When the newest snapshot was written (perf_counter s), 0.0 before the first:
+        the writer's heartbeat, on its own clock."""
+        # Read until two readings agree: one taken while the writer stores it is not used.
+        at: float = HEADER.unpack_from(self._mem, 0)[1]
+        for _ in range(READ_TRIES):
+            again: float = HEADER.unpack_from(self._mem, 0)[1]
+            if again == at:
+                break
+            at = again
+        return at
 
     def read(self) -> object | None:
         for _ in range(READ_TRIES):

@@ -9,7 +9,7 @@ from typing import Any
 from console.pipeline.states import State
 
 ALERT_STATES = frozenset({State.LINK_LOST, State.TRACKING_FAULT, State.ESTOP,
-                          State.POSE_MISMATCH})
+                          State.POSE_MISMATCH, State.DISPLAY_STOPPED})
 _STYLE = ("background:#c62828;color:#ffffff;padding:8px 12px;border-radius:6px;"
           "font-weight:600;font-family:sans-serif;font-size:0.95em")
 
@@ -20,6 +20,7 @@ STATE_TITLES: dict[State, str] = {
     State.LOCKED: "Locked", State.UNREACHABLE: "Out of reach", State.HAND_LOST: "Hand lost",
     State.LINK_LOST: "Link lost", State.TRACKING_FAULT: "Not following",
     State.ESTOP: "Emergency stop", State.HOMING: "Homing", State.POSE_MISMATCH: "Pose mismatch",
+    State.DISPLAY_STOPPED: "Display stopped",
 }
 
 

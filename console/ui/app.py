@@ -45,8 +45,9 @@ from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
+from console.ui.alerts import set_content
 from console.ui.camera_relay import CameraRelay, RelayConfig
-from console.ui.camera_socket import CameraStream
+from console.ui.camera_socket import CameraStream, page_url_base
 from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
@@ -56,14 +57,19 @@ from console.ui.sign_in import SignIn
 from console.ui.tabs import (
     ClientConsole,
     add_control_folder,
+    send_watch_script,
     show_control,
     show_loop_down,
+    shown_stamp,
     web_key_in_control,
 )
 from console.ui.trial_panel import TrialPanel
 from console.web import viser_guard
 from console.web.escape import md
+from console.web.origin import OriginPolicy
 from console.web.tls import TlsFiles
+from console.web.watch_socket import DEFAULT_PORT as WATCH_PORT
+from console.web.watch_socket import SOCKET_PATH as WATCH_PATH
 
 log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
@@ -95,6 +101,8 @@ class UiOptions:
     camera: bool = True  # with MuJoCo: render the vehicle's camera
     loop_nice: int = LOOP_NICE  # the loop process's nice value, when allowed
     web_tls: TlsFiles | None = None  # the console and its web pages over HTTPS
+    # The loop's watch socket: each tab reports what it shows and may stop the arm there.
+    watch_port: int = WATCH_PORT
 
     def __post_init__(self) -> None:
         if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
@@ -104,6 +112,8 @@ class UiOptions:
 
 class ConsoleApp:
     def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
+        if options.web_tls is not None:
+            options.web_tls.context()  # files that do not load: said before anything starts
         ensure_port_free(options.host, options.port)
         if options.foxglove_port is not None:
             ensure_port_free("127.0.0.1", options.foxglove_port)
@@ -186,7 +196,8 @@ class ConsoleApp:
         if options.foxglove_port is not None:
             try:
                 self.foxglove = FoxgloveLive(self.robot, self._foxglove_frame,
-                                             options.foxglove_port)
+                                             options.foxglove_port,
+                                             allow_origins=options.allow_origins)
             except BaseException:
                 self.loop.stop()
                 if self.camera_socket is not None:
@@ -222,7 +233,8 @@ class ConsoleApp:
                          leap_url=self.options.leap_url,
                          web_host=self.options.host, web_port=self.options.web_port,
                          allow_origins=self.options.allow_origins,
-                         web_tls=self.options.web_tls)
+                         web_tls=self.options.web_tls, watch_port=self.options.watch_port,
+                         console_port=self.options.port)
         # A web page drives the arm only with the key of the tab in control (none yet).
         loop = LoopProcess(LoopSpec(
             robot.settings, self.params, run,
@@ -416,6 +428,11 @@ class ConsoleApp:
         stream = self._camera_streams.get(cid)
         if stream is None and self.camera_socket is not None:
             stream = self._camera_streams[cid] = self.camera_socket.stream_for(page_host)
+        first = cid not in self.consoles
+        watch_key = secrets.token_urlsafe(18) if first else self.consoles[cid].watch_key
+        # The stamp of the snapshot this tab shows, which its page reports to the loop's
+        # watch (drawn with every snapshot, below the rest of the panel's updates).
+        shown = gui.add_html("")
         control = add_control_folder(gui)
         control.take.on_click(lambda _e: self.take_control(cid))
         control.release.on_click(lambda _e: self.release_control(cid))
@@ -442,9 +459,20 @@ class ConsoleApp:
                                  available=self.trial_spec is not None,
                                  order=panel.trial_order)
         self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key,
-                                           page_host)
+                                           page_host, watch_key=watch_key, shown=shown)
+        if first:  # the page's watch, once the loop knows its key
+            self._tell_viewers()
+            send_watch_script(client, self._watch_url(page_host), watch_key)
         show_loop_down(self.consoles[cid], self.loop_down)
         self._show_control()
+
+    def _watch_url(self, page_host: str | None) -> str:
+        """The loop's watch socket, as a tab that reached the console by ``page_host``
+        reaches it."""
+        o = self.options
+        policy = OriginPolicy.for_server(o.host, o.watch_port, o.allow_origins)
+        scheme = "wss" if o.web_tls is not None else "ws"
+        return f"{page_url_base(policy, scheme, o.host, o.watch_port, page_host)}{WATCH_PATH}"
 
     def take_control(self, cid: int) -> None:
         with self._lock:
@@ -470,7 +498,8 @@ class ConsoleApp:
             self._show_control()
 
     def _handed_over(self, handover: HandOver) -> None:
-        """Tell everyone, record it, and point the webcam stream at the new holder."""
+        """Tell everyone, record it, and point the webcam stream and the watch at the new
+        holder."""
         text = handover.describe()
         print(f"[{handover.time_s:7.2f} s] {text}", flush=True)  # the console's own log
         for console in self.consoles.values():
@@ -479,6 +508,7 @@ class ConsoleApp:
             "before": handover.before, "after": handover.after, "cause": handover.cause},
             self.loop.elapsed_s()))
         self._route_web_input()
+        self._tell_viewers()
 
     def _now(self) -> float:
         return time.monotonic() - self._t0
@@ -486,11 +516,20 @@ class ConsoleApp:
     def _route_web_input(self) -> None:
         if self.web_page is not None:
             # Only the page opened from the tab in control drives the arm; nobody's: none.
-            self.loop.post(inbox.WebKey(web_key_in_control(self.consoles, self.lease.holder)))
+            self.loop.post(inbox.WebKey(web_key_in_control(self.consoles, self.lease.holder),
+                                        tuple(c.web_key for c in self.consoles.values())))
 
     def _show_control(self) -> None:
         show_control(self.consoles, self.lease, self._now(), self.web_page, self.input_spec)
         self._route_web_input()
+        self._tell_viewers()
+
+    def _tell_viewers(self) -> None:
+        """The loop's watch: every signed-in tab's key, and the tab in control's."""
+        holder = self.consoles.get(self.lease.holder) if self.lease.holder is not None \
+            else None
+        self.loop.post(inbox.Viewers(tuple(c.watch_key for c in self.consoles.values()),
+                                     holder.watch_key if holder is not None else None))
 
     # Entry points from the GUI (viser's threads) -----------------------------------------
 
@@ -624,11 +663,14 @@ class ConsoleApp:
         self.scene.draw(snap.tick, measured, p.lock_radius_m, dragging, too_close_m)
         link_said = snap.link_status if self.options.zenoh or self.options.sim != "servo" \
             else ""
+        stamp = shown_stamp(snap)
         for console in self.consoles.values():
             console.panel.input_status = snap.input_status  # escaped by the panel
             console.panel.link_status = link_said
             console.panel.draw(snap)
             console.trial_panel.draw(snap.trial)
+            set_content(console.shown, stamp)  # after the rest: what the tab now shows
+        self.loop.drawn()
         self._camera_seq = snap.camera.seq if snap.camera is not None else -1
         self.scene.draw_trial(snap.trial)
         if self.loop_down is None:

@@ -51,6 +51,7 @@ from console.pipeline.controller import TickResult
 from console.robots.paths import REPO_ROOT
 from console.ui.camera_view import CameraOverlay
 from console.ui.ports import CAMERA_PORT
+from console.web.limits import KeyTries
 from console.web.origin import OriginPolicy
 from console.web.server_thread import ServerThread, refusal
 from console.web.tls import TlsFiles
@@ -128,6 +129,7 @@ class CameraSocket:
         self._lock = threading.Lock()
         self._frame: _Frame | None = None
         self.refused: Counter[str] = Counter()  # requests refused, by reason
+        self.keys = KeyTries()
         self.sent_ages_ms: list[float] = []  # each frame's age when sent (bench camera)
         self.frames_sent = 0
         self._frame_ready: asyncio.Condition | None = None  # made on the server's loop
@@ -229,7 +231,21 @@ class CameraSocket:
             return refused
         if websocket:
             key = parse_qs(urlsplit(request.path).query).get("key", [""])[0]
-            stream = self._stream(key) if key else None
+            address = str(connection.remote_address[0]) if connection.remote_address \
+                else "?"
+            # Judged as a sign-in try is: three wrong keys, then a lockout that doubles.
+            found: list[CameraStream | None] = [None]
+
+            def right() -> bool:
+                found[0] = self._stream(key) if key else None
+                return found[0] is not None
+
+            verdict = self.keys.judge(address, right)
+            if verdict.locked_out:
+                self._refuse("locked_out")
+                return connection.respond(HTTPStatus.TOO_MANY_REQUESTS, "refused: too many "
+                                          f"wrong keys; try again in {verdict.wait_s:.0f} s\n")
+            stream = found[0]
             if stream is None:
                 self._refuse("unknown_key")
                 return connection.respond(HTTPStatus.FORBIDDEN,
@@ -248,6 +264,7 @@ class CameraSocket:
         headers = Headers([
             ("Content-Type", ctype), ("Content-Length", str(len(body))),
             ("Cache-Control", "no-cache"), ("X-Content-Type-Options", "nosniff"),
+            ("Referrer-Policy", "no-referrer"),
             ("Content-Security-Policy",
              "default-src 'none'; script-src 'self'; worker-src 'self'; connect-src 'self'; "
              f"style-src 'unsafe-inline'; frame-ancestors {self._frame_ancestors}")])

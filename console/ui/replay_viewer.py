@@ -3,6 +3,12 @@
 The scene (the commanded arm, the measured arm as a ghost where they differ, the target,
 the lock sphere), the state text and the plots, as the operator saw them, with play /
 pause / seek and a speed. Nothing here drives an arm: there is no control loop and no link.
+
+Who may watch: on loopback, any tab of the viewer's own origin. On another address (``--host``)
+a recording is as private as the run it holds: a token is asked for (``--token``, or one
+generated and printed), as the console asks for its own; until a tab gives it, the tab sees
+the scene and a sign-in field only (the same ``SignIn``, with its per-address lockouts).
+Each signed-in tab has its own panel; playback is one clock for all of them.
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import secrets
 import sys
 import threading
 import time
@@ -30,8 +37,12 @@ from console.ui.camera_view import CameraView, camera_overlay
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene, light_scene
+from console.ui.sign_in import SignIn
 from console.web import viser_guard
 from console.web.escape import md
+from console.web.origin import is_loopback
+
+MIN_TOKEN_CHARS = 12
 
 UI_RATE_HZ = 30.0
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
@@ -99,9 +110,114 @@ def tick_of(moment: RunMoment, robot: Robot) -> TickResult:
         accepted_frames=0)
 
 
+def _add_plots(gui: viser.GuiApi, run: RecordedRun) -> None:
+    seconds = {"x": uplot.Scale(time=False)}
+    ees = run.ees
+    if len(ees):
+        i = _thin(len(ees))
+        t = ees.times_s[i]
+        done = np.array([ees.values[k].translation for k in i])
+        asked = np.array([(run.targets.at(float(tk)) or ees.values[k]).translation
+                          for tk, k in zip(t, i, strict=True)])
+        series = [uplot.Series(label="t (s)")]
+        cols: list[np.ndarray] = [t]
+        for a, (axis, colour) in enumerate(zip("xyz", AXIS_COLOURS, strict=True)):
+            series += [uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
+                                    dash=[6, 4]),
+                       uplot.Series(label=f"{axis} done", stroke=colour, width=2)]
+            cols += [asked[:, a], done[:, a]]
+        gui.add_uplot(tuple(cols), tuple(series), title="Tool position (m)", aspect=1.6,
+                      scales=seconds)
+    for track, title in ((run.commands, "Joint commands (rad)"),
+                         (run.measured, "Measured joints (rad)")):
+        if not len(track):
+            continue
+        i = _thin(len(track))
+        q = np.array([track.values[k] for k in i])
+        series = [uplot.Series(label="t (s)")] + [
+            uplot.Series(label=name, stroke=JOINT_COLOURS[j % len(JOINT_COLOURS)],
+                         width=1.5) for j, name in enumerate(run.joint_names)]
+        gui.add_uplot((track.times_s[i], *[q[:, j] for j in range(q.shape[1])]),
+                      tuple(series), title=title, aspect=1.6, scales=seconds)
+
+
+class ReplayPanel:
+    """One signed-in tab's playback panel."""
+
+    def __init__(self, viewer: ReplayViewer, client: viser.ClientHandle,
+                 speed: float) -> None:
+        self.client = client
+        gui = client.gui
+        run = viewer.run
+        # A recording is a file from anywhere: everything it says is escaped.
+        cut = (" **The recording was cut short** (the console was killed): it reads up to "
+               "its last whole chunk." if run.cut else "")
+        if run.dropped:
+            cut += f" **{md(run.dropped_said)}**; the rest plays."
+        gui.add_markdown(f"**Replay** of {md(run.path.name)}: robot {md(viewer.robot.name)}, "
+                         f"input {md(run.metadata.get('input', '?'))}, link "
+                         f"{md(run.metadata.get('link', 'sim'))}, {run.duration_s:.1f} s. "
+                         f"Nothing here moves an arm.{cut}")
+        self.alert = gui.add_html("")
+        self.status = gui.add_markdown("")
+        playing = viewer.clock.playing
+        self.play_button = gui.add_button("Pause" if playing else "Play",
+                                          icon=viser.Icon.PLAYER_PAUSE if playing
+                                          else viser.Icon.PLAYER_PLAY)
+        self.play_button.on_click(lambda _e: viewer.toggle_play())
+        # Its end rounded up, not to the nearest: the slider's last stop (End) is then at or
+        # past the run's last moment (the clock stops there), never a tick short of it.
+        self.time_slider = gui.add_slider("Time (s)", min=0.0,
+                                          max=slider_end_s(run.duration_s),
+                                          step=0.01, initial_value=0.0)
+        self.slider_written = 0.0  # the last value the UI thread put on the time slider
+        self.time_slider.on_update(self._slider_moved)
+        self._viewer = viewer
+        initial = f"{speed:g}" if f"{speed:g}" in SPEEDS else "1"
+        self.speed_dropdown = gui.add_dropdown("Speed", SPEEDS, initial_value=initial)
+        self.speed_dropdown.on_update(
+            lambda _e: viewer.set_speed(float(self.speed_dropdown.value)))
+        self.events = gui.add_markdown("")
+        self.camera_view = CameraView(gui, live=False, overlay=camera_overlay(viewer.robot))
+        with gui.add_folder("Plots (whole run)"):
+            _add_plots(gui, run)
+
+    def _slider_moved(self, event: viser.GuiEvent) -> None:
+        value = float(self.time_slider.value)
+        if event.client is None or value == self.slider_written:
+            return  # the UI thread moving it along with playback
+        self._viewer.seek(value)
+
+    def show_playing(self, playing: bool) -> None:
+        self.play_button.label = "Pause" if playing else "Play"
+        self.play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+
+    def draw(self, moment: RunMoment, tick: TickResult, t_s: float, duration_s: float,
+             playing: bool) -> None:
+        alert = alert_html(tick.state, moment.message)
+        lines = ([] if alert else [f"### {STATE_TITLES[tick.state]}", md(moment.message or "")]) \
+            + [f"t = {t_s:.2f} s of {duration_s:.2f} s"]
+        set_content(self.status, "\n\n".join(lines))
+        set_content(self.alert, alert)
+        set_content(self.events, "\n".join(f"- {md(describe_event(e), 200)}"
+                                           for e in moment.events))
+        self.camera_view.draw(moment.camera, "", tick)
+        # The slider follows playback only while playing: viser runs a user's slider
+        # callback on another thread after it has set the value, so a write from here in
+        # between would replace the time the user asked for. Paused, the slider is theirs.
+        if playing and abs(float(self.time_slider.value) - t_s) > 0.005:
+            self.slider_written = round(t_s, 2)
+            self.time_slider.value = self.slider_written
+
+
 class ReplayViewer:
     def __init__(self, run: RecordedRun, robot: Robot, host: str = "127.0.0.1",
-                 port: int = 8080, speed: float = 1.0) -> None:
+                 port: int = 8080, speed: float = 1.0, token: str | None = None) -> None:
+        """``token``: what a tab must give before it gets a panel (required off
+        loopback: ValueError without one)."""
+        if token is None and not is_loopback(host):
+            raise ValueError(f"a replay served on {host} needs an access token (--token): a "
+                             "recording is as private as the run it holds")
         if run.joint_names and run.joint_names != robot.joint_names:
             raise ValueError(f"the recording's joints ({', '.join(run.joint_names)}) are not "
                              f"robot {robot.name}'s: give the robot it was made with")
@@ -114,7 +230,6 @@ class ReplayViewer:
         if self.server.get_port() != port:
             self.server.stop()
             raise RuntimeError(f"viser took port {self.server.get_port()} instead of {port}")
-        self.guard.attach(self.server, None)
         self.server.gui.configure_theme(show_share_button=False)
         self.url = f"http://{host}:{port}"
         self.server.scene.set_up_direction("+z")
@@ -129,17 +244,30 @@ class ReplayViewer:
         # Paused until someone opens the page: a replay nobody watches does not run out.
         self.clock = PlaybackClock(run.duration_s, speed=speed, playing=False)
         self.autoplay = True  # start on the first tab (--paused: stay paused)
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._jumped = False
-        self._slider_written = 0.0  # the last value the UI thread put on the time slider
+        self._speed = speed
         self.shown: RunMoment | None = None
-        self._build_gui(speed)
-        self.server.on_client_connect(lambda _client: self.first_viewer())
-        if self.server.get_clients():  # a tab that came while the panel was being built
-            self.first_viewer()
+        self.panels: dict[int, ReplayPanel] = {}
+        self.sign_in = SignIn(token, self.guard.address_of, self._signed_in, self._lock)
+        self.guard.attach(self.server, self.sign_in)  # a signed-out tab may only sign in
+        self.server.on_client_connect(self.sign_in.connected)
+        self.server.on_client_disconnect(self._gone)
+        for client in self.server.get_clients().values():  # came while this was built
+            self.sign_in.connected(client)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._ui_loop, name="replay-ui", daemon=True)
         self._thread.start()
+
+    def _signed_in(self, client: viser.ClientHandle) -> None:
+        """A tab is in (under the lock): its panel, and playback if it is the first."""
+        self.panels[client.client_id] = ReplayPanel(self, client, self._speed)
+        self.first_viewer()
+
+    def _gone(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self.sign_in.disconnected(client.client_id)
+            self.panels.pop(client.client_id, None)
 
     def first_viewer(self) -> None:
         """Someone opened the page (or subscribed in Foxglove): play, unless --paused."""
@@ -148,66 +276,6 @@ class ReplayViewer:
             self.autoplay = False
         if start:
             self.toggle_play()
-
-    def _build_gui(self, speed: float) -> None:
-        gui = self.server.gui
-        run = self.run
-        # A recording is a file from anywhere: everything it says is escaped.
-        cut = (" **The recording was cut short** (the console was killed): it reads up to "
-               "its last whole chunk." if run.cut else "")
-        gui.add_markdown(f"**Replay** of {md(run.path.name)}: robot {md(self.robot.name)}, "
-                         f"input {md(run.metadata.get('input', '?'))}, link "
-                         f"{md(run.metadata.get('link', 'sim'))}, {run.duration_s:.1f} s. "
-                         f"Nothing here moves an arm.{cut}")
-        self.alert = gui.add_html("")
-        self.status = gui.add_markdown("")
-        self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
-        self.play_button.on_click(lambda _e: self.toggle_play())
-        # Its end rounded up, not to the nearest: the slider's last stop (End) is then at or
-        # past the run's last moment (the clock stops there), never a tick short of it.
-        self.time_slider = gui.add_slider("Time (s)", min=0.0,
-                                          max=slider_end_s(run.duration_s),
-                                          step=0.01, initial_value=0.0)
-        self.time_slider.on_update(self._slider_moved)
-        initial = f"{speed:g}" if f"{speed:g}" in SPEEDS else "1"
-        self.speed_dropdown = gui.add_dropdown("Speed", SPEEDS, initial_value=initial)
-        self.speed_dropdown.on_update(
-            lambda _e: self.set_speed(float(self.speed_dropdown.value)))
-        self.events = gui.add_markdown("")
-        self.camera_view = CameraView(gui, live=False, overlay=camera_overlay(self.robot))
-        with gui.add_folder("Plots (whole run)"):
-            self._add_plots(gui)
-
-    def _add_plots(self, gui: viser.GuiApi) -> None:
-        run = self.run
-        seconds = {"x": uplot.Scale(time=False)}
-        ees = run.ees
-        if len(ees):
-            i = _thin(len(ees))
-            t = ees.times_s[i]
-            done = np.array([ees.values[k].translation for k in i])
-            asked = np.array([(run.targets.at(float(tk)) or ees.values[k]).translation
-                              for tk, k in zip(t, i, strict=True)])
-            series = [uplot.Series(label="t (s)")]
-            cols: list[np.ndarray] = [t]
-            for a, (axis, colour) in enumerate(zip("xyz", AXIS_COLOURS, strict=True)):
-                series += [uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
-                                        dash=[6, 4]),
-                           uplot.Series(label=f"{axis} done", stroke=colour, width=2)]
-                cols += [asked[:, a], done[:, a]]
-            gui.add_uplot(tuple(cols), tuple(series), title="Tool position (m)", aspect=1.6,
-                          scales=seconds)
-        for track, title in ((run.commands, "Joint commands (rad)"),
-                             (run.measured, "Measured joints (rad)")):
-            if not len(track):
-                continue
-            i = _thin(len(track))
-            q = np.array([track.values[k] for k in i])
-            series = [uplot.Series(label="t (s)")] + [
-                uplot.Series(label=name, stroke=JOINT_COLOURS[j % len(JOINT_COLOURS)],
-                             width=1.5) for j, name in enumerate(run.joint_names)]
-            gui.add_uplot((track.times_s[i], *[q[:, j] for j in range(q.shape[1])]),
-                          tuple(series), title=title, aspect=1.6, scales=seconds)
 
     # Controls ---------------------------------------------------------------------------
 
@@ -219,8 +287,8 @@ class ReplayViewer:
             else:
                 self.clock.play(now)
             playing = self.clock.playing
-        self.play_button.label = "Pause" if playing else "Play"
-        self.play_button.icon = viser.Icon.PLAYER_PAUSE if playing else viser.Icon.PLAYER_PLAY
+            for panel in self.panels.values():
+                panel.show_playing(playing)
 
     def seek(self, t_s: float) -> None:
         with self._lock:
@@ -230,12 +298,6 @@ class ReplayViewer:
     def set_speed(self, speed: float) -> None:
         with self._lock:
             self.clock.set_speed(speed, time.monotonic())
-
-    def _slider_moved(self, event: viser.GuiEvent) -> None:
-        value = float(self.time_slider.value)
-        if event.client is None or value == self._slider_written:
-            return  # the UI thread moving it along with playback
-        self.seek(value)
 
     # Drawing ----------------------------------------------------------------------------
 
@@ -253,20 +315,10 @@ class ReplayViewer:
         measured = moment.measured if moment.measured is not None \
             and len(moment.measured) == len(self.robot.joint_names) else None
         self.scene.draw(tick, measured, self.params.lock_radius_m, dragging=False)
-        alert = alert_html(tick.state, moment.message)
-        lines = ([] if alert else [f"### {STATE_TITLES[tick.state]}", md(moment.message or "")]) \
-            + [f"t = {t_s:.2f} s of {self.run.duration_s:.2f} s"]
-        set_content(self.status, "\n\n".join(lines))
-        set_content(self.alert, alert)
-        set_content(self.events, "\n".join(f"- {md(describe_event(e), 200)}"
-                                           for e in moment.events))
-        self.camera_view.draw(moment.camera, "", tick)
-        # The slider follows playback only while playing: viser runs a user's slider
-        # callback on another thread after it has set the value, so a write from here in
-        # between would replace the time the user asked for. Paused, the slider is theirs.
-        if self.clock.playing and abs(float(self.time_slider.value) - t_s) > 0.005:
-            self._slider_written = round(t_s, 2)
-            self.time_slider.value = self._slider_written
+        with self._lock:
+            playing = self.clock.playing
+            for panel in list(self.panels.values()):
+                panel.draw(moment, tick, t_s, self.run.duration_s, playing)
         self.shown = moment
         return moment
 
@@ -293,7 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="that arm's settings (see robot_description/*/robot.toml)")
     p.add_argument("--host", default="127.0.0.1", help="address to serve on (default "
-                   "127.0.0.1)")
+                   "127.0.0.1; elsewhere a tab must give the access token)")
+    p.add_argument("--token", metavar="TOKEN",
+                   help="the access token a tab must give (at least 12 characters); off "
+                        "loopback one is generated and printed when none is given")
     p.add_argument("--port", type=int, default=8080,
                    help="port (default 8080); a taken port is an error")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
@@ -319,12 +374,18 @@ def main(argv: list[str]) -> int:
 
     args = build_parser().parse_args(argv)
     try:
+        token = args.token
+        if token is not None and len(token) < MIN_TOKEN_CHARS:
+            raise ValueError(f"--token must be at least {MIN_TOKEN_CHARS} characters")
+        if token is None and not is_loopback(args.host):
+            token = secrets.token_urlsafe(12)
+            print(f"access token (give it in the page to watch): {token}", flush=True)
         run = RecordedRun.load(args.file)
         robot = load_robot(args.robot or run.metadata.get("robot", "hdt_adroit"), args.urdf,
                            args.robot_settings)
         if args.foxglove is not None:
             ensure_port_free("127.0.0.1", args.foxglove)
-        viewer = ReplayViewer(run, robot, args.host, args.port, args.speed)
+        viewer = ReplayViewer(run, robot, args.host, args.port, args.speed, token=token)
     except (ValueError, FileNotFoundError, PortTaken, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -341,6 +402,8 @@ def main(argv: list[str]) -> int:
     if run.cut:
         print(f"note: {args.file} was cut short (no summary: the console was killed); "
               f"read up to its last whole chunk, {run.duration_s:.1f} s", flush=True)
+    if run.dropped:
+        print(f"note: {args.file}: {run.dropped_said}; the rest plays", flush=True)
     try:
         while True:
             time.sleep(0.5)

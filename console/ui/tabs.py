@@ -7,6 +7,7 @@ page, the control loop's health, and its panels enabled only for the tab in cont
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Mapping
@@ -15,8 +16,11 @@ from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
 import viser
+from viser._messages import RunJavascriptMessage
 
+from console.robots.paths import REPO_ROOT
 from console.runtime.control_lease import ControlLease
+from console.runtime.loop import Snapshot
 from console.ui.alerts import loop_down_html, set_content
 from console.ui.panel import ControlPanel
 from console.ui.trial_panel import TrialPanel
@@ -56,6 +60,8 @@ class ClientConsole:
     # given name the console's other servers the same way (a console on 0.0.0.0).
     page_host: str | None = None
     signed_in_at: float = field(default_factory=time.monotonic)
+    watch_key: str = ""  # the tab's key to the loop's watch socket (``send_watch_script``)
+    shown: Any = None  # the stamp of the snapshot it shows (``shown_stamp``)
 
     @property
     def note(self) -> Any:
@@ -118,6 +124,29 @@ def web_key_in_control(consoles: Mapping[int, ClientConsole], holder: int | None
     drives the arm) while nobody is in control."""
     console = consoles.get(holder) if holder is not None else None
     return console.web_key if console is not None else None
+
+
+WATCH_SCRIPT = REPO_ROOT / "web_assets" / "watch.js"
+
+
+def shown_stamp(snap: Snapshot) -> str:
+    """The mark a tab's page reads to say which snapshot it shows: the tick's time on the
+    machine's monotonic clock (so a tab still showing an earlier loop's tick reports an
+    old time, never a fresh one)."""
+    return f'<span data-console-shown="{snap.t0_perf + snap.tick.time_s:.4f}"></span>'
+
+
+def watch_script(url: str, key: str) -> str:
+    """The watch script (``web_assets/watch.js``) for one tab: its socket and its key."""
+    config = json.dumps({"url": url, "key": key})
+    return WATCH_SCRIPT.read_text().replace("__CONFIG__", config, 1)
+
+
+def send_watch_script(client: viser.ClientHandle, url: str, key: str) -> None:
+    """Run the watch in this tab's page (viser runs a script it is sent; it is the
+    console's own file, with the tab's socket and key as JSON)."""
+    client.gui._websock_interface.queue_message(  # viser's own way (plotly's script)
+        RunJavascriptMessage(source=watch_script(url, key)))
 
 
 def show_loop_down(console: ClientConsole, reason: str | None) -> None:

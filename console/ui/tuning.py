@@ -52,6 +52,7 @@ RANGES: dict[str, Range] = {
     "min_confidence": Range("Minimum confidence", 0.0, 1.0, 0.05),
     "max_palm_speed_m_s": Range("Max palm speed (m/s)", 0.5, 20.0, 0.5),
     "link_timeout_s": Range("Link lost after (s)", 0.05, 5.0, 0.05),
+    "view_timeout_s": Range("Tab in control unseen after (s)", 0.2, 10.0, 0.1),
     "tracking_tolerance_rad": Range("Tracking fault: error (rad)", 0.02, 1.5, 0.01),
     "tracking_fault_s": Range("Tracking fault: for (s)", 0.05, 5.0, 0.05),
     "pose_mismatch_rad": Range("Measured pose refused beyond (rad)", 0.1, 3.0, 0.05),
@@ -87,7 +88,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
         "jump_threshold_rad", "jump_speed_fraction"),
     "Safety": (
         "lock_radius_m", "collision_check", "collision_slow_distance_m",
-        "collision_stop_distance_m", "link_timeout_s", "tracking_tolerance_rad",
+        "collision_stop_distance_m", "link_timeout_s", "view_timeout_s", "tracking_tolerance_rad",
         "tracking_fault_s", "pose_mismatch_rad"),
 }
 

@@ -23,10 +23,12 @@ class ServerThread:
     def __init__(self, name: str, handler: Callable[[ServerConnection], Awaitable[None]],
                  host: str, port: int, *, ssl_context: ssl.SSLContext | None,
                  process_request: Callable[[ServerConnection, Request], Response | None],
-                 max_size: int) -> None:
+                 max_size: int, **serve_options: Any) -> None:
+        """``serve_options``: more of ``websockets.asyncio.server.serve``'s (subprotocols,
+        compression)."""
         self._serve_args: dict[str, Any] = dict(
             handler=handler, host=host, port=port, ssl=ssl_context,
-            process_request=process_request, max_size=max_size)
+            process_request=process_request, max_size=max_size, **serve_options)
         self.loop: asyncio.AbstractEventLoop | None = None  # the server's, once it runs
         self._stop: asyncio.Event | None = None
         self._ready = threading.Event()

@@ -12,11 +12,13 @@ this one.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import hashlib
 import ipaddress
 import os
 import ssl
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +34,10 @@ class TlsError(ValueError):
     """A certificate or key that cannot be used."""
 
 
+class KeyNotPrivate(TlsError):
+    """A key file others than its owner can read."""
+
+
 @dataclass(frozen=True)
 class TlsFiles:
     cert: Path
@@ -44,7 +50,9 @@ class TlsFiles:
         return ":".join(digest[i:i + 2] for i in range(0, len(digest), 2)).upper()
 
     def context(self) -> ssl.SSLContext:
-        """A server context for these files (TLS 1.2 at least); TlsError if unusable."""
+        """A server context for these files (TLS 1.2 at least); TlsError if unusable, or
+        if the key can be read by others than its owner."""
+        check_private(self.key)
         ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
         ctx.minimum_version = ssl.TLSVersion.TLSv1_2
         try:
@@ -53,6 +61,18 @@ class TlsFiles:
             raise TlsError(f"cannot use the certificate {self.cert} with the key "
                            f"{self.key}: {exc}") from exc
         return ctx
+
+
+def check_private(key: Path) -> None:
+    """TlsError unless the key file is readable by its owner alone (mode 600 or 400): a
+    key others can read is a key others have."""
+    try:
+        mode = os.stat(key).st_mode
+    except OSError as exc:
+        raise TlsError(f"cannot read the TLS key {key}: {exc.strerror}") from None
+    if mode & 0o077:
+        raise KeyNotPrivate(f"the TLS key {key} can be read by others (mode "
+                       f"{stat.filemode(mode)}): make it private (chmod 600 {key})")
 
 
 def _san(names: tuple[str, ...]) -> list[x509.GeneralName]:
@@ -74,9 +94,19 @@ def _names_of(cert: x509.Certificate) -> set[str]:
         {str(v) for v in san.get_values_for_type(x509.IPAddress)}
 
 
-def make_self_signed(folder: Path, names: tuple[str, ...],
-                     now: datetime.datetime | None = None) -> TlsFiles:
-    """A new self-signed certificate and key in ``folder`` for these names/addresses."""
+def self_signed_pem(names: tuple[str, ...], days: int = VALID_DAYS,
+                    now: datetime.datetime | None = None) -> tuple[bytes, bytes]:
+    """A new self-signed certificate for these names/addresses and its key (PKCS#8), as
+    PEM, made in memory."""
+    cert, key = _self_signed(names, days, now)
+    return (cert.public_bytes(serialization.Encoding.PEM),
+            key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                              serialization.NoEncryption()))
+
+
+def _self_signed(names: tuple[str, ...], days: int,
+                 now: datetime.datetime | None) -> tuple[x509.Certificate,
+                                                          ec.EllipticCurvePrivateKey]:
     now = now or datetime.datetime.now(datetime.UTC)
     key = ec.generate_private_key(ec.SECP256R1())
     subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "gesture console"),
@@ -85,21 +115,33 @@ def make_self_signed(folder: Path, names: tuple[str, ...],
             .subject_name(subject).issuer_name(subject).public_key(key.public_key())
             .serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
-            .not_valid_after(now + datetime.timedelta(days=VALID_DAYS))
+            .not_valid_after(now + datetime.timedelta(days=days))
             .add_extension(x509.SubjectAlternativeName(_san(names)), critical=False)
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
             .add_extension(x509.ExtendedKeyUsage([x509.ExtendedKeyUsageOID.SERVER_AUTH]),
                            critical=False)
             .sign(key, hashes.SHA256()))
+    return cert, key
+
+
+def make_self_signed(folder: Path, names: tuple[str, ...],
+                     now: datetime.datetime | None = None) -> TlsFiles:
+    """A new self-signed certificate and key in ``folder`` for these names/addresses."""
+    cert, key = _self_signed(names, VALID_DAYS, now)
     folder.mkdir(parents=True, exist_ok=True)
     files = TlsFiles(folder / "console.crt", folder / "console.key")
     key_bytes = key.private_bytes(serialization.Encoding.PEM,
                                   serialization.PrivateFormat.PKCS8,
                                   serialization.NoEncryption())
-    fd = os.open(files.key, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    # A new file, never followed through a link someone left at its name, then renamed
+    # over the old one (rename replaces a link, never writes through it).
+    fresh = folder / f".console.key.{os.getpid()}.new"
+    with contextlib.suppress(FileNotFoundError):
+        fresh.unlink()
+    fd = os.open(fresh, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
     with os.fdopen(fd, "wb") as f:
         f.write(key_bytes)
-    os.chmod(files.key, 0o600)
+    os.replace(fresh, files.key)
     files.cert.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
     return files
 
@@ -120,6 +162,9 @@ def certificate_for(sessions: Path, names: tuple[str, ...], cert: Path | None = 
         return given, False
     folder = sessions / "tls"
     files = TlsFiles(folder / "console.crt", folder / "console.key")
+    if files.key.is_symlink():
+        raise TlsError(f"{files.key} is a symbolic link: the console's own key is a plain "
+                       "file it made (remove the link, or give --tls-cert and --tls-key)")
     if files.cert.is_file() and files.key.is_file():
         try:
             existing = x509.load_pem_x509_certificate(files.cert.read_bytes())
@@ -128,6 +173,8 @@ def certificate_for(sessions: Path, names: tuple[str, ...], cert: Path | None = 
             if fresh and set(names) <= _names_of(existing):
                 files.context()
                 return files, False
-        except (ValueError, TlsError):
+        except KeyNotPrivate:
+            raise  # said, not silently made again
+        except ValueError:
             pass  # unreadable: made again below
     return make_self_signed(folder, names), True

@@ -143,8 +143,11 @@ class ServerGuard:
                 self._browser_of[connection] = browser
 
     def mark_page(self, request: Request, response: Any) -> None:
-        """Give a browser without our cookie one, with the page (HTML only: not every
-        script and image)."""
+        """Every response: no Referer leaves the console's pages (a page's address may
+        carry a key). A browser without our cookie gets one, with the page (HTML only: not
+        every script and image)."""
+        if isinstance(response, Response) and "Referrer-Policy" not in response.headers:
+            response.headers["Referrer-Policy"] = "no-referrer"
         if self.browsers is None or not isinstance(response, Response) \
                 or response.status_code != HTTPStatus.OK \
                 or not response.headers.get("Content-Type", "").startswith("text/html"):

@@ -29,7 +29,7 @@ from console.runtime import inbox
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import PortTaken, ensure_port_free, free_port
 from console.ui.tuning import RANGES, group_of
-from tests.browser_tabs import VIEW, drag_gizmo, wait_for
+from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")
 PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
@@ -37,8 +37,8 @@ PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
 
 @pytest.fixture
 def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False,
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=free_port(), watch_port=free_port(), auto_start=False,
                                sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
@@ -46,6 +46,7 @@ def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]
     wait_for(page, lambda: len(app.server.get_clients()) > 0, 20)
     wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
     page.wait_for_timeout(1500)  # meshes in, first frames drawn
+    wait_seen(page, app)
     try:
         yield app, page, recorder
     finally:
@@ -239,13 +240,14 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
 
 def test_a_taken_port_is_an_error_not_a_drift():
     port = free_port()
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=port, auto_start=False))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=port, watch_port=free_port(), auto_start=False))
     try:
         with pytest.raises(PortTaken, match=str(port)):
             ensure_port_free("127.0.0.1", port)
         with pytest.raises(PortTaken):
-            ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo", UiOptions(port=port))
+            ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo", UiOptions(port=port,
+                                                                              watch_port=free_port()))
     finally:
         app.close()
 
@@ -253,8 +255,8 @@ def test_a_taken_port_is_an_error_not_a_drift():
 def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
     # Not started: the arm stays where it is whatever the demo hand does (a page slow to
     # load on a busy machine would otherwise meet the hand's first sweep, and a ghost).
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "demo",
-                     UiOptions(port=free_port(), auto_start=False))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "demo",
+                     UiOptions(port=free_port(), watch_port=free_port(), auto_start=False))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     try:
@@ -262,6 +264,7 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         wait_for(page, lambda: len(app.server.get_clients()) > 0, 20)
         page.wait_for_timeout(1000)
         assert not app.scene._ghost_shown  # the arm is still: no ghost
+        wait_seen(page, app)  # (S is refused until the tab shows the arm)
         recorder.take()
         app.loop.post(inbox.SendCommand(Command.START))
         # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
@@ -338,13 +341,15 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
     saved with it, and the CSV downloads. (A 2 s hold keeps the test short.)"""
     robot = load_robot("hdt_adroit")
     spec = replace(robot.settings.trial, hold_s=2.0)
-    app = ConsoleApp(robot, Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+    app = ConsoleApp(robot, SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path,
                                trial=TrialOptions(spec, operator="ann")))
     page = browser.new_page(viewport=VIEW)
     try:
         page.goto(app.url)
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+        wait_seen(page, app)
         page.get_by_role("button", name="Start (S)").click()
         wait_for(page, lambda: state(app) is State.RUNNING)
         # Started by itself once the arm ran (the command-line trial), shown in the panel.
@@ -397,8 +402,9 @@ def test_the_trial_tables_fit_the_panel_and_the_comparison_plot_is_labelled(brow
                                 outcome="completed", left_buoy_s=5.0, right_buoy_s=total - 15,
                                 total_s=total, elapsed_s=total,
                                 questionnaire=dict.fromkeys(QUESTIONS, 4)))
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     try:
         page.goto(app.url)

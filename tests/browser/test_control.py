@@ -3,22 +3,23 @@ several real browser tabs (headless Chromium contexts) against one console."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable, Iterator
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from console.bench.viser_wire import ViserWire
-from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.runtime.control_lease import ControlLease
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
-from tests.browser_tabs import VIEW, drag_gizmo
+from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_seen
 from tests.browser_tabs import wait_for as wait_until
 from tests.consoles import counts
 
@@ -67,8 +68,9 @@ def make_console(tmp_path) -> Iterator[Callable[..., ConsoleApp]]:
     apps: list[ConsoleApp] = []
 
     def make(input_spec: str = "gizmo", **kw) -> ConsoleApp:
-        app = ConsoleApp(load_robot("hdt_adroit"), Params(), input_spec,
-                         UiOptions(port=free_port(), auto_start=False, sessions=tmp_path, **kw))
+        app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, input_spec,
+                         UiOptions(port=free_port(), watch_port=free_port(),
+                                   auto_start=False, sessions=tmp_path, **kw))
         apps.append(app)
         return app
 
@@ -87,6 +89,8 @@ def open_tab(browser, app: ConsoleApp, signed_in: bool = True):
     if signed_in:
         wait_for(page, lambda: cid in app.consoles, 20)
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+        if app.lease.holder == cid:
+            wait_seen(page, app)
     return context, page, cid
 
 
@@ -235,16 +239,20 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, make_consol
         for key in keys:
             with connect(f"ws://127.0.0.1:{port}/hand?key={key}",
                          origin=f"http://127.0.0.1:{port}") as ws:
-                ws.send(message)
+                # (a key that is no tab's is closed at once, its message unread)
+                with contextlib.suppress(ConnectionClosed):
+                    ws.send(message)
                 a.wait_for_timeout(200)
 
     send(key_a, key_b, "forged")
-    wait_for(a, lambda: counts(app).get("not_in_control") == 2)
+    # The watching tab's page is counted; a forged key is refused as a wrong key.
+    wait_for(a, lambda: counts(app).get("not_in_control") == 1
+             and counts(app).get("wrong_key") == 1)
     assert counts(app)["frames"] == 1  # the holder's page only (the running loop took it)
     a.get_by_role("button", name="Release control").click()
     wait_for(a, lambda: app.lease.holder is None)
     send(key_a)  # nobody in control: no page drives the arm
-    wait_for(a, lambda: counts(app)["not_in_control"] == 3)
+    wait_for(a, lambda: counts(app)["not_in_control"] == 2)
     b.get_by_role("button", name="Take control").click()
     wait_for(b, lambda: app.lease.holder == cid_b)
     # The new holder's page drives the arm (sent until the key has reached the loop).

@@ -11,7 +11,7 @@ from console.params import Params
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
-from tests.browser_tabs import VIEW, wait_for
+from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")
 
@@ -20,6 +20,7 @@ def open_console(browser, app: ConsoleApp):
     page = browser.new_page(viewport=VIEW)
     page.goto(app.url)
     wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
+    wait_seen(page, app)
     return page
 
 
@@ -29,8 +30,9 @@ def test_a_switch_that_cannot_start_is_said_and_the_page_lives_on(browser, tmp_p
     blocker = socket.socket()
     blocker.bind(("127.0.0.1", 0))
     blocker.listen()
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path,
                                web_port=blocker.getsockname()[1]))
     page = open_console(browser, app)
     try:
@@ -54,8 +56,9 @@ def test_a_switch_that_cannot_start_is_said_and_the_page_lives_on(browser, tmp_p
 
 def test_a_refused_value_typed_into_a_field_goes_back_to_what_is_in_force(browser,
                                                                           tmp_path):
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path))
     page = open_console(browser, app)
     try:
         page.get_by_text("Output smoothing", exact=True).click()

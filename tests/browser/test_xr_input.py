@@ -10,12 +10,11 @@ import pytest
 
 from console.inputs.web_input import WEB_ASSETS
 from console.inputs.xr_hands import to_leap_mm
-from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.ports import free_port
-from tests.browser_tabs import VIEW, wait_for
+from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")
 IWER = WEB_ASSETS / "node_modules" / "iwer" / "build" / "iwer.min.js"
@@ -38,14 +37,16 @@ def headset(browser, tmp_path):
     from that tab's link in an emulated Quest 3, in VR."""
     if not IWER.is_file():
         pytest.fail(f"{IWER} is missing: make setup installs it (web_assets/package.json)")
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "xr",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "xr",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path,
                                web_port=free_port()))
     context = browser.new_context(viewport=VIEW)
     tab = context.new_page()
     try:
         tab.goto(app.url)
         wait_for(tab, lambda: tab.get_by_text("Your xr page").count() > 0, 20)
+        wait_seen(tab, app)
         link = tab.locator("a", has_text="xr.html").first.get_attribute("href")
         page = context.new_page()
         page.add_init_script(path=str(IWER))
@@ -172,8 +173,9 @@ def test_with_tls_the_console_tab_itself_is_served_over_https(browser, tmp_path)
     from console.web.tls import make_self_signed
 
     files = make_self_signed(tmp_path / "tls", ("127.0.0.1",))
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "xr",
-                     UiOptions(port=free_port(), auto_start=False, sessions=tmp_path,
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "xr",
+                     UiOptions(port=free_port(), watch_port=free_port(),
+                               auto_start=False, sessions=tmp_path,
                                web_port=free_port(), web_tls=files))
     context = browser.new_context(ignore_https_errors=True, viewport=VIEW)
     try:
@@ -187,6 +189,7 @@ def test_with_tls_the_console_tab_itself_is_served_over_https(browser, tmp_path)
         tab.goto(app.url)
         wait_for(tab, lambda: tab.get_by_role("button", name="Start (S)").count() == 1, 20)
         wait_for(tab, lambda: tab.get_by_text("You are in control").count() > 0, 10)
+        wait_seen(tab, app)
         link = tab.locator("a", has_text="xr.html").first.get_attribute("href")
         assert link.startswith("https://")
     finally:

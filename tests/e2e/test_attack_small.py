@@ -28,7 +28,7 @@ def test_a_short_token_is_refused(token):
         assert out.returncode == 2 and "at least 12 characters" in out.stderr, out.stderr
     with pytest.raises(ValueError, match="at least 12"):
         ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                   UiOptions(port=free_port(), token=token))
+                   UiOptions(port=free_port(), watch_port=free_port(), token=token))
 
 
 def test_garbage_on_the_web_port_is_counted_and_the_socket_lives():

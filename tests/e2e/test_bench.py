@@ -68,6 +68,21 @@ def test_estop_bench_measures_the_stop_quiet_and_under_a_sign_in_flood():
         assert estop["n"] == 3 and 0 < estop["median_ms"] <= estop["max_ms"] < 500
     flood = out["flood"]
     assert flood["tries_sent"] > 1000 and flood["tries_judged"] <= 2 * 3 + 4
+    frozen = out["ui_frozen"]  # the UI process stopped: the stop on the watch socket
+    assert frozen["estop"]["n"] == 3 and 0 < frozen["estop"]["max_ms"] < 500
+
+
+def test_input_bench_runs_the_loop_against_a_hostile_service_beside_a_real_one():
+    from console.bench.input_bench import run_input_bench
+    from console.robots import load_robot
+
+    out = run_input_bench(load_robot("hdt_adroit"), seconds=1.0, services=("hands_300",))
+    kinds = [w["service"] for w in out["windows"]]
+    assert kinds == ["quiet", "hands_300", "quiet"]
+    hostile = out["windows"][1]
+    assert hostile["ticks"] > 60 and hostile["rejected_frames"].get("too_many_hands", 0) > 0
+    assert out["windows"][0]["final_state"] in ("running", "unreachable")
+    assert set(out["worst_late_fraction"]) == {"hands_300"}
 
 
 def test_fidelity_bench_measures_both_presets_on_every_stream():

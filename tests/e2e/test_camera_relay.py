@@ -118,8 +118,9 @@ def test_it_stops_when_its_ui_is_gone(relay):
 
 
 def test_a_console_that_cannot_start_its_guard_leaves_no_loop_or_relay_running(tmp_path):
-    """TLS files that do not load fail the console after its loop and relay have started:
-    both are stopped, none is left holding the arm or the camera's port."""
+    """TLS files that do not load fail the console, which leaves nothing running: no loop
+    holding the arm, no relay holding the camera's port (the files are checked before
+    either starts, as the loop's watch socket and the guard both use them)."""
     import multiprocessing as mp
 
     from console.params import Params
@@ -128,10 +129,12 @@ def test_a_console_that_cannot_start_its_guard_leaves_no_loop_or_relay_running(t
 
     (tmp_path / "cert.pem").write_text("not a certificate")
     (tmp_path / "key.pem").write_text("not a key")
+    (tmp_path / "key.pem").chmod(0o600)  # private, as a key must be: it does not load
     before = {p.pid for p in mp.active_children()}
     with pytest.raises(TlsError, match="cannot use the certificate"):
         ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                   UiOptions(port=free_port(), camera_port=free_port(), sim="mujoco",
+                   UiOptions(port=free_port(), watch_port=free_port(),
+                             camera_port=free_port(), sim="mujoco",
                              sessions=tmp_path / "sessions", auto_start=False,
                              web_tls=TlsFiles(tmp_path / "cert.pem", tmp_path / "key.pem")))
     left = [p for p in mp.active_children() if p.pid not in before and p.is_alive()]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from console.foxglove_live import TOPICS, asset_path
+from console.foxglove_live import TOPICS, asset_path, robot_asset_roots
 from console.params import Params
 from console.robots.config import load_robot
 from console.robots.paths import example_robot_data_dir
@@ -157,6 +157,55 @@ def test_assets_are_the_robots_meshes_and_nothing_else(headless_with_foxglove):
                       roots) is None  # a URDF is no mesh
 
 
+def test_other_web_sites_and_rebinding_hosts_are_refused_before_anything_is_sent(
+        headless_with_foxglove):
+    import socket
+
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    port = headless_with_foxglove
+    # Any web page the operator's browser visits (a sandboxed frame's "null" too).
+    for origin in ("http://evil.example", "https://app.foxglove.dev", "null"):
+        with pytest.raises(InvalidStatus) as refused:
+            connect(f"ws://127.0.0.1:{port}", origin=origin,  # type: ignore[arg-type]
+                    subprotocols=["foxglove.websocket.v1"], open_timeout=10)
+        assert refused.value.response.status_code == 403, origin
+    # A DNS name an attacker points at 127.0.0.1 (the Host it sends names it).
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    with pytest.raises(InvalidStatus) as rebound:
+        connect(f"ws://rebind.example:{port}", sock=sock,
+                subprotocols=["foxglove.sdk.v1"], open_timeout=10)
+    assert rebound.value.response.status_code == 403
+    # A native client offering only the older name of the protocol (Lichtblick's) is served.
+    with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.websocket.v1"],
+                 open_timeout=10) as ws:
+        assert ws.subprotocol == "foxglove.websocket.v1"
+        assert '"op":"serverInfo"' in str(ws.recv(timeout=10)).replace(" ", "")
+
+
+def test_assets_are_the_running_robots_only(headless_with_foxglove):
+    """Another robot's meshes, from the same package, are not the running robot's."""
+    client = FoxgloveClient.open(headless_with_foxglove)
+    try:
+        uri = "package://example-robot-data/robots/panda_description/meshes/visual/link0.dae"
+        assert (example_robot_data_dir() / "robots/panda_description/meshes/visual/"
+                "link0.dae").is_file()
+        reply = client.request({"op": "fetchAsset", "uri": uri, "requestId": 7},
+                               "fetchAssetResponse")
+        assert reply["status"] == 1 and not reply["data"]  # the robot is hdt_adroit
+    finally:
+        client.close()
+    panda, ur5 = load_robot("panda"), load_robot("ur5")
+    roots = robot_asset_roots(panda.settings.urdf)
+    assert asset_path(uri, roots) is not None
+    assert example_robot_data_dir().resolve() not in roots
+    assert all(asset_path(f"package://example-robot-data/robots/ur_description/meshes/ur5/"
+                          f"visual/{name}", roots) is None
+               for name in ("base.dae", "shoulder.dae"))
+    assert robot_asset_roots(ur5.settings.urdf) != roots
+
+
 def test_served_on_loopback_only(headless_with_foxglove):
     assert listening_addresses(headless_with_foxglove) == {"0100007F"}  # 127.0.0.1
 
@@ -164,7 +213,8 @@ def test_served_on_loopback_only(headless_with_foxglove):
 def test_the_browser_console_serves_foxglove_and_follows_a_robot_switch(tmp_path):
     hdt, port = load_robot("hdt_adroit"), free_port()
     app = ConsoleApp(hdt, Params(), "demo", UiOptions(
-        port=free_port(), web_port=free_port(), sessions=tmp_path, foxglove_port=port))
+        port=free_port(), web_port=free_port(), sessions=tmp_path, foxglove_port=port,
+        watch_port=free_port()))
     client = FoxgloveClient.open(port)
     try:
         got = client.collect(["/joint_commands", "/robot_description"])

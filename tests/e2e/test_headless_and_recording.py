@@ -180,3 +180,42 @@ def test_the_browser_console_records_too(tmp_path):
     assert proc.returncode == 0
     assert len(read_topic(out, "/joint_commands")) > 200
     assert len(list(read_hand_frames(out))) > 200
+
+
+def test_a_headless_console_whose_web_page_port_is_taken_says_why_in_one_line(tmp_path):
+    blocker = socket.socket()
+    blocker.bind(("127.0.0.1", 0))
+    blocker.listen()
+    try:
+        proc = run_console("--headless", "--input", "webcam", "--duration", "2",
+                           "--web-port", str(blocker.getsockname()[1]))
+        assert proc.returncode == 2, proc.stderr
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
+        assert "address already in use" in lines[0] and "Traceback" not in proc.stderr
+    finally:
+        blocker.close()
+
+
+def test_a_console_stopped_while_it_starts_says_so_in_one_line(tmp_path):
+    """SIGTERM during start-up (systemd giving up, a user's Ctrl-C): no traceback, and
+    nothing of the console left running."""
+    import signal
+    import time
+
+    from console.robots.paths import REPO_ROOT
+
+    for wait_s in (1.0, 3.0, 6.0):  # in the imports, the loop's start, the servers'
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "console", "--sim", "mujoco", "--port", str(free_port()),
+             "--watch-port", str(free_port()), "--web-port", str(free_port()),
+             "--camera-port", str(free_port()), "--sessions", str(tmp_path)],
+            cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(wait_s)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+        assert "Traceback" not in err, err
+        if "console at http://" in out:
+            continue  # it had started: stopped as after any SIGTERM
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert lines and lines[-1] == "stopped (SIGTERM) while starting", err

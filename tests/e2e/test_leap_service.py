@@ -206,3 +206,107 @@ def test_a_service_of_another_protocol_is_refused_with_the_reason():
 def test_a_bad_address_is_refused_at_once():
     with pytest.raises(ValueError, match="ws://"):
         LeapServiceSource("http://127.0.0.1:6437/v6.json")
+
+
+class HostileService:
+    """A Leap-protocol server in this process that sends good frames of a real recording,
+    then what a hostile or broken service might, again and again."""
+
+    def __init__(self, bad: list[str], good: list[str], rate_hz: float = 10.0) -> None:
+        self.port = free_port()
+        self.sent = 0
+        ready = threading.Event()
+        self._running: list[tuple[asyncio.AbstractEventLoop, asyncio.Event]] = []
+
+        async def handler(ws) -> None:
+            await ws.send('{"serviceVersion":"2.3.1","version":6}')
+            try:
+                while True:
+                    for message in [*good, *bad]:
+                        await ws.send(message)
+                        self.sent += 1
+                        await asyncio.sleep(1.0 / rate_hz if message in bad else 0.009)
+            except Exception:  # the client closed this connection (a message too big)
+                return
+
+        async def main() -> None:
+            done = asyncio.Event()
+            self._running.append((asyncio.get_running_loop(), done))
+            async with serve(handler, "127.0.0.1", self.port, max_size=None):
+                ready.set()
+                await done.wait()
+
+        self._thread = threading.Thread(target=lambda: asyncio.run(main()), daemon=True)
+        self._thread.start()
+        ready.wait(5)
+
+    @property
+    def url(self) -> str:
+        return f"ws://127.0.0.1:{self.port}/v6.json"
+
+    def close(self) -> None:
+        loop, done = self._running[0]
+        loop.call_soon_threadsafe(done.set)
+        self._thread.join(5)
+
+
+def _hostile_frames() -> list[str]:
+    import json
+
+    hand = {"id": 1, "type": "right", "palmPosition": [0, 200, 0], "palmNormal": [0, -1, 0],
+            "direction": [0, 0, -1], "confidence": 1}
+    many = {"id": 1, "timestamp": 1, "hands": [dict(hand, id=k) for k in range(10_000)],
+            "pointables": []}
+    return ['{"event": ' + "[" * 200_000 + "]" * 200_000 + "}",  # 400 kB, dropped unread
+            '{"event": ' + "[" * 30_000 + "]" * 30_000 + "}",  # under the size bound: deep
+            json.dumps({**many, "hands": many["hands"][:300]}),  # 300 hands, 50 kB
+            json.dumps(many)]  # 1.9 MB: over the message limit, the connection is dropped
+
+
+def test_a_hostile_service_neither_stalls_the_loop_nor_ends_the_input(leap_dir, hdt):
+    from console.inputs.replay import load_leap_recording
+
+    good = [t.raw for t in load_leap_recording(leap_dir / RECORDING)[:150]]
+    svc = HostileService(_hostile_frames(), good)
+    source = LeapServiceSource(svc.url)
+    loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
+    loop.start()
+    try:
+        # Through every bad message, good frames keep coming: the arm follows them.
+        wait_following(loop)
+        wait_until(lambda: source.status.connects >= 2, 20)  # dropped for the 1.9 MB
+        wait_until(lambda: {"frame_too_large"} <= set(source.counts()), 10)
+        wait_until(lambda: {"malformed_json", "too_many_hands"}
+                   <= set(loop.snapshot().stats.rejections), 20)
+        assert "dropped" in source.describe()
+        before = loop.ticks
+        wait_until(lambda: loop.ticks > before + 240, 10)  # the loop ticks on
+        assert loop.running and loop.error is None
+        assert "internal_error" not in loop.snapshot().stats.rejections
+        assert "client_error" not in source.counts()
+    finally:
+        loop.stop()
+        svc.close()
+
+
+def test_a_headless_console_on_a_hostile_service_ends_cleanly_with_its_report(leap_dir,
+                                                                             tmp_path):
+    from console.inputs.replay import load_leap_recording
+
+    good = [t.raw for t in load_leap_recording(leap_dir / RECORDING)[:50]]
+    svc = HostileService(_hostile_frames()[:2], good, rate_hz=20.0)
+    report = tmp_path / "report.json"
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "console", "--headless", "--input", "leap", "--leap-url",
+             svc.url, "--duration", "4", "--quiet", "--report", str(report)], cwd=REPO_ROOT,
+            capture_output=True, text=True, timeout=120)
+    finally:
+        svc.close()
+    said = done.stdout + done.stderr
+    assert done.returncode == 0, said
+    assert "Event loop is closed" not in said and "Traceback" not in said
+    import json
+
+    counts = json.loads(report.read_text())
+    assert counts["rejected_frames"].get("malformed_json", 0) > 0

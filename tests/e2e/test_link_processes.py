@@ -193,6 +193,7 @@ def test_the_browser_shows_a_lost_link_in_red_and_clears_it(browser, tmp_path, h
     sim = arm_sim(port)
     app = ConsoleApp(hdt, Params(), "gizmo", UiOptions(
         port=free_port(), auto_start=False, sessions=tmp_path, camera_port=free_port(),
+        watch_port=free_port(),
         zenoh=ZenohOptions(connect=(f"tcp/127.0.0.1:{port}",))))
     try:
         page = browser.new_page(viewport=VIEW)

@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from console.bench.viser_wire import ViserWire
 from console.params import Params
 from console.pipeline.controller import Command
 from console.pipeline.states import State
@@ -216,12 +217,17 @@ def test_a_crashed_ui_leaves_the_arm_paused(tmp_path):
     recording = tmp_path / "run.mcap"
     port = free_port()
     console = Proc(["--input", "demo", "--port", str(port), "--record", str(recording),
-                    "--sessions", str(tmp_path / "sessions")])
+                    "--sessions", str(tmp_path / "sessions"), "--watch-port",
+                    str(free_port()), "--web-port", str(free_port()),
+                    "--camera-port", str(free_port())])
+    operator = None
     try:
         console.wait_for("console at", 90)
         line = next(x for x in console.lines if x.startswith("console at"))
         loop_pid = int(line.split("control loop process ")[1].split(")")[0])
-        time.sleep(4.0)  # the demo hand is seen and the arm runs
+        operator = ViserWire(f"http://127.0.0.1:{port}")  # the demo runs once it is seen
+        eventually(lambda: operator.watch is not None
+                   and operator.watch.loop.get("state") == "running", 60)
         console.p.send_signal(signal.SIGKILL)  # the UI goes, without a word
         deadline = time.monotonic() + 20
         while Path(f"/proc/{loop_pid}").exists() and time.monotonic() < deadline:
@@ -231,6 +237,8 @@ def test_a_crashed_ui_leaves_the_arm_paused(tmp_path):
             time.sleep(0.1)
         assert time.monotonic() < deadline, "the loop process outlived its UI"
     finally:
+        if operator is not None:
+            operator.close()
         console.kill()
     eventually(lambda: recording.is_file() and recording.stat().st_size > 0, 10)
     run = RecordedRun.load(recording)

@@ -63,6 +63,41 @@ def test_what_is_not_a_console_recording_is_refused(tmp_path):
     assert out.returncode == 2 and "not a readable MCAP" in out.stderr
 
 
+def test_a_replay_off_loopback_asks_for_a_token_as_the_console_does(recorded, hdt):
+    from console.bench.viser_wire import ViserWire
+
+    run = RecordedRun.load(recorded)
+    with pytest.raises(ValueError, match="needs an access token"):
+        ReplayViewer(run, hdt, host="0.0.0.0", port=free_port())
+    token = "correct-horse-battery"
+    viewer = ReplayViewer(run, hdt, host="0.0.0.0", port=free_port(), token=token)
+    try:
+        url = viewer.url.replace("0.0.0.0", "127.0.0.1")
+        stranger = ViserWire(url, watch=False)
+        assert stranger.find("Access token", 10) is not None
+        time.sleep(1.0)
+        assert not any("Nothing here moves an arm" in t for t in stranger.texts())
+        assert stranger.find("Play", 0) is None and not viewer.panels
+        assert not viewer.clock.playing  # a stranger does not start the playback
+        stranger.set("Access token", "wrong-token-entirely")
+        stranger.click("Sign in")
+        time.sleep(1.0)
+        assert not viewer.panels
+        friend = ViserWire(url, watch=False)
+        friend.set("Access token", token)
+        friend.click("Sign in")
+        assert friend.find("Time (s)", 15) is not None
+        assert any("Nothing here moves an arm" in t for t in friend.texts())
+        stranger.close()
+        friend.close()
+    finally:
+        viewer.close()
+    out = subprocess.run([sys.executable, "-m", "console", "replay", str(recorded), "--host",
+                          "0.0.0.0", "--port", str(free_port()), "--token", "short"],
+                         cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "at least 12 characters" in out.stderr
+
+
 def test_playback_clock_plays_pauses_seeks_and_stops_at_the_end():
     c = PlaybackClock(10.0)
     c.play(100.0)
@@ -93,7 +128,8 @@ def test_replay_in_the_browser_plays_pauses_and_seeks(recorded, hdt, browser):
         page.get_by_text("Nothing here moves an arm").wait_for(timeout=30_000)
         # Nothing to drag in a replay: the target is axes, not a gizmo with handles.
         assert isinstance(viewer.scene.gizmo, viser.FrameHandle)
-        assert viewer.time_slider.max == slider_end_s(run.duration_s) >= run.duration_s
+        (panel,) = viewer.panels.values()  # the tab's own
+        assert panel.time_slider.max == slider_end_s(run.duration_s) >= run.duration_s
         # Playing: time goes on and the arm drawn is the one recorded at that time.
         wait_for(page, lambda: viewer.shown is not None and viewer.shown.time_s > 2.0, 15)
         page.get_by_role("button", name="Pause").click()
