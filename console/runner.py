@@ -40,7 +40,7 @@ from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, RobotSettings, build_robot
 from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
-from console.runtime.priority import LOOP_NICE
+from console.runtime.priority import LOOP_NICE, freeze_startup_heap
 from console.runtime.trials import TrialKeeper, operator_name
 from console.runtime.watch import Watch
 from console.web.origin import is_loopback
@@ -277,6 +277,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
         foxglove = FoxgloveLive(robot, lambda: live_frame(loop.snapshot()),
                                 options.foxglove_port, allow_origins=options.allow_origins)
         print(f"foxglove at {foxglove.url}", file=out, flush=True)
+    freeze_startup_heap()
     loop.start()
     ended_at: float | None = None
     try:
@@ -339,6 +340,7 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
     keeper = TrialKeeper(loop, robot.name, options.input_spec,
                          TrialResults(trial.sessions) if trial.sessions is not None else None,
                          auto_start=trial.spec, operator=operator_name(trial.operator))
+    freeze_startup_heap()
     loop.start()
     record: TrialRecord | None = None
     ended_at: float | None = None

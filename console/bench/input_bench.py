@@ -1,8 +1,9 @@
 """The control loop's rate against hostile Leap services: ``python -m console bench input``.
 
 Side by side in one run, the same control loop (the HDT-style arm, the adaptive preset, the
-servo model, ``--input leap`` through the real service client) for ``seconds`` against each
-of these services, each a process of its own on loopback:
+servo model, ``--input leap`` through the real service client, its start-up heap frozen as
+a headless console's is) for ``seconds`` against each of these services, each a process of
+its own on loopback:
 
 - ``quiet``: a bundled recording (``rollAndPitchCropped``) at its recorded rate (~115 Hz);
 - ``hands_10000``: frames of 10 000 hands (1.9 MB each) at 10 Hz (the issue's probe);
@@ -13,8 +14,9 @@ of these services, each a process of its own on loopback:
 
 The quiet windows alternate with the hostile ones (quiet, hostile, quiet, ...), so that a
 slower machine for a while shows in both. Late ticks: ticks that started more than half a
-period after their slot (the loop's own count). Target: each hostile window's late
-fraction within 0.5 points of the quiet windows' median.
+period after their slot (the loop's own count). Target: each hostile service's median late
+fraction (over ``runs`` windows) within 0.5 points of the quiet windows' median; a single
+window on a shared VM varies by more than that (quiet windows alone: 0 to 3.9 % here).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from console.inputs.replay import load_leap_recording, recording_path
 from console.params import Params
 from console.robots.config import Robot
 from console.runner import RunOptions, make_loop
+from console.runtime.priority import freeze_startup_heap
 from console.ui.ports import free_port
 
 HOSTILE = ("hands_10000", "hands_300", "deep", "flood")
@@ -97,6 +100,7 @@ def _window(robot: Robot, kind: str, seconds: float) -> dict[str, Any]:
         source = LeapServiceSource(f"ws://127.0.0.1:{port}/v6.json")
         loop = make_loop(robot, Params(), RunOptions(input_spec="leap", auto_start=True),
                          source)
+        freeze_startup_heap()  # as the headless console and the loop process do
         loop.start()
         time.sleep(1.0)  # connected, settled
         ticks0, late0 = loop.ticks, len(loop.late_log)
@@ -126,12 +130,15 @@ def run_input_bench(robot: Robot, seconds: float = 10.0, runs: int = 1,
             windows.append(_window(robot, "quiet", seconds))
             windows.append(_window(robot, kind, seconds))
     windows.append(_window(robot, "quiet", seconds))
-    quiet = [w["late_tick_fraction"] for w in windows if w["service"] == "quiet"]
-    quiet_median = float(np.median(quiet))
-    worst = {kind: max(w["late_tick_fraction"] for w in windows if w["service"] == kind)
-             for kind in services}
+    def late(kind: str) -> list[float]:
+        return [w["late_tick_fraction"] for w in windows if w["service"] == kind]
+
+    quiet_median = float(np.median(late("quiet")))
+    medians = {kind: round(float(np.median(late(kind))), 5) for kind in services}
     return {"robot": robot.name, "window_s": seconds, "windows": windows,
             "quiet_late_fraction_median": round(quiet_median, 5),
-            "worst_late_fraction": worst,
-            "target": "each hostile window within 0.5 points of the quiet median",
-            "target_holds": all(v - quiet_median <= 0.005 for v in worst.values())}
+            "quiet_late_fraction_max": round(max(late("quiet")), 5),
+            "late_fraction_median": medians,
+            "worst_late_fraction": {kind: max(late(kind)) for kind in services},
+            "target": "each hostile service's median within 0.5 points of the quiet median",
+            "target_holds": all(v - quiet_median <= 0.005 for v in medians.values())}

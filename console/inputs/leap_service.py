@@ -18,7 +18,8 @@ lock, not jump, through the same state machine.
 A hostile or broken service cannot slow the loop or stop the input: a frame larger than a
 real one is dropped unread (``leap.MAX_FRAME_BYTES``; over ``MAX_MESSAGE_BYTES`` the
 connection is dropped, and made again), more than ``FRAMES_PER_S`` frames a second are
-dropped unread, each counted by reason (``counts``) and said; anything a message makes the
+dropped unread (and the socket read no faster, so that a flood waits in it), each counted
+by reason (``counts``) and said; anything a message makes the
 client raise is counted and said, and the client goes on (and reconnects, when it was the
 connection's).
 """
@@ -54,10 +55,12 @@ PROTOCOL_VERSION = 6
 BACKOFF_START_S = 0.25
 BACKOFF_MAX_S = 4.0
 GREETING_TIMEOUT_S = 2.0
-QUEUE_FRAMES = 512  # about 4 s of frames; older ones go first if the loop stalls
+# The newest frames a tick takes (about 0.13 s of a Leap's; older ones go first when the
+# loop stalls): a tick's work stays that of a few frames whatever comes.
+QUEUE_FRAMES = 16
 MAX_MESSAGE_BYTES = 1 << 20  # larger: the connection is dropped before the message is read
-FRAMES_PER_S = 400.0  # a Leap streams 90-200 frames a second
-FRAMES_BURST = 400
+FRAMES_PER_S = 250.0  # a Leap streams 90-200 frames a second
+FRAMES_BURST = 60
 
 
 @dataclass(frozen=True)
@@ -109,9 +112,13 @@ class LeapServiceSource:
         self._thread.join(timeout=3)
 
     def counts(self) -> dict[str, int]:
-        """Frames received, and messages dropped unread by reason."""
+        """Frames received, and messages dropped unread by reason (and frames a stalled
+        loop never took, the oldest first)."""
         with self._lock:
-            return {"frames": self._frames, **self.dropped}
+            out = {"frames": self._frames, **self.dropped}
+        if self.queue.dropped:
+            out["queue_overflow"] = self.queue.dropped
+        return out
 
     @property
     def status(self) -> LeapStatus:
@@ -169,6 +176,14 @@ class LeapServiceSource:
                               message="connected to the Leap service; waiting for frames")
                     backoff = BACKOFF_START_S
                     async for message in ws:
+                        if not self._bucket.take():
+                            # Over the rate: dropped, and nothing more is read for a
+                            # token's time, so a flood waits in the socket (the sender
+                            # is slowed by TCP itself) rather than costing this thread,
+                            # and the control thread beside it, every message.
+                            self._drop("flood")
+                            await asyncio.sleep(1.0 / FRAMES_PER_S)
+                            continue
                         try:
                             self._receive(message)
                         except Exception as exc:  # one message's fault: counted, said
@@ -202,12 +217,9 @@ class LeapServiceSource:
             backoff = min(backoff * 2, BACKOFF_MAX_S)
 
     def _receive(self, message: str | bytes) -> None:
-        # Bounded before anything is read: the size, then the rate.
+        # Bounded before anything is read (the rate was, by the connection's loop).
         if len(message) > MAX_FRAME_BYTES:
             self._drop("frame_too_large")
-            return
-        if not self._bucket.take():
-            self._drop("flood")
             return
         text = message if isinstance(message, str) else message.decode("utf-8", "replace")
         kind, detail = _classify(text)

@@ -42,7 +42,7 @@ from console.links.camera import CameraFrame
 from console.pipeline.controller import Command, TickResult
 from console.runtime import inbox
 from console.runtime.loop import LoopReport, Snapshot
-from console.runtime.priority import raise_priority
+from console.runtime.priority import freeze_startup_heap, raise_priority
 from console.runtime.snapshot_channel import (
     SLOT_BYTES,
     SnapshotReader,
@@ -173,6 +173,7 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
                     os.write(camera.ready.fileno(), b"\0")
 
     loop.on_tick = publish
+    freeze_startup_heap()
     loop.start()
     orphaned_at: float | None = None
     try:
@@ -201,10 +202,11 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
                     break
     finally:
         report = loop.stop()
-        if watch_socket is not None:
-            watch_socket.close()
         with contextlib.suppress(OSError):  # the UI is gone: the recording says what happened
             results_out.send(("stopped", report))
+        if watch_socket is not None:
+            with contextlib.suppress(Exception):  # (the report is out already)
+                watch_socket.close()
 
 
 class LoopProcess:

@@ -16,6 +16,7 @@ The UI process, the browser's peer, is left as it is.
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 
@@ -67,3 +68,16 @@ def raise_thread_priority() -> str:
         return "nice"
     except (AttributeError, OSError):
         return "default"
+
+
+def freeze_startup_heap() -> int:
+    """Move everything built so far (the robot's models, the compiled IK, the libraries)
+    out of the garbage collector's sight: how many objects. A full collection walks every
+    tracked object, and in a loop process that holds Pinocchio, numba and NumPy it stalled
+    the control thread past a period whenever an input made many short-lived objects
+    (measured: frames of 300 hands at 100 Hz cost 1.2-1.6 % of the ticks, skipped; with the
+    start-up heap frozen, none). Objects made later are collected as ever. For a process of
+    its own (the loop's, a headless console's): frozen objects are never collected."""
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()

@@ -5,6 +5,7 @@ be listening, or an error saying why, before the constructor returns; stopped on
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import ssl
 import threading
 from collections.abc import Awaitable, Callable
@@ -43,7 +44,8 @@ class ServerThread:
 
     def close(self) -> None:
         if self.loop is not None and self._stop is not None:
-            self.loop.call_soon_threadsafe(self._stop.set)
+            with contextlib.suppress(RuntimeError):  # its loop has ended already
+                self.loop.call_soon_threadsafe(self._stop.set)
         self._thread.join(timeout=3)
 
     def _run(self) -> None:

@@ -82,7 +82,7 @@ def test_input_bench_runs_the_loop_against_a_hostile_service_beside_a_real_one()
     hostile = out["windows"][1]
     assert hostile["ticks"] > 60 and hostile["rejected_frames"].get("too_many_hands", 0) > 0
     assert out["windows"][0]["final_state"] in ("running", "unreachable")
-    assert set(out["worst_late_fraction"]) == {"hands_300"}
+    assert set(out["late_fraction_median"]) == {"hands_300"}
 
 
 def test_fidelity_bench_measures_both_presets_on_every_stream():
