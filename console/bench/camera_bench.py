@@ -31,6 +31,7 @@ import numpy as np
 from console.bench.browser import launch
 from console.bench.ui_bench import _late_in, _read_report, _start_console, _stop
 from console.robots.config import Robot
+from console.ui.ports import free_port
 
 WATCH = """() => {
   window.__raf = 0;
@@ -56,12 +57,10 @@ def _stat(values: list[float]) -> dict[str, float] | None:
 
 def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
             browser, fixed_dpr: float | None = None) -> dict:
-    from console.ui.ports import free_port
 
     port = free_port()
     report = Path(tempfile.mkdtemp()) / "report.json"
-    extra = ["--sim", "mujoco", "--web-port", str(free_port()),
-             "--camera-port", str(free_port())]
+    extra = ["--sim", "mujoco"]
     if not camera:
         extra.append("--no-camera")
     proc, _ = _start_console(robot, port, rate_hz, report, extra)

@@ -43,7 +43,7 @@ from console.params import Params
 from console.pipeline.states import State
 from console.robots.config import Robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 
 
 def flood_address(k: int) -> str:
@@ -155,8 +155,8 @@ def _run_frozen(robot: Robot, presses: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         console = subprocess.Popen(
             [sys.executable, "-m", "console", "--robot", robot.name, "--input", "gizmo",
-             "--token", token, "--port", str(port), "--watch-port", str(watch_port),
-             "--web-port", str(free_port()), "--camera-port", str(free_port()),
+             "--token", token, "--port", str(port), *spare_port_args(),
+             "--watch-port", str(watch_port),
              "--sessions", tmp], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         operator: ViserWire | None = None
         try:

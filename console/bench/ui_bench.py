@@ -35,6 +35,7 @@ import numpy as np
 from console.bench.browser import WsRecorder, launch
 from console.robots.config import Robot
 from console.runtime.loop import LATE_FRACTION
+from console.ui.ports import free_port, spare_port_args
 
 PROBE = "/latency_probe"
 START_TIMEOUT_S = 60.0
@@ -58,7 +59,7 @@ def _start_console(robot: Robot, port: int, rate_hz: float, report: Path,
     """The console process, and its control loop's process id."""
     cmd = [sys.executable, "-m", "console", "--robot", robot.name, "--input", "demo",
            "--port", str(port), "--rate", str(rate_hz), "--report", str(report),
-           *(extra or [])]
+           *spare_port_args(), *(extra or [])]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + START_TIMEOUT_S
     assert proc.stdout is not None
@@ -125,7 +126,6 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
     one console; then the stall; then, in a second console, ``crashes`` loop kills."""
     from playwright.sync_api import sync_playwright
 
-    from console.ui.ports import free_port
 
     period = 1.0 / rate_hz
     baseline = machine_stalls(5.0, LATE_FRACTION * period)
@@ -207,7 +207,6 @@ def _crash_detection(robot: Robot, rate_hz: float, crashes: int) -> dict:
     browser; restart from the page (which comes back locked) and again."""
     from playwright.sync_api import sync_playwright
 
-    from console.ui.ports import free_port
 
     port = free_port()
     report = Path(tempfile.mkdtemp()) / "report.json"

@@ -25,3 +25,10 @@ def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+def spare_port_args(host: str = "127.0.0.1") -> list[str]:
+    """``--web-port``, ``--camera-port`` and ``--watch-port`` on free ports, for the benches
+    and tests that start a console beside others (each has a fixed default)."""
+    return ["--web-port", str(free_port(host)), "--camera-port", str(free_port(host)),
+            "--watch-port", str(free_port(host))]

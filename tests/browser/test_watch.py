@@ -15,7 +15,7 @@ from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 from tests.browser_tabs import VIEW, wait_for
 from tests.processes import Proc
 
@@ -104,8 +104,7 @@ def test_a_frozen_tab_holds_the_arm_and_escape_in_a_text_field_stops_it(browser,
 
 def test_the_stop_button_reaches_the_loop_while_the_ui_process_is_frozen(browser, tmp_path):
     port = free_port()
-    proc = Proc(["--input", "demo", "--port", str(port), "--watch-port", str(free_port()),
-                 "--web-port", str(free_port()), "--camera-port", str(free_port()),
+    proc = Proc(["--input", "demo", "--port", str(port), *spare_port_args(),
                  "--sessions", str(tmp_path)])
     page = browser.new_page(viewport=VIEW)
     stopped = False

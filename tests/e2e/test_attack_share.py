@@ -14,7 +14,7 @@ import requests
 import viser._messages as vm
 
 from console.bench.viser_wire import ViserWire
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 from tests.consoles import eventually
 from tests.processes import Proc
 
@@ -60,8 +60,7 @@ def test_no_client_can_make_the_console_publish_itself():
 
         port = free_port()
         env = {**os.environ, "HTTPS_PROXY": proxy, "https_proxy": proxy}
-        console = Proc(["--input", "gizmo", "--port", str(port), "--web-port",
-                        str(free_port())], env=env)
+        console = Proc(["--input", "gizmo", "--port", str(port), *spare_port_args()], env=env)
         try:
             console.wait_for("console at", 60)
             wire = ViserWire(f"http://127.0.0.1:{port}")

@@ -31,7 +31,7 @@ from console.runtime.snapshot_channel import (
     SnapshotWriter,
     buffer_size,
 )
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 from tests.consoles import eventually, running_console, signed_in, state, tab
 from tests.processes import Proc
 
@@ -217,9 +217,7 @@ def test_a_crashed_ui_leaves_the_arm_paused(tmp_path):
     recording = tmp_path / "run.mcap"
     port = free_port()
     console = Proc(["--input", "demo", "--port", str(port), "--record", str(recording),
-                    "--sessions", str(tmp_path / "sessions"), "--watch-port",
-                    str(free_port()), "--web-port", str(free_port()),
-                    "--camera-port", str(free_port())])
+                    "--sessions", str(tmp_path / "sessions"), *spare_port_args()])
     operator = None
     try:
         console.wait_for("console at", 90)

@@ -15,15 +15,14 @@ import numpy as np
 from console.bench.viser_wire import ViserWire
 from console.pipeline.states import State
 from console.recording.recorded_run import RecordedRun
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 from tests.consoles import eventually
 from tests.processes import Proc
 
 
 def _console(tmp: Path, *extra: str) -> tuple[Proc, str]:
     port = free_port()
-    proc = Proc(["--input", "demo", "--port", str(port), "--watch-port", str(free_port()),
-                 "--web-port", str(free_port()), "--camera-port", str(free_port()),
+    proc = Proc(["--input", "demo", "--port", str(port), *spare_port_args(),
                  "--sessions", str(tmp / "sessions"), "--record", str(tmp / "run.mcap"),
                  *extra])
     proc.wait_for("console at http://", 120)

@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 from console.recording.recorded_run import RecordedRun
-from console.ui.ports import free_port
+from console.ui.ports import free_port, spare_port_args
 from tests.processes import Proc
 
 
@@ -22,7 +22,7 @@ def headless(path) -> list[str]:
 
 
 def browser_console(path) -> list[str]:
-    return ["--input", "demo", "--port", str(free_port()), "--web-port", str(free_port()),
+    return ["--input", "demo", "--port", str(free_port()), *spare_port_args(),
             "--record", str(path)]
 
 
