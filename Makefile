@@ -7,17 +7,24 @@ STAMP := $(VENV)/.installed
 VENDOR := web_assets/vendor/.built
 IK_COMPILED := $(VENV)/.ik_compiled
 
-.PHONY: setup gl browser run headless test quick lint bench clean
+.PHONY: setup gl browser run headless test quick lint docs lock bench clean
 
 setup: $(STAMP) $(VENDOR) $(IK_COMPILED) gl
 
-# Reinstall only when the project's dependency list changes.
-$(STAMP): pyproject.toml
+# Every package at the version in requirements.lock (what CI got), then the project itself;
+# again only when the lock or the project's dependency list changes. `make lock` renews it.
+$(STAMP): pyproject.toml requirements.lock
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -r requirements.lock
+	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
+
+# The lock, resolved again from pyproject.toml (newest versions allowed; then make test).
+lock: $(STAMP)
+	$(PY) -m uv pip compile pyproject.toml --extra test --extra docs --python-version 3.11 \
+		--python-platform x86_64-manylinux_2_28 --upgrade --quiet -o requirements.lock
 
 # The IK's compiled descent (numba), built into its cache beside the source now, so that
 # the first console does not spend seconds compiling it.
@@ -57,16 +64,27 @@ run: setup
 headless: setup
 	$(PY) -m console --headless --input demo --auto-start --duration 20
 
-test: setup browser lint
-	$(PY) -m pytest -q
+# The unit, slow and socket tests on two workers; then the process and browser tests one at
+# a time (two at once on a 2-core machine miss their timing: docs/decisions/0006).
+# CONSOLE_UNIT_GUARD: an unmarked test that opens a socket fails, named (docs/testing.md).
+UNIT := not browser and not process
+test: setup browser lint docs
+	CONSOLE_UNIT_GUARD=1 $(PY) -m pytest -q -n 2 -m "$(UNIT)"
+	$(PY) -m pytest -q -m "browser or process"
 
-# The quick inner loop: unit and property tests, no browser and no processes.
+# The quick inner loop (about a minute): unit and property tests, no sockets or processes,
+# the properties on a tenth of their draws.
 quick: setup
-	$(PY) -m pytest -q -m "not browser and not process"
+	CONSOLE_UNIT_GUARD=1 HYPOTHESIS_PROFILE=quick $(PY) -m pytest -q -n 2 \
+		-m "$(UNIT) and not socket and not slow"
 
 lint: setup
 	$(PY) -m ruff check console tests robot_description
 	$(PY) -m mypy
+
+# The documentation site (docs/, mkdocs.yml) into build/site; --strict: a broken link fails.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
 
 bench: setup
 	$(PY) -m console bench ik --robot hdt_adroit --n 2000 --json

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -45,88 +45,229 @@ class OutputLimit(StrEnum):
     JERK = "jerk"  # speed, acceleration and jerk limited (ruckig)
 
 
+FOLDERS = ("Hand input filters", "Inverse kinematics", "Output smoothing", "Safety")
+"""The panel's tuning folders, in order, one per stage of the pipeline (and safety)."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """The values a parameter may take: ``low`` and ``high`` inclusive unless ``open_low``
+    (``>``) or ``open_high`` (``<``); ``None`` for no bound."""
+
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+
+    def refusal(self, name: str, value: float, integer: bool = False) -> str | None:
+        """Why ``value`` is refused, or None."""
+        low_ok = self.low is None or (value > self.low if self.open_low else value >= self.low)
+        high_ok = self.high is None or (value < self.high if self.open_high
+                                        else value <= self.high)
+        if low_ok and high_ok:
+            return None
+        return f"{name} must be {self.text(integer)}, got {value!r}"
+
+    def text(self, integer: bool = False) -> str:
+        if self.high is None:
+            return f"{'>' if self.open_low else '>='} {self.low:g}"
+        kind = "an integer in " if integer else "in "
+        return (f"{kind}{'(' if self.open_low else '['}{self.low:g}, {self.high:g}"
+                f"{')' if self.open_high else ']'}")
+
+
+POSITIVE = Rule(0.0, open_low=True)
+NON_NEGATIVE = Rule(0.0)
+FRACTION = Rule(0.0, 1.0, open_low=True)  # (0, 1]
+UNIT_INTERVAL = Rule(0.0, 1.0)  # [0, 1]
+WINDOW = Rule(1, 100)
+ANY = Rule()
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """What the panel, the validation and the docs say of one parameter: its one source.
+
+    ``label`` is the control's name in the panel; ``unit`` its SI unit ("" for a pure
+    number); ``low``, ``high`` and ``step`` the slider's range (a narrower one than
+    ``rule``, which is what a settings file or ``--set`` may give); ``folder`` one of
+    ``FOLDERS`` (None: at the top of Tuning)."""
+
+    label: str
+    help: str
+    folder: str | None
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    step: float | None = None
+    rule: Rule = ANY
+
+
+def _param(default: Any, label: str, help: str, folder: str | None, unit: str = "",
+           slider: tuple[float, float, float] | None = None, rule: Rule = ANY) -> Any:
+    low, high, step = slider if slider is not None else (None, None, None)
+    info = ParamInfo(label, help, folder, unit, low, high, step, rule)
+    return field(default=default, metadata={"info": info})
+
+
+_HAND, _IK, _OUT, _SAFE = FOLDERS
+
+
 @dataclass(frozen=True)
 class Params:
-    # The hand the operator drives with (the other is ignored; a left hand is read
-    # mirrored, so that the same motion of either hand asks the same of the arm).
-    operating_hand: OperatingHand = OperatingHand.RIGHT
-    # Mapping (SPEC stage 2)
-    scale_m_per_mm: float = 0.005
-    # Input stabilisation (stage 3): the study's dead band and moving mean, then the One
-    # Euro filter (cut-offs in Hz; beta in Hz per m/s of tool speed, and per rad/s).
-    deadband_position_m: float = 0.0
-    deadband_orientation_rad: float = 0.0
-    mean_window: int = 1
-    one_euro: bool = True
-    one_euro_min_cutoff_hz: float = 0.2
-    one_euro_beta: float = 250.0
-    one_euro_d_cutoff_hz: float = 1.0
-    one_euro_rot_min_cutoff_hz: float = 0.5
-    one_euro_rot_beta: float = 4.0
-    # The tracker's measured noise taken off the speed the cut-off sees, in its standard
-    # deviations (0: the paper's filter), and the play after the filter widened to this
-    # many of the filter's own leftover noise (0: the fixed play only).
-    one_euro_noise_floor: float = 2.0
-    play_noise_sigmas: float = 8.0
-    # Extrapolate the filtered target along its filtered speed by this long (0: off).
-    prediction_s: float = 0.0125
-    # After the One Euro filter: play (a dead band that drags, never jumps) on the
-    # target's position (m) and rotation (rad); 0: none.
-    play_position_m: float = 0.0
-    play_orientation_rad: float = 0.0
-    # Inverse kinematics (stage 4)
-    solve_mode: SolveMode = SolveMode.SPEED
-    position_only: bool = False
-    ik_budget_s: float = 0.005
-    ik_tolerance: float = 1e-5
-    # Out of reach: follow the nearest pose the IK reaches (off: the study's freeze), and
-    # spend at most this on each such tick, starting from the last nearest pose.
-    follow_nearest: bool = True
-    ik_budget_unreachable_s: float = 0.0002
-    # Output stabilisation (stage 5): alpha-beta and median (the study's), then the way to
-    # the goal: speed-limited, or speed, acceleration (and jerk) limited. Each limit is
-    # capped by the robot's own (robot.toml).
-    alpha: float = 1.0
-    beta: float = 0.0
-    sample_time_s: float = 0.5
-    median_window: int = 1
-    output_limit: OutputLimit = OutputLimit.ACCELERATION
-    velocity_limit_rad_s: float = 0.5
-    acceleration_limit_rad_s2: float = 10.0
-    jerk_limit_rad_s3: float = 200.0
-    # A solution that moves any joint further than this is a "large jump": the arm goes
-    # there along a straight line in joint space at the reduced speed below.
-    jump_threshold_rad: float = 0.6
-    jump_speed_fraction: float = 0.5
-    # Singularity handling: slow down past the first condition number, refuse past the second.
-    singularity_slow_cond: float = 60.0
-    singularity_stop_cond: float = 250.0
-    # Collision safety: the distance between any two parts (links, keep-out volumes) at
-    # which steps towards each other are scaled down, and at which the arm holds.
-    collision_check: bool = True
-    collision_slow_distance_m: float = 0.05
-    collision_stop_distance_m: float = 0.01
-    # Operator states
-    lock_radius_m: float = 0.07
-    hand_lost_timeout_s: float = 0.25
-    min_confidence: float = 0.1
-    # Input validation: a palm faster than this between two frames is not a hand.
-    max_palm_speed_m_s: float = 5.0
-    # The link: no measured state for this long is a lost link (hold; lock on return).
-    link_timeout_s: float = 0.5
-    # The browser console: the tab in control showing nothing fresher than this, the arm
-    # holds (lock when seen again). A page drawing the 3D view in software, on a machine
-    # with no GPU and busy, shows state up to about 0.7 s old (measured): raise it there.
-    view_timeout_s: float = 1.0
-    # A measured joint further than this from its command for longer than the time after
-    # it is a tracking fault (the arm is stuck or pushed): hold where it is.
-    tracking_tolerance_rad: float = 0.3
-    tracking_fault_s: float = 0.5
-    # A measured pose further than this from the command (the arm back after a lost link,
-    # or a tracking fault this large) is never adopted silently: nothing is sent until the
-    # operator has checked the arm. An arm stopped short by an obstacle is a few tenths
-    # of a radian off when the fault fires; another arm, or a forged state, is not.
-    pose_mismatch_rad: float = 0.8
+    """Every tunable of the control path; the fields are in the panel's order. Each
+    field's ``ParamInfo`` (``param_info``) says its label, unit, ranges, folder and help."""
+
+    # At the top of Tuning: what an operator changes first.
+    scale_m_per_mm: float = _param(
+        0.005, "Scale (m per mm)", "Tool motion per millimetre of hand motion.", None,
+        "m/mm", (0.0005, 0.02, 0.0005), POSITIVE)
+    # Hand input (pipeline stages 1-3).
+    operating_hand: OperatingHand = _param(
+        OperatingHand.RIGHT, "Operating hand",
+        "The hand that drives; the other is ignored, and a left hand is read mirrored.",
+        _HAND)
+    min_confidence: float = _param(
+        0.1, "Minimum confidence", "Hands the tracker is less sure of than this are ignored.",
+        _HAND, "", (0.0, 1.0, 0.05), UNIT_INTERVAL)
+    max_palm_speed_m_s: float = _param(
+        5.0, "Max palm speed (m/s)", "A palm faster than this between two frames is not a "
+        "hand (the frame is refused).", _HAND, "m/s", (0.5, 20.0, 0.5), POSITIVE)
+    hand_lost_timeout_s: float = _param(
+        0.25, "Hand lost after (s)", "No hand for this long holds the arm (hand lost).",
+        _HAND, "s", (0.05, 2.0, 0.05), POSITIVE)
+    deadband_position_m: float = _param(
+        0.0, "Dead band, position (m)", "The study's dead band: target moves smaller than "
+        "this are ignored (0: off).", _HAND, "m", (0.0, 0.05, 0.001), NON_NEGATIVE)
+    deadband_orientation_rad: float = _param(
+        0.0, "Dead band, orientation (rad)", "The same for the target's rotation (0: off).",
+        _HAND, "rad", (0.0, 0.3, 0.005), NON_NEGATIVE)
+    mean_window: int = _param(
+        1, "Mean window", "The study's moving mean over this many frames (1: off).",
+        _HAND, "frames", (1, 20, 1), WINDOW)
+    one_euro: bool = _param(
+        True, "One Euro filter", "The One Euro filter on the target (cut-off rising with "
+        "the hand's speed).", _HAND)
+    one_euro_min_cutoff_hz: float = _param(
+        0.2, "One Euro: min cut-off (Hz)", "The filter's cut-off with the hand at rest: "
+        "lower is stiller, slower.", _HAND, "Hz", (0.05, 10.0, 0.05), POSITIVE)
+    one_euro_beta: float = _param(
+        250.0, "One Euro: beta (Hz per m/s)", "How fast the cut-off rises with the tool's "
+        "speed: higher follows sooner.", _HAND, "Hz/(m/s)", (0.0, 500.0, 1.0), NON_NEGATIVE)
+    one_euro_d_cutoff_hz: float = _param(
+        1.0, "One Euro: speed cut-off (Hz)", "The cut-off of the speed estimate the filter "
+        "adapts to.", _HAND, "Hz", (0.1, 10.0, 0.1), POSITIVE)
+    one_euro_rot_min_cutoff_hz: float = _param(
+        0.5, "One Euro: min cut-off, turning (Hz)", "The cut-off at rest for the target's "
+        "rotation.", _HAND, "Hz", (0.05, 10.0, 0.05), POSITIVE)
+    one_euro_rot_beta: float = _param(
+        4.0, "One Euro: beta, turning (Hz per rad/s)", "How fast the rotation's cut-off "
+        "rises with turning speed.", _HAND, "Hz/(rad/s)", (0.0, 100.0, 0.5), NON_NEGATIVE)
+    one_euro_noise_floor: float = _param(
+        2.0, "One Euro: noise floor (sigmas)", "The tracker's measured noise, in standard "
+        "deviations, taken off the speed the cut-off sees (0: the paper's filter).", _HAND,
+        "sigmas", (0.0, 6.0, 0.25), NON_NEGATIVE)
+    play_noise_sigmas: float = _param(
+        8.0, "Play: leftover noise (sigmas)", "The play after the filter widened to this "
+        "many of the filter's leftover noise (0: the fixed play only).", _HAND, "sigmas",
+        (0.0, 12.0, 0.5), NON_NEGATIVE)
+    play_position_m: float = _param(
+        0.0, "Play, position (m)", "A dead band that drags, never jumps, on the filtered "
+        "position (0: none).", _HAND, "m", (0.0, 0.02, 0.0005), NON_NEGATIVE)
+    play_orientation_rad: float = _param(
+        0.0, "Play, orientation (rad)", "The same on the filtered rotation (0: none).",
+        _HAND, "rad", (0.0, 0.2, 0.005), NON_NEGATIVE)
+    prediction_s: float = _param(
+        0.0125, "Prediction (s)", "Extrapolate the filtered target along its filtered "
+        "speed by this long (0: off).", _HAND, "s", (0.0, 0.2, 0.005), NON_NEGATIVE)
+    # Inverse kinematics (pipeline stage 4).
+    solve_mode: SolveMode = _param(
+        SolveMode.SPEED, "IK solve mode", "TRAC-IK's solve types: the first solution, the "
+        "nearest to the joints, or the most manipulable.", _IK)
+    position_only: bool = _param(
+        False, "Position only IK", "Solve for the tool's position only, not its rotation.",
+        _IK)
+    follow_nearest: bool = _param(
+        True, "Out of reach: follow the nearest pose", "Out of reach, follow the nearest "
+        "pose the IK reaches (off: the study's freeze).", _IK)
+    ik_budget_s: float = _param(
+        0.005, "IK time budget (s)", "The most one tick's solve may take.", _IK, "s",
+        (0.001, 0.02, 0.001), POSITIVE)
+    ik_budget_unreachable_s: float = _param(
+        0.0002, "IK budget out of reach (s)", "The most a tick out of reach spends, from "
+        "the last nearest pose.", _IK, "s", (0.0001, 0.02, 0.0001), POSITIVE)
+    ik_tolerance: float = _param(
+        1e-5, "IK tolerance", "The pose error a solution must be within (metres and "
+        "radians, as one error vector's norm).", _IK, "m, rad", (1e-6, 1e-3, 1e-6), POSITIVE)
+    singularity_slow_cond: float = _param(
+        60.0, "Singularity: slow from (cond)", "The Jacobian's condition number past which "
+        "the arm slows down.", _IK, "", (10, 500, 5), POSITIVE)
+    singularity_stop_cond: float = _param(
+        250.0, "Singularity: stop at (cond)", "The condition number past which a solution "
+        "is refused.", _IK, "", (20, 2000, 10), ANY)
+    # Output smoothing (pipeline stage 5): each limit is capped by the robot's own.
+    output_limit: OutputLimit = _param(
+        OutputLimit.ACCELERATION, "Output: limit", "How the command goes to each IK goal: "
+        "speed limited (the study's), speed and acceleration, or jerk limited too (ruckig).",
+        _OUT)
+    alpha: float = _param(
+        1.0, "Alpha", "The study's alpha-beta filter's position gain (1: off).", _OUT, "",
+        (0.05, 1.0, 0.05), FRACTION)
+    beta: float = _param(
+        0.0, "Beta", "The alpha-beta filter's speed gain (0: off).", _OUT, "",
+        (0.0, 0.1, 0.001), NON_NEGATIVE)
+    sample_time_s: float = _param(
+        0.5, "Sample time (s)", "The alpha-beta filter's sample time (the study's 0.5 s).",
+        _OUT, "s", (0.05, 2.0, 0.05), POSITIVE)
+    median_window: int = _param(
+        1, "Median window", "The study's moving median over this many commands, per joint "
+        "(1: off).", _OUT, "ticks", (1, 21, 1), WINDOW)
+    velocity_limit_rad_s: float = _param(
+        0.5, "Velocity limit (rad/s)", "No joint faster than this (nor than the robot's "
+        "own).", _OUT, "rad/s", (0.05, 2.6, 0.05), POSITIVE)
+    acceleration_limit_rad_s2: float = _param(
+        10.0, "Acceleration limit (rad/s²)", "No joint accelerates faster than this (nor "
+        "than the robot's own).", _OUT, "rad/s²", (0.5, 50.0, 0.5), POSITIVE)
+    jerk_limit_rad_s3: float = _param(
+        200.0, "Jerk limit (rad/s³)", "With the jerk limit, the most jerk (nor than the "
+        "robot's own).", _OUT, "rad/s³", (10.0, 2000.0, 10.0), POSITIVE)
+    jump_threshold_rad: float = _param(
+        0.6, "Large jump (rad)", "A solution that moves any joint further than this is a "
+        "large jump, taken in a straight line at reduced speed.", _OUT, "rad",
+        (0.1, 3.0, 0.05), POSITIVE)
+    jump_speed_fraction: float = _param(
+        0.5, "Large jump speed (fraction)", "The reduced speed of a large jump, as a "
+        "fraction of the limit.", _OUT, "", (0.1, 1.0, 0.05), FRACTION)
+    # Safety.
+    lock_radius_m: float = _param(
+        0.07, "Lock radius (m)", "How close the hand must come to the lock sphere's centre "
+        "to take the arm.", _SAFE, "m", (0.01, 0.3, 0.005), POSITIVE)
+    collision_check: bool = _param(
+        True, "Collision check", "Slow down and stop short of the arm's own links, the "
+        "vehicle and keep-out volumes.", _SAFE)
+    collision_slow_distance_m: float = _param(
+        0.05, "Collision: slow within (m)", "Steps towards each other are scaled down "
+        "within this distance.", _SAFE, "m", (0.01, 0.2, 0.005), ANY)
+    collision_stop_distance_m: float = _param(
+        0.01, "Collision: stop at (m)", "At this distance the arm holds.", _SAFE, "m",
+        (0.0, 0.1, 0.001), NON_NEGATIVE)
+    link_timeout_s: float = _param(
+        0.5, "Link lost after (s)", "No measured state for this long is a lost link (hold; "
+        "lock on return).", _SAFE, "s", (0.05, 5.0, 0.05), POSITIVE)
+    view_timeout_s: float = _param(
+        1.0, "Tab in control unseen after (s)", "The tab in control showing nothing fresher "
+        "than this holds the arm (raise it where the view is drawn in software on a busy "
+        "machine: up to about 0.7 s old, measured).", _SAFE, "s", (0.2, 10.0, 0.1), POSITIVE)
+    tracking_tolerance_rad: float = _param(
+        0.3, "Tracking fault: error (rad)", "A measured joint further than this from its "
+        "command ...", _SAFE, "rad", (0.02, 1.5, 0.01), POSITIVE)
+    tracking_fault_s: float = _param(
+        0.5, "Tracking fault: for (s)", "... for longer than this is a tracking fault (the "
+        "arm is stuck or pushed): hold.", _SAFE, "s", (0.05, 5.0, 0.05), POSITIVE)
+    pose_mismatch_rad: float = _param(
+        0.8, "Measured pose refused beyond (rad)", "A measured pose further than this from "
+        "the command is never adopted silently: nothing is sent until the operator checks "
+        "the arm.", _SAFE, "rad", (0.1, 3.0, 0.05), POSITIVE)
 
     def validated(self) -> Params:
         """Return self, or raise ValueError naming the first bad field."""
@@ -134,34 +275,10 @@ class Params:
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
                 raise ValueError(f"{f.name} must be finite, got {v!r}")
-        positive = [
-            "scale_m_per_mm", "ik_budget_s", "ik_tolerance", "sample_time_s",
-            "velocity_limit_rad_s", "lock_radius_m", "hand_lost_timeout_s",
-            "max_palm_speed_m_s", "jump_threshold_rad", "singularity_slow_cond",
-            "link_timeout_s", "view_timeout_s", "tracking_tolerance_rad", "tracking_fault_s",
-            "pose_mismatch_rad", "one_euro_min_cutoff_hz", "one_euro_d_cutoff_hz",
-            "one_euro_rot_min_cutoff_hz", "ik_budget_unreachable_s",
-            "acceleration_limit_rad_s2", "jerk_limit_rad_s3",
-        ]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("deadband_position_m", "deadband_orientation_rad", "beta",
-                     "one_euro_beta", "one_euro_rot_beta", "prediction_s", "play_position_m",
-                     "play_orientation_rad", "one_euro_noise_floor", "play_noise_sigmas"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if not 0 < self.alpha <= 1:
-            raise ValueError(f"alpha must be in (0, 1], got {self.alpha!r}")
-        if not 0 < self.jump_speed_fraction <= 1:
-            raise ValueError("jump_speed_fraction must be in (0, 1]")
-        if not 0 <= self.min_confidence <= 1:
-            raise ValueError("min_confidence must be in [0, 1]")
-        for name in ("mean_window", "median_window"):
-            if not 1 <= getattr(self, name) <= 100:
-                raise ValueError(f"{name} must be an integer in [1, 100]")
-        if self.collision_stop_distance_m < 0:
-            raise ValueError("collision_stop_distance_m must be >= 0")
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                why = param_info(f.name).rule.refusal(f.name, v, isinstance(v, int))
+                if why is not None:
+                    raise ValueError(why)
         if self.collision_slow_distance_m <= self.collision_stop_distance_m:
             raise ValueError("collision_slow_distance_m must exceed collision_stop_distance_m")
         if self.singularity_stop_cond <= self.singularity_slow_cond:
@@ -222,7 +339,7 @@ def load_params(path: Path) -> Params:
 
 
 # The presets: the study's stages and values exactly, and the default (see the module's
-# docstring; the README says which to pick when, with ``bench fidelity``'s figures).
+# docstring; docs/benchmarks.md says which to pick when, with ``bench fidelity``'s figures).
 STUDY = Params(
     deadband_position_m=0.009, deadband_orientation_rad=0.05, mean_window=4,
     one_euro=False, one_euro_noise_floor=0.0, play_noise_sigmas=0.0, prediction_s=0.0,
@@ -236,3 +353,14 @@ PRESETS: dict[str, Params] = {"adaptive": Params(), "study": STUDY}
 def preset_name(params: Params) -> str:
     """The preset these parameters are, or "custom"."""
     return next((name for name, p in PRESETS.items() if p == params), "custom")
+
+
+def param_info(name: str) -> ParamInfo:
+    """What the panel, the validation and the docs say of parameter ``name``."""
+    info = _INFO.get(name)
+    if info is None:
+        raise KeyError(f"no parameter {name!r}")
+    return info
+
+
+_INFO: dict[str, ParamInfo] = {f.name: f.metadata["info"] for f in fields(Params)}

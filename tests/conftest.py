@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -12,7 +13,9 @@ from console.robots import Robot, load_robot
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
-settings.load_profile("ci")
+# `make quick`: the same properties on fewer examples (make test runs them all).
+settings.register_profile("quick", parent=settings.get_profile("ci"), max_examples=10)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture(scope="session")
 def leap_dir() -> Path:
@@ -44,8 +47,10 @@ def browser() -> Iterator[object]:
 
 
 # Markers by where a test lives: tests/browser/ drives Debian's Chromium, tests/e2e/ runs
-# real console, link or loop processes. `pytest -m "not browser and not process"` is the
-# quick inner loop (unit and property tests only).
+# real console, link or loop processes; `@pytest.mark.socket` marks the rest that open
+# sockets or Zenoh sessions (servers in the test's own process). `make quick` runs what is
+# left: unit and property tests, with sockets and Zenoh sessions refused (a test that opens
+# one fails, named, until it is marked).
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         parts = Path(str(item.path)).parts
@@ -53,3 +58,30 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.browser)
         if "e2e" in parts or "browser" in parts:
             item.add_marker(pytest.mark.process)
+
+
+class SocketInQuickTier(RuntimeError):
+    pass
+
+
+@pytest.fixture(autouse=True)
+def _no_sockets_in_the_quick_tier(request: pytest.FixtureRequest,
+                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """With CONSOLE_UNIT_GUARD=1 (`make quick`, and the first half of `make test`), a test
+    not marked socket, process or browser may not open a socket or a Zenoh session: the
+    quick tier stays unit-only however tests are added."""
+    import socket
+
+    import zenoh
+
+    if os.environ.get("CONSOLE_UNIT_GUARD") != "1":
+        return
+    if any(request.node.get_closest_marker(m) for m in ("socket", "process", "browser")):
+        return
+    name = request.node.nodeid
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise SocketInQuickTier(f"{name} opens a socket: mark it @pytest.mark.socket")
+
+    monkeypatch.setattr(socket.socket, "__init__", refuse)
+    monkeypatch.setattr(zenoh, "open", refuse)

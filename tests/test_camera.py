@@ -128,6 +128,7 @@ def test_the_rendered_camera_sees_the_arm_move():
     assert changed > 0.01, changed  # the arm moved in the picture
 
 
+@pytest.mark.socket
 def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
     import zenoh
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from console.pipeline.camera_projection import CameraPoseError, PinholeCamera
 from console.robots.config import load_robot
+from tests.budget import examples
 
 coord = st.floats(-3.0, 3.0, allow_nan=False)
 point = st.tuples(coord, coord, coord).map(np.array)
@@ -21,7 +22,7 @@ def camera(position, look_at, fovy_deg=60.0, w=320, h=240) -> PinholeCamera:
     return PinholeCamera.looking_at(position, look_at, fovy_deg, w, h)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(point, point, st.floats(0.2, 5.0), st.floats(10.0, 150.0))
 def test_points_on_the_line_of_sight_land_in_the_middle_and_the_fov_edge_on_the_edge(
         position, look_at, along, fovy_deg):
@@ -86,7 +87,7 @@ def test_mujocos_render_shows_the_buoys_and_the_tool_where_the_model_puts_them(n
     assert uv[0][0] < uv[1][0]  # the left buoy on the left
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
 def test_the_arm_as_a_line_starts_at_the_base_and_ends_at_the_tool(fractions):
     kin = load_robot("hdt_adroit").kinematics

@@ -23,6 +23,9 @@ from console.ui.camera_socket import PAGES_PER_KEY, CameraSocket
 from console.ui.camera_view import camera_overlay
 from console.ui.ports import free_port
 
+# The camera's socket server on 127.0.0.1 (the few pure checks here come along).
+pytestmark = pytest.mark.socket
+
 CONSOLE_PORT = 8080
 
 

@@ -14,6 +14,7 @@ from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.ik import IKSolver
 from console.pipeline.states import State
 from console.robots import load_robot
+from tests.budget import examples
 from tests.driver import DT, Driver
 
 STOP_M = Params().collision_stop_distance_m
@@ -102,7 +103,7 @@ def step_near_something(draw, robot):
 HDT = load_robot("hdt_adroit")
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(step_near_something(HDT), st.floats(0.001, 0.03))
 def test_no_guarded_step_closes_below_the_stop_distance(qs, stop_m):
     q_arm, next_arm = qs
@@ -130,6 +131,7 @@ def test_steps_that_keep_their_distance_go_at_full_speed(hdt):
     assert r.ee_pose.translation - start == pytest.approx([0, 0.15, 0], abs=0.01)
 
 
+@pytest.mark.slow
 def test_raising_the_hand_into_the_vehicle_stops_short_and_recovers(hdt):
     d = Driver(hdt, STEADY).started()
     up = d.run(10.0, (0, 350, 0))  # asks for 0.75 m up: into the vehicle box
@@ -158,6 +160,7 @@ def test_without_the_check_the_same_move_enters_the_vehicle(hdt):
     assert vehicle_distance(hdt, r.q) < 0
 
 
+@pytest.mark.slow
 def test_folding_the_hand_onto_the_arm_stops_short(hdt):
     # Position only, the target just below the elbow: the wrist folds the palm back.
     d = Driver(hdt, STEADY.replace(position_only=True)).started()

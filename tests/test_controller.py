@@ -198,6 +198,7 @@ def test_a_tracker_that_restarts_its_clock_is_taken_back_after_hand_lost(hdt):
     assert d.c.rejections["timestamp_not_increasing"] == 1
 
 
+@pytest.mark.slow
 def test_out_of_reach_the_arm_follows_the_nearest_pose_and_says_so(hdt):
     """The default: not frozen, the arm goes as far towards the target as it reaches, and
     each such tick's IK keeps to the short budget, starting from the last nearest pose."""

@@ -9,9 +9,10 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from console.pipeline.fidelity import LiveFidelity, best_lag, best_lag_uniform, path_speed
+from tests.budget import examples
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(lag_ms=st.floats(0.0, 300.0), freq=st.floats(0.2, 2.0))
 @example(lag_ms=3.0, freq=1.0)  # under half a tick: once read as no lag at all
 @example(lag_ms=0.0, freq=0.2)

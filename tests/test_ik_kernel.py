@@ -12,6 +12,7 @@ from console.pipeline import ik_kernel as kernel
 from console.pipeline.ik import IKSolver, pose_error
 from console.pipeline.kinematics import ArmKinematics
 from console.robots import load_robot
+from tests.budget import examples
 
 
 @pytest.fixture(scope="module", params=["hdt_adroit", "panda", "ur5", "kinova"])
@@ -91,7 +92,7 @@ def test_error_jacobian_matches_finite_differences(kin, position_only):
         np.testing.assert_allclose(a, numeric, atol=1e-7)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(axis=st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3),
        angle=st.one_of(st.floats(0.0, math.pi),
                        st.sampled_from([0.0, 1e-12, 1e-7, math.pi - 1e-2, math.pi - 1e-6,

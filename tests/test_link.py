@@ -22,6 +22,7 @@ from console.pipeline.link_health import StateWatchdog, TrackingMonitor
 from console.pipeline.states import State
 from console.recording import msgdefs
 from console.runtime.loop import ControlLoop
+from tests.budget import examples
 from tests.driver import DT, Driver
 from tests.frames import frame
 
@@ -144,7 +145,7 @@ def far_and_near(draw):
     return gaps, far
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(far_and_near(), st.floats(0.05, 1.0))
 def test_the_far_off_clock_fires_when_and_only_when_far_states_keep_coming(stream, fault_s):
     """Fired: far-off states spanning fault_s with no gap over fault_s between them,
@@ -174,7 +175,7 @@ def test_the_far_off_clock_fires_when_and_only_when_far_states_keep_coming(strea
             first = last = past_since = None
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(st.lists(st.integers(1, 60), min_size=1, max_size=30), st.floats(0.9, 3.0))
 def test_a_second_source_of_states_makes_the_console_hold_not_follow(hdt, gaps, offset_rad):
     """Forged states (offset_rad off on joint 1, past the pose mismatch) come between the
@@ -380,7 +381,7 @@ class QuietLink:
         pass
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(silent_ticks=st.integers(1, 200), at=st.integers(30, 300))
 def test_loop_sends_nothing_while_lost_and_detects_within_the_timeout(hdt, silent_ticks, at):
     from console.pipeline.controller import Controller
@@ -425,7 +426,7 @@ def link_stream(draw):
     return ticks
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(link_stream())
 def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks):
     from console.pipeline.joint_limits import clamp_to_limits
@@ -476,6 +477,7 @@ def test_commands_jump_only_to_the_measured_pose_and_hold_while_lost(hdt, ticks)
         prev, prev_fresh = r, fresh
 
 
+@pytest.mark.socket
 def test_zenoh_link_takes_a_drivers_own_joint_order_and_refuses_garbage():
     """A ROS 2 driver behind the bridge may list joints in its own order, with more of them,
     and the wire may carry anything: over a real Zenoh session on loopback."""

@@ -1,6 +1,7 @@
 import time
 
 import numpy as np
+import pytest
 
 from console.inputs.demo import ScriptedOperator, phase_at
 from console.links.sim import SimulatedArm
@@ -82,6 +83,7 @@ def test_demo_script_covers_the_trial():
     assert phase_at(10.0)[0].name == "touch left buoy"
 
 
+@pytest.mark.slow
 def test_demo_operator_drives_the_arm_to_both_sides(hdt):
     loop, _ = make_loop(hdt, auto_start=True)
     ys = []
@@ -93,6 +95,7 @@ def test_demo_operator_drives_the_arm_to_both_sides(hdt):
     assert sum(snap.stats.rejections.values()) == 0
 
 
+@pytest.mark.slow
 def test_the_loop_reports_how_far_the_tool_trails_the_hand_and_its_jitter(hdt):
     """The live figures the panel shows: lag while the demo hand moves to the left buoy
     (3 to 7 s), jitter while it holds there with its tremor (7 to 17 s)."""

@@ -21,6 +21,7 @@ from console.pipeline.one_euro import (
     output_noise,
     smoothing,
 )
+from tests.budget import examples
 
 cutoffs = st.floats(0.05, 20.0)
 betas = st.floats(0.0, 50.0)
@@ -31,7 +32,7 @@ def test_smoothing_is_the_papers_alpha():
     assert smoothing(1.0, 0.01) == pytest.approx(1.0 / (1.0 + (1.0 / (2 * math.pi)) / 0.01))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(min_cutoff=cutoffs, beta=betas, d_cutoff=cutoffs,
        samples=st.lists(st.floats(-100.0, 100.0), min_size=2, max_size=80),
        rate=st.floats(30.0, 200.0))
@@ -46,7 +47,7 @@ def test_it_is_the_authors_filter(min_cutoff, beta, d_cutoff, samples, rate):
                                                                   rel=1e-9, abs=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(value=st.tuples(*[st.floats(-1.0, 1.0)] * 3), start=st.tuples(*[st.floats(-1, 1)] * 3),
        min_cutoff=cutoffs, beta=betas, floor=st.floats(0.0, 4.0))
 def test_a_constant_input_converges(value, start, min_cutoff, beta, floor):
@@ -59,7 +60,7 @@ def test_a_constant_input_converges(value, start, min_cutoff, beta, floor):
     assert np.allclose(out, value, atol=1e-6 + 1e-3 * np.linalg.norm(np.subtract(start, value)))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(samples=st.lists(st.tuples(*[st.floats(-5.0, 5.0)] * 3), min_size=1, max_size=60),
        min_cutoff=cutoffs, beta=betas, floor=st.floats(0.0, 4.0))
 def test_a_bounded_input_gives_a_bounded_output(samples, min_cutoff, beta, floor):
@@ -89,7 +90,7 @@ def test_reset_never_jumps():
     assert np.allclose(r.step(target, 1.0, s), target)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(angles=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=60), min_cutoff=cutoffs,
        beta=betas, axis=st.tuples(*[st.floats(-1, 1)] * 3).filter(
            lambda a: np.linalg.norm(a) > 0.1))

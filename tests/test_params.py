@@ -72,3 +72,35 @@ def test_bad_settings_file(tmp_path):
     path.write_text(json.dumps([1, 2]))
     with pytest.raises(ValueError, match="JSON object"):
         load_params(path)
+
+
+def test_every_parameter_says_what_it_is_in_its_unit():
+    """One source: each field's metadata names it, says what it does, puts it in a folder,
+    and gives a unit that agrees with its name's SI suffix; a slider's range lies inside
+    what the validation allows, with the default in it."""
+    from dataclasses import fields
+
+    from console.params import FOLDERS, param_info
+
+    suffix_units = {"_m": "m", "_s": "s", "_rad": "rad", "_hz": "Hz", "_m_s": "m/s",
+                    "_rad_s": "rad/s", "_rad_s2": "rad/s²", "_rad_s3": "rad/s³",
+                    "_m_per_mm": "m/mm"}
+    defaults = Params()
+    for f in fields(Params):
+        info = param_info(f.name)
+        assert info.label and info.help.endswith((".", ")")), f.name
+        assert info.folder in (None, *FOLDERS), f.name
+        suffix = max((s for s in suffix_units if f.name.endswith(s)), key=len, default=None)
+        if suffix is not None:
+            assert info.unit == suffix_units[suffix], f.name
+        if info.low is not None:
+            default = getattr(defaults, f.name)
+            assert info.low <= default <= info.high, f.name
+            for v in (info.low, info.high):
+                assert info.rule.refusal(f.name, v) is None, (f.name, v)
+
+
+def test_the_tuning_page_is_what_the_parameters_say():
+    from console.tuning_doc import PAGE, tuning_markdown
+
+    assert PAGE.read_text() == tuning_markdown(), "run: python -m console.tuning_doc"

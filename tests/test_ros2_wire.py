@@ -16,6 +16,9 @@ from console.links.ros2_wire import MAX_GRAPH_ENTITIES
 from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
 from console.ui.ports import free_port
 
+# Real Zenoh sessions on loopback.
+pytestmark = pytest.mark.socket
+
 NAMES = ("a", "b", "c")
 DOMAIN = 7
 JS = "sensor_msgs/msg/JointState"

@@ -24,6 +24,7 @@ from console.params import PRESETS, OutputLimit, SolveMode
 from console.pipeline.controller import Command, Controller
 from console.pipeline.states import FOLLOWING, HOLDING, State, Unseen
 from console.robots import load_robot
+from tests.budget import examples
 from tests.frames import frame_dict, hand_json
 
 DT = 1 / 120
@@ -138,7 +139,8 @@ def accelerated_too_much(c: Controller, robot, steps: list[np.ndarray], results)
 @pytest.mark.parametrize("robot_name", list(ROBOTS))
 # No shrinking: these streams are long and shrinking them takes minutes; a failure still
 # prints the whole falsifying stream.
-@settings(max_examples=40, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate],
+@settings(max_examples=examples(40), deadline=None,
+          phases=[Phase.explicit, Phase.reuse, Phase.generate],
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(scenario())
 def test_invariants_hold_on_any_stream(robot_name, preset, events):

@@ -7,6 +7,7 @@ import struct
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import trimesh
 
 from console.robots import load_robot
@@ -44,6 +45,7 @@ def test_a_mesh_of_several_colours_keeps_them():
     assert len(np.unique(mesh.visual.face_colors, axis=0)) == 2
 
 
+@pytest.mark.socket
 def test_the_console_sends_no_shadows_and_no_environment_map(tmp_path):
     with running_console(tmp_path) as app:
         wire = tab(app)

@@ -56,6 +56,7 @@ def test_given_files_are_checked_before_anything_is_served(tmp_path):
     assert not made and given == a
 
 
+@pytest.mark.socket
 def test_the_headset_page_and_its_socket_are_served_over_tls(tmp_path):
     files = make_self_signed(tmp_path, ("127.0.0.1",))
     port = free_port()

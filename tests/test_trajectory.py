@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from console.pipeline.deadband import Play
 from console.pipeline.trajectory import AccelerationLimiter, JerkLimiter, stopping_speed
+from tests.budget import examples
 
 DT = 1 / 120
 LIMITERS = {"acceleration": AccelerationLimiter, "jerk": JerkLimiter}
@@ -33,7 +34,7 @@ def goal_streams(draw):
 
 
 @pytest.mark.parametrize("kind", list(LIMITERS))
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(goal_streams())
 def test_speed_and_acceleration_never_exceed_their_limits(kind, stream):
     vmax, amax, goals = stream
@@ -69,7 +70,7 @@ def test_a_still_goal_is_reached_without_overshoot_all_joints_together(kind):
     assert max(arrive) - min(arrive) <= 1, arrive
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(d=st.floats(1e-6, 5.0), a=st.floats(0.1, 50.0))
 def test_the_discrete_stopping_speed_brakes_at_exactly_the_acceleration(d, a):
     """S(d) is consistent tick to tick: after one tick at S(d) the speed that still stops
@@ -90,7 +91,7 @@ def test_play_drags_without_jumping():
     assert np.allclose(out, [0.02, 0, 0])  # back inside: stays
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(xs=st.lists(st.tuples(*[st.floats(-1, 1)] * 3), min_size=1, max_size=50),
        r=st.floats(0.0, 0.2))
 def test_play_keeps_within_its_radius_and_moves_no_more_than_the_input(xs, r):

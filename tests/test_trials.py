@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from console.params import PRESETS
 from console.recording.trial_results import TrialResults
@@ -10,6 +11,7 @@ from console.runner import LoopSpec, RunOptions, build_loop
 from console.runtime.trials import TrialKeeper, operator_name
 
 
+@pytest.mark.slow
 def test_the_trial_starts_once_the_arm_runs_and_is_kept_once(hdt, tmp_path):
     spec = hdt.settings.trial
     loop = build_loop(LoopSpec(hdt.settings, PRESETS["study"],
@@ -72,6 +74,7 @@ def run_trial_started_at(hdt, start_s: float) -> tuple[float, float, float]:
         loop.stop()
 
 
+@pytest.mark.slow
 def test_a_trial_started_mid_cycle_restarts_the_demo_and_times_the_same_moves(hdt):
     """Started while the demo's hand is away at a buoy, the trial still takes as long as
     one started at the beginning: the demo restarts its moves, bringing the hand home

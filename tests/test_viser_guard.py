@@ -27,6 +27,7 @@ def test_the_patch_is_viser_s_alone():
     assert _infra.websockets.exceptions is __import__("websockets").exceptions
 
 
+@pytest.mark.socket
 def test_a_viser_server_without_a_guard_of_its_own_gets_the_strict_one():
     viser_guard.install()
     port = free_port()
@@ -54,6 +55,7 @@ def test_an_unknown_viser_is_refused(monkeypatch):
         viser_guard.install()
 
 
+@pytest.mark.socket
 def test_the_page_sets_the_browser_cookie_and_the_socket_is_known_by_it():
     guard = viser_guard.protect("127.0.0.1", port := free_port())
     server = viser.ViserServer(host="127.0.0.1", port=port, verbose=False)

@@ -8,7 +8,12 @@ import sys
 import threading
 import time
 
+import pytest
+
 from console.web.viser_threads import LoopEvent
+
+# viser servers on 127.0.0.1.
+pytestmark = pytest.mark.socket
 
 
 def hammer(event: asyncio.Event, loop: asyncio.AbstractEventLoop, seconds: float) -> list:

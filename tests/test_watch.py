@@ -108,6 +108,7 @@ def _open(port: int, key: str, origin: str | None):
                    open_timeout=5)
 
 
+@pytest.mark.socket
 def test_the_tabs_page_reports_and_stops_the_arm_on_its_socket(socket_server):
     server, watch, stops, port, origin = socket_server
     with _open(port, "key-a", origin) as ws:
@@ -122,6 +123,7 @@ def test_the_tabs_page_reports_and_stops_the_arm_on_its_socket(socket_server):
     assert server.counts()["estops"] == 1
 
 
+@pytest.mark.socket
 def test_other_origins_hosts_and_keys_are_refused_and_guessing_locks_out(socket_server):
     server, _watch, stops, port, origin = socket_server
     for bad_origin in ("http://evil.example", None, "null"):
@@ -142,6 +144,7 @@ def test_other_origins_hosts_and_keys_are_refused_and_guessing_locks_out(socket_
     assert not stops and server.counts()["locked_out"] == 2
 
 
+@pytest.mark.socket
 def test_a_page_whose_tab_closes_is_closed_and_a_flood_is_dropped(socket_server):
     server, watch, _stops, port, origin = socket_server
     ws = _open(port, "key-b", origin)

@@ -152,6 +152,7 @@ def test_any_joint_list_is_a_hand_or_a_refusal(joints):
         assert all(math.isfinite(v) for v in hand["palmPosition"])
 
 
+@pytest.mark.socket
 def test_a_flood_of_frames_from_a_page_is_counted_and_dropped():
     """A page (or a script) sending far faster than any headset's display rate: past the
     burst, messages are dropped unread and counted; what passes stays within the rate."""

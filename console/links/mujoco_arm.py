@@ -38,7 +38,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # Mesa's llvmpipe rasterizes on the rendering thread alone, not on a pool of its own: a
 # 320x240 frame is small, and on a loaded two-core machine each frame waited for whichever
 # pool thread the OS ran last (the render's p95 about half what it was on a loaded machine;
-# README, *The vehicle's camera*).
+# docs/camera.md).
 os.environ.setdefault("LP_NUM_THREADS", "0")
 logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notes on what it lacks
 

@@ -125,7 +125,7 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
     p.add_argument("--zenoh-config", type=Path, metavar="FILE",
                    help="Zenoh: a configuration file (JSON5) for TLS, user/password "
                         "authentication and access control; the endpoint options above "
-                        "replace its endpoints (see the README)")
+                        "replace its endpoints (see docs/network.md)")
     p.add_argument("--command-key", default=COMMAND_KEY,
                    help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the joint "
                         f"commands (default {COMMAND_KEY})")

@@ -1,4 +1,4 @@
-"""One control step: raw input frames in, one joint command out (SPEC stages 1-6).
+"""One control step: raw input frames in, one joint command out (pipeline stages 1-6).
 
     frames -> parse -> operating hand -> gate -> map -> dead band -> mean -> One Euro
                                                                     (per input frame)

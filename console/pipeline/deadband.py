@@ -1,4 +1,4 @@
-"""Dead band (the study's "bounds", SPEC stage 3).
+"""Dead band (the study's "bounds", pipeline stage 3).
 
 Each component of the target offset only moves when the new value differs from the
 value last let through by more than its threshold, so hand tremor leaves the arm still:

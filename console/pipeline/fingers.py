@@ -1,4 +1,4 @@
-"""Operator fingers -> hand joints (SPEC stage 6, study section 4.3).
+"""Operator fingers -> hand joints (pipeline stage 6, study section 4.3).
 
 Bone frames are built from the tracked joint positions (Leap's convention: z points back
 along the bone, y away from the palm, x to the side), so relative rotations can be taken
@@ -108,7 +108,7 @@ def gripper_opening(hand: HandFrame, open_value: float, closed_value: float) -> 
 
 @dataclass(frozen=True)
 class HandJoints:
-    """The robot hand's joints, driven from the operator's fingers (SPEC stage 6):
+    """The robot hand's joints, driven from the operator's fingers (pipeline stage 6):
     ``kind`` "hdt" (each joint by its finger's role), "gripper" (all joints by the grab)
     or anything else (the hand is not driven; it holds)."""
 

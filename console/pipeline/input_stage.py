@@ -1,4 +1,4 @@
-"""The input stage: what each accepted hand frame goes through before the IK (SPEC stage 2).
+"""The input stage: what each accepted hand frame goes through before the IK (pipeline stage 2).
 
     hand offset -> dead band -> moving mean -> One Euro (R^3 and SO(3)) -> prediction -> play
 

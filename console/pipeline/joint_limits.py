@@ -1,4 +1,4 @@
-"""Joint-limit clamp (SPEC stage 5): the last word before a command leaves the pipeline."""
+"""Joint-limit clamp (pipeline stage 5): the last word before a command leaves the pipeline."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Hand motion -> end-effector target, relative to a baseline (SPEC stage 2).
+"""Hand motion -> end-effector target, relative to a baseline (pipeline stage 2).
 
 At start the current hand pose becomes the baseline. Each frame's change of palm position
 is permuted into the robot's axes (Leap X -> robot Y, Y -> Z, Z -> X by default, signs per

@@ -1,4 +1,4 @@
-"""Moving mean over the last N samples (SPEC stage 3, window 4).
+"""Moving mean over the last N samples (pipeline stage 3, window 4).
 
 Positions average plainly; angles (the components named in ``angular``) average on the
 circle, atan2(mean sin, mean cos), so a window straddling +-pi does not average to zero.

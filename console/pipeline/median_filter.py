@@ -1,4 +1,4 @@
-"""Moving median over the last N samples per joint (SPEC stage 5, window 5): removes spikes."""
+"""Moving median over the last N samples per joint (pipeline stage 5, window 5): removes spikes."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The output stage: from the IK's joint goal to the next command (SPEC stages 4-5).
+"""The output stage: from the IK's joint goal to the next command (pipeline stages 4-5).
 
     goal -> clamp -> alpha-beta -> median -> clamp           (``smooth``)
          -> speed limit, or acceleration / jerk limited      (``way_to``)

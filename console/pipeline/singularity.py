@@ -1,4 +1,4 @@
-"""Slow down near singular configurations and stop short of them (SPEC stage 5).
+"""Slow down near singular configurations and stop short of them (pipeline stage 5).
 
 With kappa the Jacobian's condition number at the commanded configuration, the speed
 scale falls linearly from 1 at ``slow_cond`` to ``MIN_SCALE`` at ``stop_cond``; a solution

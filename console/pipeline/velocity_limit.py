@@ -1,4 +1,4 @@
-"""Joint velocity limit with controlled moves through large jumps (SPEC stage 5).
+"""Joint velocity limit with controlled moves through large jumps (pipeline stage 5).
 
 Each tick the command moves from where it is towards the goal, scaled down as one vector
 so that no joint exceeds its speed limit:

@@ -4,7 +4,7 @@ UI process's interpreter lock.
 In the UI process a frame crossed three threads there (the feed reading the loop's
 snapshot, the socket's event loop, and, between them, viser's drawing thread), all under
 one interpreter lock; on a loaded machine a draw holding it (``ViserUrdf.update_cfg`` took
-52 ms under contention) kept the frame waiting (README, *The vehicle's camera*). Here the
+52 ms under contention) kept the frame waiting (docs/camera.md). Here the
 camera's socket (``camera_socket.CameraSocket``, unchanged: who gets frames, what they
 carry) runs in a child process of the UI's:
 

@@ -2,8 +2,8 @@
 
 Why not through viser: a frame sent as a GUI message is applied by the page's main thread,
 which on a computer without a GPU is busy most of each frame reading the 3D view back
-(software compositing): there a frame waited some 75 ms in the browser (README, *The
-vehicle's camera*). Here each tab's panel holds an ``<iframe>`` of ``camera.html``, whose
+(software compositing): there a frame waited some 75 ms in the browser
+(docs/camera.md). Here each tab's panel holds an ``<iframe>`` of ``camera.html``, whose
 worker takes the frames on this socket, decodes them (``createImageBitmap``) and draws them
 on an ``OffscreenCanvas``, none of which waits for the page's main thread.
 

@@ -29,7 +29,7 @@ from console.runtime.loop import Snapshot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_socket import CameraStream
 from console.ui.camera_view import CameraOverlay, CameraView
-from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES
+from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES, hint
 from console.web.escape import md
 
 PLOT_SECONDS = 6.0
@@ -64,15 +64,16 @@ def add_control(gui: viser.GuiApi, name: str, p: Params) -> Any:
     """The slider, switch or picker of one parameter, showing its value in ``p``."""
     value = getattr(p, name)
     if name in SWITCHES:
-        return gui.add_checkbox(SWITCHES[name], initial_value=value)
+        return gui.add_checkbox(SWITCHES[name], initial_value=value, hint=hint(name))
     if name in CHOICES:
         label, options = CHOICES[name]
-        return gui.add_dropdown(label, options, initial_value=value.value)
+        return gui.add_dropdown(label, options, initial_value=value.value, hint=hint(name))
     r = RANGES[name]
     is_int = isinstance(value, int)
     return gui.add_slider(r.label, min=int(r.low) if is_int else r.low,
                           max=int(r.high) if is_int else r.high,
-                          step=int(r.step) if is_int else r.step, initial_value=value)
+                          step=int(r.step) if is_int else r.step, initial_value=value,
+                          hint=hint(name))
 
 
 def input_note(input_spec: str, auto_start: bool) -> str:

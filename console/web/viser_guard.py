@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 import ssl
 import threading
+import warnings
 import weakref
 from collections import Counter
 from collections.abc import Callable
@@ -329,4 +330,11 @@ def install() -> None:
         "asyncio": {"server": {"serve": _guarded_serve(ws_server.serve)}}})
     _infra._message_consumer = _guarded_consumer  # type: ignore[attr-defined]
     viser_threads.install()  # and its message buffers safe to queue to from any thread
+    # A tab that closes while the UI updates its panel: viser drops what was queued for it,
+    # with a warning; the UI forgets the tab at its disconnect a moment later. Expected.
+    warnings.filterwarnings("ignore", message=CLOSED_CONNECTION_WARNING, category=UserWarning)
     _installed = True
+
+
+CLOSED_CONNECTION_WARNING = r"Queued a \w+ on a closed connection"
+
