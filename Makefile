@@ -81,6 +81,7 @@ quick: setup
 lint: setup
 	$(PY) -m ruff check console tests robot_description
 	$(PY) -m mypy
+	$(VENV)/bin/lint-imports --no-cache
 
 # The documentation site (docs/, mkdocs.yml) into build/site; --strict: a broken link fails.
 docs: setup

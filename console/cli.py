@@ -21,7 +21,7 @@ from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
 from console.runner import RunOptions, TrialOptions
 from console.runtime.priority import LOOP_NICE, raise_priority
-from console.ui.ports import CAMERA_PORT
+from console.web.ports import CAMERA_PORT
 from console.web.tls import TlsError, TlsFiles, certificate_for
 from console.web.watch_socket import DEFAULT_PORT as WATCH_PORT
 
@@ -347,8 +347,8 @@ def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
 def _serve(args: argparse.Namespace, params: Params, robot: Robot,
            trial: TrialOptions | None = None) -> int:
     from console.ui.app import UiOptions
-    from console.ui.ports import PortTaken
     from console.ui.serve import serve
+    from console.web.ports import PortTaken
 
     try:
         return serve(robot, params, args.input, UiOptions(

@@ -264,7 +264,7 @@ def _finished(loop: ControlLoop) -> bool:
 def run_headless(robot: Robot, params: Params, options: RunOptions,
                  out: TextIO = sys.stdout) -> int:
     from console.foxglove_live import FoxgloveLive, live_frame
-    from console.ui.ports import ensure_port_free
+    from console.web.ports import ensure_port_free
 
     if options.foxglove_port is not None:
         ensure_port_free("127.0.0.1", options.foxglove_port)

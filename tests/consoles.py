@@ -13,7 +13,7 @@ from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 TOKEN = "correct-horse-battery"
 

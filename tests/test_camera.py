@@ -133,7 +133,7 @@ def test_bad_images_over_zenoh_are_counted_and_dropped_never_shown():
     import zenoh
 
     from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
-    from console.ui.ports import free_port
+    from console.web.ports import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     link = ZenohLink(("a", "b"), ZenohOptions(listen=(endpoint,)))

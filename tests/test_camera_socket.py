@@ -21,7 +21,7 @@ from console.links.camera import CameraFrame, encode_jpeg
 from console.robots.config import load_robot
 from console.ui.camera_socket import PAGES_PER_KEY, CameraSocket
 from console.ui.camera_view import camera_overlay
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 # The camera's socket server on 127.0.0.1 (the few pure checks here come along).
 pytestmark = pytest.mark.socket

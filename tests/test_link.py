@@ -484,7 +484,7 @@ def test_zenoh_link_takes_a_drivers_own_joint_order_and_refuses_garbage():
     import time
 
     from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
-    from console.ui.ports import free_port
+    from console.web.ports import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     link = ZenohLink(NAMES, ZenohOptions(listen=(endpoint,)))

@@ -14,7 +14,7 @@ from console.links import rmw_zenoh as rz
 from console.links.base import JointState
 from console.links.ros2_wire import MAX_GRAPH_ENTITIES
 from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 # Real Zenoh sessions on loopback.
 pytestmark = pytest.mark.socket

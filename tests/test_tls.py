@@ -18,7 +18,7 @@ from websockets.sync.client import connect
 
 from console.inputs.web_input import BrowserHandSource
 from console.robots.paths import REPO_ROOT
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from console.web.tls import TlsError, certificate_for, make_self_signed
 from tests.test_xr_hands import leap_hand, message
 

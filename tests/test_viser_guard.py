@@ -13,8 +13,8 @@ import websockets.asyncio.server as ws_server
 from websockets.exceptions import InvalidStatus
 
 from console.bench.viser_wire import ViserWire
-from console.ui.ports import free_port
 from console.web import viser_guard
+from console.web.ports import free_port
 
 
 def test_the_patch_is_viser_s_alone():

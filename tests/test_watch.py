@@ -14,7 +14,7 @@ from websockets.sync.client import connect
 
 from console.pipeline.states import OperatorStateMachine, State, Unseen
 from console.runtime.watch import UI_TIMEOUT_S, VIEW_TIMEOUT_S, Watch
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from console.web.watch_socket import KEY_REFUSED, LoopView, WatchSocket
 
 GONE = Unseen("display_stopped", "The console's display stopped drawing")

@@ -162,7 +162,7 @@ def test_a_flood_of_frames_from_a_page_is_counted_and_dropped():
     from websockets.sync.client import connect
 
     from console.inputs.web_input import MESSAGES_BURST, MESSAGES_PER_S, BrowserHandSource
-    from console.ui.ports import free_port
+    from console.web.ports import free_port
 
     port = free_port()
     source = BrowserHandSource("xr", "127.0.0.1", port, open_access=True)

@@ -31,7 +31,7 @@ import numpy as np
 from console.bench.browser import launch
 from console.bench.ui_bench import _late_in, _read_report, _start_console, _stop
 from console.robots.config import Robot
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 WATCH = """() => {
   window.__raf = 0;

@@ -43,7 +43,7 @@ from console.params import Params
 from console.pipeline.states import State
 from console.robots.config import Robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 
 
 def flood_address(k: int) -> str:

@@ -35,7 +35,7 @@ from console.params import Params
 from console.robots.config import Robot
 from console.runner import RunOptions, make_loop
 from console.runtime.priority import freeze_startup_heap
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 HOSTILE = ("hands_10000", "hands_300", "deep", "flood")
 

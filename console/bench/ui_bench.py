@@ -35,7 +35,7 @@ import numpy as np
 from console.bench.browser import WsRecorder, launch
 from console.robots.config import Robot
 from console.runtime.loop import LATE_FRACTION
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 
 PROBE = "/latency_probe"
 START_TIMEOUT_S = 60.0

@@ -94,14 +94,19 @@ def _tuple(v: Any, n: int | None, what: str) -> tuple[float, ...]:
     return out
 
 
+def _vec3(v: Any, what: str) -> tuple[float, float, float]:
+    x, y, z = _tuple(v, 3, what)
+    return (x, y, z)
+
+
 def _keep_out(data: dict[str, Any]) -> tuple[KeepOutBox, ...]:
     boxes = []
     for i, box in enumerate(data.get("keep_out", [])):
         try:
             boxes.append(KeepOutBox(
                 name=str(box["name"]),
-                centre_m=_tuple(box["centre"], 3, f"keep_out[{i}].centre"),
-                size_m=_tuple(box["size"], 3, f"keep_out[{i}].size"),
+                centre_m=_vec3(box["centre"], f"keep_out[{i}].centre"),
+                size_m=_vec3(box["size"], f"keep_out[{i}].size"),
                 ignore_links=tuple(str(n) for n in box.get("ignore", ())),
             ))
         except KeyError as exc:
@@ -115,8 +120,8 @@ def _trial(data: dict[str, Any]) -> TrialSpec | None:
         return None
     try:
         radius = float(t["radius"])
-        return TrialSpec(Buoy("left", _tuple(t["left"], 3, "trial.left"), radius),
-                         Buoy("right", _tuple(t["right"], 3, "trial.right"), radius))
+        return TrialSpec(Buoy("left", _vec3(t["left"], "trial.left"), radius),
+                         Buoy("right", _vec3(t["right"], "trial.right"), radius))
     except KeyError as exc:
         raise ValueError(f"trial needs {exc}") from exc
 
@@ -138,8 +143,8 @@ def _camera(data: dict[str, Any]) -> CameraMount | None:
     if c is None:
         return None
     try:
-        mount = CameraMount(_tuple(c["position"], 3, "camera.position"),
-                            _tuple(c["look_at"], 3, "camera.look_at"),
+        mount = CameraMount(_vec3(c["position"], "camera.position"),
+                            _vec3(c["look_at"], "camera.look_at"),
                             float(c.get("fovy_deg", 60.0)), int(c.get("width", 320)),
                             int(c.get("height", 240)))
     except KeyError as exc:
@@ -190,11 +195,11 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
         )
         axis_map = AxisMap(
             position_from=tuple(mapping.get("position_from", AxisMap.position_from)),
-            position_sign=_tuple(mapping.get("position_sign", list(AxisMap.position_sign)), 3,
-                                 "mapping.position_sign"),
+            position_sign=_vec3(mapping.get("position_sign", list(AxisMap.position_sign)),
+                                "mapping.position_sign"),
             rotation_from=tuple(mapping.get("rotation_from", AxisMap.rotation_from)),
-            rotation_sign=_tuple(mapping.get("rotation_sign", list(AxisMap.rotation_sign)), 3,
-                                 "mapping.rotation_sign"),
+            rotation_sign=_vec3(mapping.get("rotation_sign", list(AxisMap.rotation_sign)),
+                                "mapping.rotation_sign"),
         )
         return RobotSettings(
             name=str(data["name"]),
@@ -204,8 +209,8 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             arm_joints=tuple(data["arm_joints"]),
             initial_joints=_tuple(initial["joints"], None, "initial.joints")
             if "joints" in initial else None,
-            initial_xyz=_tuple(initial["xyz"], 3, "initial.xyz") if "xyz" in initial else None,
-            initial_rpy=_tuple(initial["rpy"], 3, "initial.rpy") if "rpy" in initial else None,
+            initial_xyz=_vec3(initial["xyz"], "initial.xyz") if "xyz" in initial else None,
+            initial_rpy=_vec3(initial["rpy"], "initial.rpy") if "rpy" in initial else None,
             initial_seed=_tuple(initial["seed"], None, "initial.seed")
             if "seed" in initial else None,
             axis_map=axis_map,

@@ -51,7 +51,6 @@ from console.ui.camera_socket import CameraStream, page_url_base
 from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
-from console.ui.ports import CAMERA_PORT, ensure_port_free
 from console.ui.scene import ConsoleScene, light_scene, operator_view
 from console.ui.sign_in import SignIn
 from console.ui.tabs import (
@@ -67,6 +66,7 @@ from console.ui.trial_panel import TrialPanel
 from console.web import viser_guard
 from console.web.escape import md
 from console.web.origin import OriginPolicy
+from console.web.ports import CAMERA_PORT, ensure_port_free
 from console.web.tls import TlsFiles
 from console.web.watch_socket import DEFAULT_PORT as WATCH_PORT
 from console.web.watch_socket import SOCKET_PATH as WATCH_PATH

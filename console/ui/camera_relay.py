@@ -47,8 +47,8 @@ from console.ui.camera_socket import (
     new_stream,
     page_url_base,
 )
-from console.ui.ports import CAMERA_PORT
 from console.web.origin import OriginPolicy
+from console.web.ports import CAMERA_PORT
 from console.web.tls import TlsFiles
 
 WAKE_S = 0.5  # with nothing to do, how often it looks whether its UI is still there

@@ -50,9 +50,9 @@ from console.links.camera import CameraFrame
 from console.pipeline.controller import TickResult
 from console.robots.paths import REPO_ROOT
 from console.ui.camera_view import CameraOverlay
-from console.ui.ports import CAMERA_PORT
 from console.web.limits import KeyTries
 from console.web.origin import OriginPolicy
+from console.web.ports import CAMERA_PORT
 from console.web.server_thread import ServerThread, refusal
 from console.web.tls import TlsFiles
 

@@ -35,12 +35,12 @@ from console.robots.config import Robot, load_robot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_view import CameraView, camera_overlay
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
-from console.ui.ports import ensure_port_free
 from console.ui.scene import ConsoleScene, light_scene
 from console.ui.sign_in import SignIn
 from console.web import viser_guard
 from console.web.escape import md
 from console.web.origin import is_loopback
+from console.web.ports import ensure_port_free
 
 MIN_TOKEN_CHARS = 12
 
@@ -370,7 +370,7 @@ def foxglove_frame(moment: RunMoment | None, params: Params) -> LiveFrame | None
 
 
 def main(argv: list[str]) -> int:
-    from console.ui.ports import PortTaken
+    from console.web.ports import PortTaken
 
     args = build_parser().parse_args(argv)
     try:

@@ -5,4 +5,5 @@ text made safe for the page.
   limits.py    token buckets: messages per connection, sign-in tries per tab and address
   escape.py    user- and file-supplied text escaped before it reaches markdown or HTML
   viser_guard.py  the checks above put into viser's WebSocket server (it has no hooks)
+  ports.py     a port taken is an error, never a silent move; free ports for tests and benches
 """

@@ -27,8 +27,8 @@ from console.robots import load_robot
 from console.runner import TrialOptions
 from console.runtime import inbox
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import PortTaken, ensure_port_free, free_port
 from console.ui.tuning import RANGES, group_of
+from console.web.ports import PortTaken, ensure_port_free, free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")

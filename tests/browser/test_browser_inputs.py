@@ -23,7 +23,7 @@ from console.pipeline.hand import HandFrame
 from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
 from console.runner import RunOptions, make_loop
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 # A right hand, palm down, fingers away from the operator (Leap axes, mm from the palm):
 # the wrist behind the palm, knuckles in a row, each finger straight or curled.

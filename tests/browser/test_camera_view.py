@@ -13,7 +13,7 @@ from PIL import Image
 from console.bench.browser import WsRecorder
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for
 
 pytest.importorskip("playwright.sync_api")

@@ -18,7 +18,7 @@ from console.pipeline.states import State
 from console.robots import load_robot
 from console.runtime.control_lease import ControlLease
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_seen
 from tests.browser_tabs import wait_for as wait_until
 from tests.consoles import counts

@@ -10,7 +10,7 @@ import pytest
 from console.params import Params
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")

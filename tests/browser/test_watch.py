@@ -15,7 +15,7 @@ from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 from tests.browser_tabs import VIEW, wait_for
 from tests.processes import Proc
 

@@ -13,7 +13,7 @@ from console.inputs.xr_hands import to_leap_mm
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
 
 pytest.importorskip("playwright.sync_api")

@@ -17,8 +17,8 @@ from websockets.sync.client import connect
 
 from console.bench.viser_wire import ViserWire
 from console.inputs.web_input import BrowserHandSource
-from console.ui.ports import free_port
 from console.web.origin import OriginPolicy
+from console.web.ports import free_port
 from tests.consoles import eventually, running_console
 
 FOREIGN = ["http://evil.example:{port}", "http://127.0.0.1:{other}", "https://127.0.0.1:{other}",

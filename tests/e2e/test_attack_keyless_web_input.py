@@ -14,7 +14,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
 from console.pipeline.states import State
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.consoles import (
     TOKEN,
     counts,

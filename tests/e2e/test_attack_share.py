@@ -14,7 +14,7 @@ import requests
 import viser._messages as vm
 
 from console.bench.viser_wire import ViserWire
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 from tests.consoles import eventually
 from tests.processes import Proc
 

@@ -15,7 +15,7 @@ from console.params import Params
 from console.robots import load_robot
 from console.robots.paths import REPO_ROOT
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.consoles import eventually
 
 

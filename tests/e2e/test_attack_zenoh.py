@@ -21,7 +21,7 @@ from console.links.ros_cdr import encode_joint_state
 from console.links.zenoh_link import ZenohOptions, open_session
 from console.recording.recorded_run import RecordedRun
 from console.robots import load_robot
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.processes import Proc
 
 TICK_S = 1 / 120

@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from PIL import Image
 from rosbags.typesys import Stores, get_typestore
 
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.processes import Proc
 
 

@@ -17,7 +17,7 @@ from console.runtime.snapshot_channel import SnapshotWriter
 from console.ui.camera_relay import CameraRelay, RelayConfig
 from console.ui.camera_socket import CameraSocketError
 from console.ui.camera_view import camera_overlay
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.test_camera_socket import frame, receive, tick
 
 pytestmark = pytest.mark.process

@@ -17,7 +17,7 @@ from console.params import Params
 from console.robots.config import load_robot
 from console.robots.paths import example_robot_data_dir
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.foxglove_client import FoxgloveClient
 from tests.processes import Proc
 

@@ -12,7 +12,7 @@ import pytest
 
 from console.recording.mcap_recorder import joint_positions, read_hand_frames, read_topic
 from console.robots import load_robot
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 TOPICS = ["/joint_commands", "/joint_states", "/target_pose", "/ee_pose", "/console/state",
           "/hand"]

@@ -21,7 +21,7 @@ from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
 from console.robots.paths import REPO_ROOT
 from console.runner import RunOptions, make_loop
-from console.ui.ports import free_port
+from console.web.ports import free_port
 
 RECORDING = "rollAndPitchCropped.json.gz"
 

@@ -22,7 +22,7 @@ from console.pipeline.states import State
 from console.recording.recorded_run import RecordedRun, Track
 from console.robots.paths import REPO_ROOT
 from console.ui.app import ConsoleApp, UiOptions
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.browser_tabs import VIEW, wait_for
 from tests.processes import Proc
 

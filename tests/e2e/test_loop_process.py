@@ -31,7 +31,7 @@ from console.runtime.snapshot_channel import (
     SnapshotWriter,
     buffer_size,
 )
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 from tests.consoles import eventually, running_console, signed_in, state, tab
 from tests.processes import Proc
 

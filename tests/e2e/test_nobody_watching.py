@@ -15,7 +15,7 @@ import numpy as np
 from console.bench.viser_wire import ViserWire
 from console.pipeline.states import State
 from console.recording.recorded_run import RecordedRun
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 from tests.consoles import eventually
 from tests.processes import Proc
 

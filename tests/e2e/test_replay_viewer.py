@@ -15,8 +15,8 @@ import viser
 
 from console.recording.recorded_run import PlaybackClock, RecordedRun
 from console.robots.paths import REPO_ROOT
-from console.ui.ports import free_port
 from console.ui.replay_viewer import ReplayViewer, recorded_params, slider_end_s
+from console.web.ports import free_port
 from tests.browser_tabs import VIEW, wait_for
 
 

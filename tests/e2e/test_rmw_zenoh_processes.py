@@ -18,7 +18,7 @@ from console.links.base import JointState
 from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
 from console.recording.recorded_run import RecordedRun
 from console.robots.paths import REPO_ROOT
-from console.ui.ports import free_port
+from console.web.ports import free_port
 from tests.processes import Proc
 
 DOMAIN = "5"

@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 from console.recording.recorded_run import RecordedRun
-from console.ui.ports import free_port, spare_port_args
+from console.web.ports import free_port, spare_port_args
 from tests.processes import Proc
 
 
