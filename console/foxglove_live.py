@@ -60,8 +60,8 @@ from foxglove.websocket import (
 )
 from rosbags.typesys import Stores, get_typestore
 
+from console.camera.frames import CameraFrame, compressed_image_cdr
 from console.links.base import JointState
-from console.links.camera import CameraFrame, compressed_image_cdr
 from console.links.ros_cdr import encode_joint_state
 from console.params import Params
 from console.robots.config import Robot

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from console.links import camera as cam
+from console.camera import frames as cam
 from console.links.base import JointState
 from console.links.mujoco_arm import MujocoCamera, arm_in_scene
 from console.robots.config import load_robot

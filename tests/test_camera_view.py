@@ -10,8 +10,8 @@ from types import SimpleNamespace
 import numpy as np
 import pinocchio as pin
 
+from console.camera.overlay import camera_overlay
 from console.robots.config import load_robot
-from console.ui.camera_view import camera_overlay
 
 
 def numbers(svg: str, pattern: str) -> list[np.ndarray]:

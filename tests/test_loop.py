@@ -131,7 +131,7 @@ def test_a_synthetic_source_is_the_operating_hand(hdt):
 def test_the_report_carries_each_camera_frames_age_when_accepted_and_when_first_carried(hdt):
     """bench camera's stages: a frame counted once however many ticks carry it, its age
     at acceptance from the frame itself, its age in the loop from the loop's clock."""
-    from console.links.camera import CameraFrame
+    from console.camera.frames import CameraFrame
 
     c = Controller(hdt)
     link = simulated_arm(c)

@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from console.links.base import JointState
-from console.links.camera import (
+from console.camera.frames import (
     COMPRESSED_IMAGE,
     CameraFrame,
     CameraStream,
     compressed_image_cdr,
 )
+from console.links.base import JointState
 from console.links.faults import DelayLine, Stall
 from console.links.mujoco_arm import MujocoArm, MujocoCamera, arm_in_scene
 from console.links.ros2_wire import TopicWire

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
-    from console.links.camera import CameraFrame
+    from console.camera.frames import CameraFrame
 
 import numpy as np
 

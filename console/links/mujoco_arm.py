@@ -46,8 +46,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
+from console.camera.frames import CameraStream, encode_jpeg  # noqa: E402
 from console.links.base import JointState  # noqa: E402
-from console.links.camera import CameraStream, encode_jpeg  # noqa: E402
 from console.links.sim import ArmModel  # noqa: E402
 from console.pipeline.camera_projection import look_at_rotation  # noqa: E402
 from console.robots.config import CameraMount, Robot  # noqa: E402

@@ -32,8 +32,7 @@ from typing import Any, Literal
 
 import zenoh
 
-from console.links.base import JointState, in_joint_order
-from console.links.camera import (
+from console.camera.frames import (
     CAMERA_KEY,
     COMPRESSED_IMAGE,
     BadImage,
@@ -41,6 +40,7 @@ from console.links.camera import (
     CameraStream,
     decode_compressed_image,
 )
+from console.links.base import JointState, in_joint_order
 from console.links.ros2_wire import Ros2Wire, TopicWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 

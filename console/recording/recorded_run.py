@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from console.links.camera import BadImage, CameraFrame, check_jpeg
+from console.camera.frames import BadImage, CameraFrame, check_jpeg
 from console.recording.bounded_mcap import McapRefused
 from console.recording.mcap_recorder import read_messages
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from console.camera.frames import CameraFrame
 from console.inputs.base import (
     Counting,
     Describing,
@@ -41,7 +42,6 @@ from console.links.base import (
     RefusingStates,
     ReportingEvents,
 )
-from console.links.camera import CameraFrame
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult

@@ -12,7 +12,7 @@ ros2_control's controller manager is talked to:
 - out: every tick's ``Snapshot`` into shared memory (``snapshot_channel``), the newest
   wins; the loop never waits for the UI, the UI never blocks the loop. Each new camera
   frame also goes, with its tick, into a channel of its own (``CameraPost``), read by the
-  camera's relay process (``console.ui.camera_relay``), not by the UI.
+  camera's relay process (``console.camera.relay``), not by the UI.
 
 Failures, both ways: the UI sees a loop process that died or stopped publishing
 (``down()``, judged by the loop's own clock in the snapshots' header, so that a UI back
@@ -37,14 +37,14 @@ import time
 from multiprocessing.connection import Connection
 from typing import Any
 
+from console.camera.channel import CAMERA_SLOT_BYTES, CameraChannel, CameraPost
+from console.camera.frames import CameraFrame
 from console.inputs.web_input import BrowserHandSource
-from console.links.camera import CameraFrame
-from console.pipeline.controller import Command, TickResult
+from console.pipeline.controller import Command
 from console.runtime import inbox
 from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.priority import freeze_startup_heap, raise_priority
 from console.runtime.snapshot_channel import (
-    SLOT_BYTES,
     SnapshotReader,
     SnapshotTooLarge,
     SnapshotWriter,
@@ -59,36 +59,8 @@ INBOX_POLL_S = 0.05
 STOP_TIMEOUT_S = 10.0
 
 
-# A frame that fits the snapshot fits here, with its tick.
-CAMERA_SLOT_BYTES = SLOT_BYTES + 64 * 1024
-
-
 class LoopProcessError(RuntimeError):
     """The loop process could not start, or stopped by itself."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CameraPost:
-    """A new camera frame, and the tick whose snapshot first carried it (the arm drawn
-    over it is that tick's command)."""
-
-    frame: CameraFrame
-    tick: TickResult | None
-
-
-@dataclasses.dataclass(frozen=True)
-class CameraChannel:
-    """Where a loop process posts each new camera frame (``CameraPost``): shared memory
-    of ``camera_slot_size()`` bytes (the newest wins), and a pipe it writes a byte down for
-    each, to wake the reader. The write never blocks: a reader that stopped reading costs
-    the loop nothing."""
-
-    slot: Any
-    ready: Connection  # the pipe's writing end
-
-
-def camera_slot_size() -> int:
-    return buffer_size(CAMERA_SLOT_BYTES)
 
 
 def loop_view(snap: Snapshot | None) -> Any:

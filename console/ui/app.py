@@ -28,6 +28,9 @@ from typing import Any
 import pinocchio as pin
 import viser
 
+from console.camera.overlay import camera_overlay
+from console.camera.relay import CameraRelay, RelayConfig
+from console.camera.server import TabCamera, page_url_base
 from console.foxglove_live import FoxgloveLive, LiveFrame, live_frame
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
@@ -46,9 +49,6 @@ from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
 from console.runtime.trials import TrialKeeper, operator_name
 from console.ui.alerts import set_content
-from console.ui.camera_relay import CameraRelay, RelayConfig
-from console.ui.camera_socket import CameraStream, page_url_base
-from console.ui.camera_view import camera_overlay
 from console.ui.gizmo_drive import GizmoDrive, put
 from console.ui.panel import ControlPanel, input_choices
 from console.ui.scene import ConsoleScene, light_scene, operator_view
@@ -142,8 +142,8 @@ class ConsoleApp:
         self._camera_down_said = False
         self.web_page: str | None = None  # the webcam or gamepad page's address, if any
         # Each signed-in tab's key to the camera's socket (while the tab is open).
-        self._camera_streams: dict[int, CameraStream] = {}
-        # The camera's socket, in a process of its own (console.ui.camera_relay): started
+        self._camera_streams: dict[int, TabCamera] = {}
+        # The camera's socket, in a process of its own (console.camera.relay): started
         # now, so that it loads while the loop does; it serves once the loop runs.
         self.camera_socket: CameraRelay | None = None
         if self._camera_may_come():

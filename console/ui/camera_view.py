@@ -3,15 +3,13 @@ camera"; optionally also behind the 3D view, full size (the operator swaps which
 
 The frame is the JPEG the control loop's snapshot carries, already checked whole. In the
 console the panel holds an ``<iframe>`` whose worker draws the frames it takes on the
-camera's own socket (``console.ui.camera_socket``: a page busy drawing the 3D view does not
+camera's own socket (``console.camera.server``: a page busy drawing the 3D view does not
 hold them up); in the replay viewer each frame is an ``<img>`` of a base64 data URI
 (viser's ``add_html`` runs no scripts and base64 needs no escaping). Nothing is decoded or
 re-encoded for the panel either way.
 
-Over the image, drawn from the camera's known pose (``robot.toml`` ``[camera]``): the
-commanded arm as a line through its joints, and the target as a ring. Where the picture
-and the line part, the arm is not where it was told to be (held by a buoy, say). Only
-numbers this module formats go into the SVG (or the socket's header).
+Over the image, the overlay (``console.camera.overlay``): the commanded arm as a line
+through its joints, and the target as a ring.
 """
 
 from __future__ import annotations
@@ -21,127 +19,33 @@ import html
 import io
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
 from PIL import Image
 
-from console.links.camera import CameraFrame
-from console.pipeline.camera_projection import PinholeCamera
+from console.camera.frames import CameraFrame
+from console.camera.overlay import CameraOverlay
 from console.pipeline.controller import TickResult
-from console.robots.config import Robot
 from console.ui.alerts import set_content
 from console.web.escape import md
 
-if TYPE_CHECKING:  # the socket's module imports this one
-    from console.ui.camera_socket import CameraStream
+if TYPE_CHECKING:
+    from console.camera.server import TabCamera
 
 AGE_EVERY_S = 0.25  # the age line is redrawn this often when no new frame comes
 STALE_S = 1.0  # older than this, the frame is said to be old
-ARM_RGB = "#3ea8ff"
-TARGET_RGB = "#3dff7a"
-ASPECT_TOLERANCE = 0.01
-
-
-@dataclass(frozen=True)
-class OverlayShapes:
-    """What the overlay draws, in an image's pixels (u right, v down)."""
-
-    runs: list[list[tuple[float, float]]]  # the commanded arm: polylines through its joints
-    joints: list[tuple[float, float]]
-    target: tuple[float, float] | None
-
-
-@dataclass(frozen=True)
-class CameraOverlay:
-    """What is drawn over the camera's image: the camera (pose, field of view, size) and
-    the commanded arm's points for a tick's joint angles (``Kinematics.chain_points``)."""
-
-    camera: PinholeCamera
-    chain_points: Callable[[np.ndarray], np.ndarray]
-    # The last SVG made, with what it was made from: every open tab is sent the same frame
-    # and tick, so it is worked out once, not once a tab.
-    _last: list[Any] = field(default_factory=lambda: [None, 0, 0, ""], init=False, compare=False,
-                             repr=False)
-
-    def fits(self, width: int, height: int) -> bool:
-        """An image of this size is this camera's (the same aspect; any resolution)."""
-        return abs(width / height - self.camera.width / self.camera.height) \
-            <= ASPECT_TOLERANCE * self.camera.width / self.camera.height
-
-    def svg(self, tick: TickResult, width: int, height: int) -> str:
-        """The commanded arm and the target, in the image's pixels (width x height)."""
-        last_tick, last_width, last_height, last_svg = self._last
-        if last_tick is tick and (last_width, last_height) == (width, height):
-            return str(last_svg)
-        out = self._make_svg(tick, width, height)
-        self._last[:] = [tick, width, height, out]  # holds the tick: its id is not reused
-        return out
-
-    def shapes(self, tick: TickResult, width: int, height: int) -> OverlayShapes:
-        """The commanded arm (runs of points: the line breaks where the arm passes behind
-        the camera), its joints and the target, in the image's pixels (width x height)."""
-        scale = np.array([width / self.camera.width, height / self.camera.height])
-        uv, ahead = self.camera.project(self.chain_points(tick.q))
-        uv = uv * scale
-        runs: list[list[tuple[float, float]]] = []
-        run: list[tuple[float, float]] = []
-        for (u, v), seen in zip(uv, ahead, strict=True):
-            if seen:
-                run.append((round(float(u), 1), round(float(v), 1)))
-                continue
-            if len(run) > 1:
-                runs.append(run)
-            run = []
-        if len(run) > 1:
-            runs.append(run)
-        joints = [(round(float(u), 1), round(float(v), 1))
-                  for (u, v), seen in zip(uv[1:-1], ahead[1:-1], strict=True) if seen]
-        target = None
-        if tick.target_pose is not None:
-            ((tu, tv),), (t_ahead,) = self.camera.project(tick.target_pose.translation)
-            if t_ahead:
-                target = (round(float(tu * scale[0]), 1), round(float(tv * scale[1]), 1))
-        return OverlayShapes(runs, joints, target)
-
-    def _make_svg(self, tick: TickResult, width: int, height: int) -> str:
-        s = self.shapes(tick, width, height)
-        shapes = [f'<polyline points="{" ".join(f"{u:.1f},{v:.1f}" for u, v in r)}" '
-                  f'fill="none" stroke="{ARM_RGB}" stroke-width="2.5" '
-                  'stroke-linejoin="round" stroke-opacity="0.9"/>' for r in s.runs]
-        shapes += [f'<circle cx="{u:.1f}" cy="{v:.1f}" r="2.5" fill="{ARM_RGB}"/>'
-                   for u, v in s.joints]
-        if s.target is not None:
-            shapes.append(f'<circle cx="{s.target[0]:.1f}" cy="{s.target[1]:.1f}" r="7" '
-                          f'fill="none" stroke="{TARGET_RGB}" stroke-width="2"/>')
-        return (f'<svg viewBox="0 0 {int(width)} {int(height)}" preserveAspectRatio="none" '
-                'style="position:absolute;left:0;top:0;width:100%;height:100%;'
-                f'overflow:hidden;pointer-events:none">{"".join(shapes)}</svg>')
-
-
-def camera_overlay(robot: Robot) -> CameraOverlay | None:
-    """The overlay for a robot with a camera in its robot.toml; None without one."""
-    m = robot.settings.camera
-    if m is None:
-        return None
-    kin = robot.kinematics
-    # A tick's q is in Robot.joint_names order, the hand's joints after the arm's.
-    arm = np.array([robot.joint_names.index(name) for name in kin.names])
-    return CameraOverlay(PinholeCamera.looking_at(np.array(m.position_m), np.array(m.look_at_m),
-                                                  m.fovy_deg, m.width, m.height),
-                         lambda q: kin.chain_points(np.asarray(q)[arm]))
 
 
 class CameraView:
     def __init__(self, gui: viser.GuiApi,
                  set_background: Callable[[np.ndarray | None], Any] | None = None,
                  live: bool = True, overlay: CameraOverlay | None = None,
-                 stream: CameraStream | None = None) -> None:
+                 stream: TabCamera | None = None) -> None:
         self._set_background = set_background
         # With a stream, the frames go to the tab's iframe on the camera's own socket
-        # (console.ui.camera_socket), which draws the arm over them as well; without one
+        # (console.camera.server), which draws the arm over them as well; without one
         # (the replay viewer), each frame is sent through viser as an <img>.
         self._stream = stream
         self._iframe_size: tuple[int, int] | None = None

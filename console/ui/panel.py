@@ -20,6 +20,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from console.camera.overlay import CameraOverlay
+from console.camera.server import TabCamera
 from console.inputs.replay import bundled_recordings
 from console.params import PRESETS, Params, load_params, preset_name, save_params
 from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
@@ -27,8 +29,7 @@ from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State, input_kind
 from console.runtime.loop import Snapshot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
-from console.ui.camera_socket import CameraStream
-from console.ui.camera_view import CameraOverlay, CameraView
+from console.ui.camera_view import CameraView
 from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES, hint
 from console.web.escape import md
 
@@ -121,7 +122,7 @@ class ControlPanel:
         set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
         set_camera_background: Callable[[Any], Any] | None = None,
         camera_overlay: CameraOverlay | None = None,
-        camera_stream: CameraStream | None = None,
+        camera_stream: TabCamera | None = None,
         auto_start: bool = False,
     ) -> None:
         self._send = send

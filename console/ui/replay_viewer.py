@@ -26,6 +26,7 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
+from console.camera.overlay import camera_overlay
 from console.foxglove_live import FoxgloveLive, LiveFrame, parameters_of
 from console.params import Params, params_from_dict
 from console.pipeline.controller import TickResult
@@ -33,7 +34,7 @@ from console.pipeline.states import State
 from console.recording.recorded_run import PlaybackClock, RecordedRun, RunMoment
 from console.robots.config import Robot, load_robot
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
-from console.ui.camera_view import CameraView, camera_overlay
+from console.ui.camera_view import CameraView
 from console.ui.panel import AXIS_COLOURS, JOINT_COLOURS
 from console.ui.scene import ConsoleScene, light_scene
 from console.ui.sign_in import SignIn

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import socket
 
-CAMERA_PORT = 8091  # the camera's frames to the console's tabs (console.ui.camera_socket)
+CAMERA_PORT = 8091  # the camera's frames to the console's tabs (console.camera.server)
 
 
 class PortTaken(RuntimeError):

@@ -1,4 +1,4 @@
-"""The camera's relay process (console/ui/camera_relay.py), real, on 127.0.0.1: frames
+"""The camera's relay process (console/camera/relay.py), real, on 127.0.0.1: frames
 posted to its shared memory reach a tab's page holding an open key, with the arm drawn as
 the robot told says; a closed tab's key opens nothing; a taken port is said; it stops when
 its UI goes."""
@@ -11,14 +11,14 @@ import time
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
+from console.camera.channel import CAMERA_SLOT_BYTES, CameraPost
+from console.camera.overlay import camera_overlay
+from console.camera.relay import CameraRelay, RelayConfig
+from console.camera.server import CameraSocketError
 from console.robots.config import load_robot
-from console.runtime.loop_process import CAMERA_SLOT_BYTES, CameraPost
 from console.runtime.snapshot_channel import SnapshotWriter
-from console.ui.camera_relay import CameraRelay, RelayConfig
-from console.ui.camera_socket import CameraSocketError
-from console.ui.camera_view import camera_overlay
 from console.web.ports import free_port
-from tests.test_camera_socket import frame, receive, tick
+from tests.test_camera_server import frame, receive, tick
 
 pytestmark = pytest.mark.process
 

@@ -269,7 +269,7 @@ def test_each_new_camera_frame_is_posted_and_a_reader_that_stopped_costs_the_loo
     """With MuJoCo's camera, each new frame goes to the camera's channel with its tick, and
     a byte down its pipe; with the pipe full (its reader stopped) the loop goes on and the
     newest frame is still there to read."""
-    from console.runtime.loop_process import (
+    from console.camera.channel import (
         CAMERA_SLOT_BYTES,
         CameraChannel,
         CameraPost,

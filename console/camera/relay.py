@@ -34,19 +34,19 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from console.runtime.loop_process import (
+from console.camera.channel import (
     CAMERA_SLOT_BYTES,
     CameraChannel,
     CameraPost,
     camera_slot_size,
 )
-from console.runtime.snapshot_channel import SnapshotReader
-from console.ui.camera_socket import (
+from console.camera.server import (
     CameraSocketError,
-    CameraStream,
+    TabCamera,
     new_stream,
     page_url_base,
 )
+from console.runtime.snapshot_channel import SnapshotReader
 from console.web.origin import OriginPolicy
 from console.web.ports import CAMERA_PORT
 from console.web.tls import TlsFiles
@@ -70,9 +70,9 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
     """The relay process: wait for ``serve``, then feed the socket each new frame."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the UI decides when to stop
     parent = os.getppid()
+    from console.camera.overlay import camera_overlay
+    from console.camera.server import CameraSocket
     from console.robots.config import build_robot
-    from console.ui.camera_socket import CameraSocket
-    from console.ui.camera_view import camera_overlay
 
     overlay_lock = threading.Lock()
     robots_told = [0]  # only the robot told last is drawn, however the builds end
@@ -129,7 +129,7 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
                                      name="overlay", daemon=True).start()
                 elif kind == "open":
                     _, key, url, show_arm = message
-                    socket.add(CameraStream(key, url, show_arm))
+                    socket.add(TabCamera(key, url, show_arm))
                 elif kind == "show_arm":
                     socket.show_arm(message[1], message[2])
                 elif kind == "drop":
@@ -210,7 +210,7 @@ class CameraRelay:
         """The robot whose commanded arm is drawn over the frames (its camera's pose)."""
         self._send("robot", settings)
 
-    def stream_for(self, page_host: str | None = None) -> CameraStream:
+    def stream_for(self, page_host: str | None = None) -> TabCamera:
         """A new key for one tab (which reached the console by ``page_host``)."""
         stream = new_stream(page_url_base(self._policy, self._scheme, self.config.host,
                                           self.config.port, page_host))
@@ -218,10 +218,10 @@ class CameraRelay:
         self._send("open", stream.key, stream.url, stream.show_arm)
         return stream
 
-    def _changed(self, stream: CameraStream) -> None:
+    def _changed(self, stream: TabCamera) -> None:
         self._send("show_arm", stream.key, stream.show_arm)
 
-    def drop(self, stream: CameraStream) -> None:
+    def drop(self, stream: TabCamera) -> None:
         self._send("drop", stream.key)
 
     def down(self) -> str | None:

@@ -1,4 +1,4 @@
-"""The camera's socket to the tabs (console/ui/camera_socket.py), on 127.0.0.1: who gets
+"""The camera's socket to the tabs (console/camera/server.py), on 127.0.0.1: who gets
 frames, what a frame message carries, and that a late or slow page gets the newest."""
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
-from console.links.camera import CameraFrame, encode_jpeg
+from console.camera.frames import CameraFrame, encode_jpeg
+from console.camera.overlay import camera_overlay
+from console.camera.server import PAGES_PER_KEY, CameraSocket
 from console.robots.config import load_robot
-from console.ui.camera_socket import PAGES_PER_KEY, CameraSocket
-from console.ui.camera_view import camera_overlay
 from console.web.ports import free_port
 
 # The camera's socket server on 127.0.0.1 (the few pure checks here come along).

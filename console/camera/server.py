@@ -46,10 +46,10 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from console.links.camera import CameraFrame
+from console.camera.frames import CameraFrame
+from console.camera.overlay import CameraOverlay
 from console.pipeline.controller import TickResult
 from console.robots.paths import REPO_ROOT
-from console.ui.camera_view import CameraOverlay
 from console.web.limits import KeyTries
 from console.web.origin import OriginPolicy
 from console.web.ports import CAMERA_PORT
@@ -69,7 +69,7 @@ class CameraSocketError(RuntimeError):
 
 
 @dataclass
-class CameraStream:
+class TabCamera:
     """One tab's: the key its iframe carries, and whether it draws the arm over frames."""
 
     key: str
@@ -77,7 +77,7 @@ class CameraStream:
     show_arm: bool = True
     pages: int = 0  # the pages connected with this key now
     # Told of a change (the camera's relay process, which serves the frames elsewhere).
-    changed: Callable[[CameraStream], None] | None = field(default=None, repr=False,
+    changed: Callable[[TabCamera], None] | None = field(default=None, repr=False,
                                                           compare=False)
 
     def set_show_arm(self, show: bool) -> None:
@@ -97,10 +97,10 @@ def page_url_base(policy: OriginPolicy, scheme: str, host: str, port: int,
     return f"{scheme}://{'[' + name + ']' if ':' in name else name}:{port}"
 
 
-def new_stream(url_base: str) -> CameraStream:
+def new_stream(url_base: str) -> TabCamera:
     """A new key, for one tab, and the page it opens."""
     key = secrets.token_urlsafe(18)
-    return CameraStream(key, f"{url_base}/{PAGE}?key={key}")
+    return TabCamera(key, f"{url_base}/{PAGE}?key={key}")
 
 
 @dataclass
@@ -125,7 +125,7 @@ class CameraSocket:
         embedders = OriginPolicy.for_server(host, console_port, allow_origins).origins()
         self._frame_ancestors = " ".join(
             embedders + [o.replace("http://", "https://", 1) for o in embedders])
-        self._streams: dict[str, CameraStream] = {}
+        self._streams: dict[str, TabCamera] = {}
         self._lock = threading.Lock()
         self._frame: _Frame | None = None
         self.refused: Counter[str] = Counter()  # requests refused, by reason
@@ -147,13 +147,13 @@ class CameraSocket:
         """This server's address for a tab that reached the console by ``page_host``."""
         return page_url_base(self.policy, self._scheme, self.host, self.port, page_host)
 
-    def stream_for(self, page_host: str | None = None) -> CameraStream:
+    def stream_for(self, page_host: str | None = None) -> TabCamera:
         """A new key, for one tab (which reached the console by ``page_host``)."""
         stream = new_stream(self.url_base(page_host))
         self.add(stream)
         return stream
 
-    def add(self, stream: CameraStream) -> None:
+    def add(self, stream: TabCamera) -> None:
         """A tab's key (made elsewhere: the camera's relay process is told of it)."""
         with self._lock:
             self._streams[stream.key] = stream
@@ -164,7 +164,7 @@ class CameraSocket:
             if stream is not None:
                 stream.show_arm = bool(show)
 
-    def drop(self, stream: CameraStream) -> None:
+    def drop(self, stream: TabCamera) -> None:
         """The tab is gone: its key opens nothing more, and its pages are closed."""
         self.drop_key(stream.key)
 
@@ -216,7 +216,7 @@ class CameraSocket:
         with self._lock:
             self.refused[reason] += 1
 
-    def _stream(self, key: str) -> CameraStream | None:
+    def _stream(self, key: str) -> TabCamera | None:
         with self._lock:
             for k, stream in self._streams.items():
                 if hmac.compare_digest(k.encode(), key.encode()):
@@ -234,7 +234,7 @@ class CameraSocket:
             address = str(connection.remote_address[0]) if connection.remote_address \
                 else "?"
             # Judged as a sign-in try is: three wrong keys, then a lockout that doubles.
-            found: list[CameraStream | None] = [None]
+            found: list[TabCamera | None] = [None]
 
             def right() -> bool:
                 found[0] = self._stream(key) if key else None
@@ -295,7 +295,7 @@ class CameraSocket:
         except ConnectionClosed:
             pass
 
-    async def _send_frames(self, ws: ServerConnection, stream: CameraStream,
+    async def _send_frames(self, ws: ServerConnection, stream: TabCamera,
                            reader: asyncio.Task) -> None:
         ready = self._condition()
         sent = -1
