@@ -86,7 +86,7 @@ def decode_compressed_image(payload: bytes) -> tuple[float, bytes]:
     if len(payload) > MAX_JPEG_BYTES + 4096:
         raise BadImage(f"message of {len(payload)} bytes (at most {MAX_JPEG_BYTES} of image)")
     try:
-        msg = _STORE.deserialize_cdr(payload, COMPRESSED_IMAGE)
+        msg: Any = _STORE.deserialize_cdr(payload, COMPRESSED_IMAGE)  # rosbags: untyped
     except Exception as exc:  # rosbags raises several types on truncated or foreign data
         raise BadImage(f"not a CDR CompressedImage ({type(exc).__name__})") from exc
     fmt = str(msg.format).lower()

@@ -39,6 +39,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from http import HTTPStatus
+from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import ServerConnection
@@ -108,8 +109,8 @@ class _Frame:
     seq: int
     stamp_s: float
     jpeg: bytes
-    header: dict
-    with_arm: dict  # the header with the arm drawn over the frame
+    header: dict[str, Any]
+    with_arm: dict[str, Any]  # the header with the arm drawn over the frame
 
 
 class CameraSocket:
@@ -178,7 +179,7 @@ class CameraSocket:
         with self._lock:
             if self._frame is not None and self._frame.seq == frame.seq:
                 return
-        header = {"seq": int(frame.seq), "stamp": float(frame.stamp_s),
+        header: dict[str, Any] = {"seq": int(frame.seq), "stamp": float(frame.stamp_s),
                   "width": int(frame.width), "height": int(frame.height),
                   "arm": None, "joints": [], "target": None}
         with_arm = dict(header)
@@ -296,7 +297,7 @@ class CameraSocket:
             pass
 
     async def _send_frames(self, ws: ServerConnection, stream: TabCamera,
-                           reader: asyncio.Task) -> None:
+                           reader: asyncio.Task[None]) -> None:
         ready = self._condition()
         sent = -1
         while not reader.done():

@@ -89,7 +89,7 @@ class SignInLimiter:
             oldest = min(self._by_address, key=lambda a: self._by_address[a].locked_until)
             del self._by_address[oldest]
         lockout = 0.0
-        tables: list[tuple[dict, Any]] = [(self._by_address, address)]
+        tables: list[tuple[dict[Any, Any], Any]] = [(self._by_address, address)]
         if connection is not None:
             tables.insert(0, (self._by_connection, connection))
         for table, key in tables:

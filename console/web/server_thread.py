@@ -23,7 +23,8 @@ START_TIMEOUT_S = 10.0
 class ServerThread:
     def __init__(self, name: str, handler: Callable[[ServerConnection], Awaitable[None]],
                  host: str, port: int, *, ssl_context: ssl.SSLContext | None,
-                 process_request: Callable[[ServerConnection, Request], Response | None],
+                 process_request: Callable[[ServerConnection, Request],
+                                           Response | Awaitable[Response | None] | None],
                  max_size: int, **serve_options: Any) -> None:
         """``serve_options``: more of ``websockets.asyncio.server.serve``'s (subprotocols,
         compression)."""

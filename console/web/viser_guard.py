@@ -326,9 +326,9 @@ def install() -> None:
                            f"viser {', '.join(KNOWN_VISER)} only; pin that version")
     import websockets.asyncio.server as ws_server
 
-    _infra.websockets = _Redirect(websockets, {  # type: ignore[attr-defined]
+    _infra.websockets = _Redirect(websockets, {  # type: ignore[attr-defined,assignment]
         "asyncio": {"server": {"serve": _guarded_serve(ws_server.serve)}}})
-    _infra._message_consumer = _guarded_consumer  # type: ignore[attr-defined]
+    _infra._message_consumer = _guarded_consumer
     viser_threads.install()  # and its message buffers safe to queue to from any thread
     # A tab that closes while the UI updates its panel: viser drops what was queued for it,
     # with a warning; the UI forgets the tab at its disconnect a moment later. Expected.
