@@ -40,13 +40,20 @@ class Proc:
 
     def finish(self, timeout_s: float) -> int:
         code = self.p.wait(timeout=timeout_s)
-        self._reader.join(timeout=2)
+        self._close_output()
         return code
 
     def kill(self) -> None:
         if self.p.poll() is None:
             self.p.kill()
             self.p.wait(timeout=5)
+        self._close_output()
+
+    def _close_output(self) -> None:
+        """The output read to its end, then its pipe closed (not left to the collector)."""
+        self._reader.join(timeout=2)
+        if not self._reader.is_alive() and self.p.stdout is not None:
+            self.p.stdout.close()
 
     def rss_kib(self) -> int:
         for line in Path(f"/proc/{self.p.pid}/status").read_text().splitlines():
