@@ -177,7 +177,7 @@ def access_token(args: argparse.Namespace) -> str | None:
     from console.ui.app import MIN_TOKEN_CHARS
     from console.web.origin import is_loopback
 
-    token = args.token
+    token: str | None = args.token
     if token is not None and len(token) < MIN_TOKEN_CHARS:
         raise ValueError(f"--token must be at least {MIN_TOKEN_CHARS} characters (an empty "
                          "or short token is easily guessed)")
@@ -207,7 +207,7 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions | None:
 def record_path(args: argparse.Namespace) -> Path | None:
     """``--record auto``: sessions/run-YYYYmmdd-HHMMSS.mcap (never over an older file)."""
     if args.record is None or str(args.record) != "auto":
-        return args.record
+        return Path(args.record) if args.record is not None else None
     from console.recording.mcap_recorder import session_recording_path
 
     return session_recording_path(args.sessions)

@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
@@ -333,7 +333,7 @@ def _abort_and_wait(loop: ControlLoop, started: bool, timeout_s: float = 1.0) ->
 
 
 def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial: TrialOptions,
-                       out: TextIO = sys.stdout) -> tuple[int, dict]:
+                       out: TextIO = sys.stdout) -> tuple[int, dict[str, Any]]:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
     loop = headless_loop(robot, params, replace(options, auto_start=True), out, trial.spec)

@@ -12,15 +12,19 @@ from __future__ import annotations
 
 import threading
 from collections import deque
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from console.pipeline.leap import ParsedFrame
 
 if TYPE_CHECKING:
     import pinocchio as pin
 
 
 class InputSource(Protocol):
-    def poll(self, now_s: float) -> list[str]:
-        """Frames that became available up to ``now_s`` (seconds since the run began)."""
+    def poll(self, now_s: float) -> Sequence[str | ParsedFrame]:
+        """Frames that became available up to ``now_s`` (seconds since the run began):
+        their JSON text, or frames the source parsed on its own thread."""
 
     @property
     def finished(self) -> bool:

@@ -64,7 +64,7 @@ def hand_translation(world_m: np.ndarray, image: np.ndarray, camera: CameraModel
     a = np.vstack([np.column_stack([ones, zeros, -u]), np.column_stack([zeros, ones, -v])])
     b = np.concatenate([u * world_m[:, 2] - world_m[:, 0], v * world_m[:, 2] - world_m[:, 1]])
     t, *_ = np.linalg.lstsq(a, b, rcond=None)
-    return t
+    return np.asarray(t)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -75,14 +75,14 @@ def finger_json(index: int, palm_mm: np.ndarray, grab: float, hand_id: int) -> d
 def _mirrored(v: list[float], about_mm: np.ndarray | None = None) -> list[float]:
     a = np.asarray(v, dtype=float)
     if about_mm is None:
-        return (a * _MIRROR).round(6).tolist()
-    return (about_mm + (a - about_mm) * _MIRROR).round(4).tolist()
+        return [float(x) for x in (a * _MIRROR).round(6)]
+    return [float(x) for x in (about_mm + (a - about_mm) * _MIRROR).round(4)]
 
 
 def hand_json(palm_mm: np.ndarray, direction: np.ndarray, normal: np.ndarray, *,
               grab: float = 0.0, hand_type: str = "right", hand_id: int = 1,
               confidence: float = 1.0, fingers: bool = True,
-              extra: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[dict]]:
+              extra: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """A hand and its fingers (pointables), as a right hand or its mirror image."""
     palm = np.asarray(palm_mm, dtype=float)
     hand = {"id": hand_id, "type": hand_type, "confidence": confidence,
@@ -105,7 +105,7 @@ def hand_json(palm_mm: np.ndarray, direction: np.ndarray, normal: np.ndarray, *,
 
 
 def frame_json(t_s: float, frame_id: int,
-               hands: list[tuple[dict[str, Any], list[dict]]],
+               hands: list[tuple[dict[str, Any], list[dict[str, Any]]]],
                extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """A v6 frame holding these hands (from ``hand_json``)."""
     return {"id": frame_id, "timestamp": round(t_s * 1e6), **(extra or {}),

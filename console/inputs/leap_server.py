@@ -86,7 +86,8 @@ class RecordingService:
     async def _listen(self, ws: ServerConnection) -> None:
         try:
             async for message in ws:
-                print(f"client: {message}", flush=True)
+                print(f"client: {message!r}" if isinstance(message, bytes)
+                      else f"client: {message}", flush=True)
         except ConnectionClosed:
             pass
 

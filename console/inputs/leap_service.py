@@ -33,6 +33,7 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any
 
 from websockets.asyncio.client import connect
 from websockets.exceptions import (
@@ -96,7 +97,7 @@ class LeapServiceSource:
 
     # InputSource -------------------------------------------------------------------------
 
-    def poll(self, now_s: float) -> list[ParsedFrame]:  # type: ignore[override]
+    def poll(self, now_s: float) -> list[ParsedFrame]:
         return self.queue.drain()  # type: ignore[return-value]
 
     @property
@@ -251,7 +252,7 @@ def _version(text: str | bytes) -> object:
     return data.get("version") if isinstance(data, dict) else None
 
 
-def _classify(text: str) -> tuple[str, dict]:
+def _classify(text: str) -> tuple[str, dict[str, Any]]:
     """("event", device state) for device events, ("greeting", {}) for a repeated
     greeting, else ("frame", {}): frames (and anything unreadable) go to the pipeline,
     which validates them and counts what it refuses."""

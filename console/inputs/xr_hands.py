@@ -64,7 +64,7 @@ def to_leap_mm(points_m: np.ndarray, origin_m: np.ndarray, yaw_rad: float) -> np
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     # R_y(-yaw) as a matrix acting on column vectors (x, y, z).
     r = np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-    return (r @ (points_m - origin_m).T).T * 1000.0
+    return np.asarray((r @ (points_m - origin_m).T).T * 1000.0)
 
 
 def joint_positions(joints: Any) -> np.ndarray:

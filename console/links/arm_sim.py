@@ -234,7 +234,7 @@ class ArmSimProcess:
 
     def write_stats(self, path: Path) -> None:
         with self._lock:
-            data = dict(self.counts)
+            data: dict[str, float] = dict(self.counts)
         data["elapsed_s"] = self.elapsed_s()
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(json.dumps(data))

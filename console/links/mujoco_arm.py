@@ -110,7 +110,7 @@ def _mesh_from_collada(mesh: Any, path: Path) -> None:
     import trimesh
 
     try:
-        loaded = trimesh.load(str(path), force="mesh")
+        loaded: Any = trimesh.load(str(path), force="mesh")  # a Trimesh, with force="mesh"
     except Exception as exc:  # trimesh raises what pycollada or its own parser does
         raise MujocoUnavailable(f"cannot read the mesh {path.name}: {exc}") from exc
     if len(loaded.faces) == 0:
@@ -238,7 +238,7 @@ class MujocoArm:
 
     @property
     def q(self) -> np.ndarray:
-        return self.data.qpos[self._qadr].copy()
+        return np.asarray(self.data.qpos[self._qadr]).copy()
 
     def command(self, command: JointState) -> None:
         self.drive.command(command)

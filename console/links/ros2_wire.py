@@ -59,7 +59,7 @@ class TopicWire:
         self._graph: dict[str, rz.GraphEntity] = {}
         self.graph_refused: Counter[str] = Counter()
         self._tokens: list[zenoh.LivelinessToken] = []
-        self._graph_sub: zenoh.Subscriber | None = None
+        self._graph_sub: zenoh.Subscriber[None] | None = None
         self._session = session
         self.publish_topic = "/" + publish.strip("/") if publish else ""
         self.subscribe_topic = "/" + subscribe.strip("/") if subscribe else ""
@@ -102,7 +102,9 @@ class TopicWire:
     @property
     def matching(self) -> bool:
         """Someone subscribes to what we publish (on its exact key)."""
-        return self._publisher is not None and bool(self._publisher.matching_status.matching)
+        # (zenoh's stub gives matching_status as a bool; it is a MatchingStatus)
+        return self._publisher is not None and bool(
+            self._publisher.matching_status.matching)  # type: ignore[attr-defined]
 
     def put(self, payload: bytes) -> None:
         if self._publisher is None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -46,7 +47,7 @@ def decode_joint_state(payload: bytes) -> JointState:
     """A JointState from CDR bytes; raises ``BadMessage`` with the reason when unusable
     (garbage, a length mismatch, NaN or inf)."""
     try:
-        msg = _STORE.deserialize_cdr(payload, JOINT_STATE)
+        msg: Any = _STORE.deserialize_cdr(payload, JOINT_STATE)  # rosbags: untyped
     except Exception as exc:  # rosbags raises several types on truncated or foreign data
         raise BadMessage(f"not a CDR JointState ({type(exc).__name__})") from exc
     names = tuple(str(n) for n in msg.name)

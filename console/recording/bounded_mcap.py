@@ -106,13 +106,17 @@ class RecordStream:
         stream = ReadDataStream(io.BytesIO(body))
         try:
             if opcode == Opcode.SCHEMA:
-                return Schema.read(stream)
+                schema: Schema = Schema.read(stream)
+                return schema
             if opcode == Opcode.CHANNEL:
-                return Channel.read(stream)
+                channel: Channel = Channel.read(stream)
+                return channel
             if opcode == Opcode.MESSAGE:
-                return Message.read(stream, len(body))
+                message: Message = Message.read(stream, len(body))
+                return message
             if opcode == Opcode.METADATA:
-                return Metadata.read(stream)
+                metadata: Metadata = Metadata.read(stream)
+                return metadata
         except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
             raise self.refuse(kind, offset, f"unreadable ({type(exc).__name__}: {exc})") \
                 from None

@@ -147,7 +147,7 @@ class RecordedRun:
                 events.append((s(t), d))
             else:
                 dropped["/console/events"] += 1
-        frames = []
+        frames: list[tuple[float, CameraFrame]] = []
         for t, m in raw.get("/camera/image/compressed", []):
             try:  # checked whole, as a live frame is: a file is from anywhere
                 width, height = check_jpeg(bytes(m.data))

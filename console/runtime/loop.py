@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +46,7 @@ from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
 from console.pipeline.fidelity import LiveFidelity
+from console.pipeline.leap import ParsedFrame
 from console.pipeline.link_health import StateWatchdog
 from console.pipeline.mapping import palm_offset_mm
 from console.pipeline.states import State, Transition, Unseen
@@ -559,8 +560,9 @@ class ControlLoop:
             self.on_tick(snap)
         return snap
 
-    def _record(self, tick: TickResult, frames: list[str], command: JointState | None,
-                measured: JointState | None, link: LinkStatus) -> None:
+    def _record(self, tick: TickResult, frames: Sequence[str | ParsedFrame],
+                command: JointState | None, measured: JointState | None,
+                link: LinkStatus) -> None:
         rec = self.recorder
         assert rec is not None
         # Every frame as received, good or bad, so a replay meets the same input.
