@@ -8,7 +8,6 @@ import logging
 import os
 import secrets
 import sys
-import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -436,9 +435,6 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s",
                         datefmt="%H:%M:%S")
     logging.getLogger("websockets").setLevel(logging.WARNING)  # not every open and close
-    # viser says so for every update still queued for a tab that has just closed: benign.
-    warnings.filterwarnings("ignore", message="Queued a GuiUpdateMessage on a closed",
-                            category=UserWarning)
     with stop_on_terminate():
         try:
             return _main(sys.argv[1:] if argv is None else argv)

@@ -41,6 +41,7 @@ from console.robots.config import Robot, RobotSettings, build_robot
 from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
 from console.runtime.priority import LOOP_NICE, freeze_startup_heap
+from console.runtime.signals import raise_if_stop_requested
 from console.runtime.trials import TrialKeeper, operator_name
 from console.runtime.watch import Watch
 from console.web.origin import is_loopback
@@ -283,6 +284,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     try:
         while loop.running:
             time.sleep(0.02)
+            raise_if_stop_requested()  # a signal whose interrupt was swallowed on its way
             elapsed = loop.elapsed_s()
             if options.duration_s is not None and elapsed >= options.duration_s:
                 break
@@ -347,6 +349,7 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
     try:
         while loop.running and record is None:
             time.sleep(0.02)
+            raise_if_stop_requested()
             snap = loop.snapshot()
             if snap is None:
                 continue

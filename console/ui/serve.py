@@ -10,6 +10,7 @@ from typing import Any
 
 from console.params import Params
 from console.robots.config import Robot
+from console.runtime.signals import raise_if_stop_requested
 from console.ui.app import ConsoleApp, UiOptions
 
 
@@ -45,6 +46,7 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
     try:
         while True:
             time.sleep(0.5)  # a loop that goes down is shown in the tabs, with a restart
+            raise_if_stop_requested()  # a signal whose interrupt was swallowed on its way
     except KeyboardInterrupt:
         pass
     finally:

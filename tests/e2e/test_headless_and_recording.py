@@ -213,7 +213,10 @@ def test_a_console_stopped_while_it_starts_says_so_in_one_line(tmp_path):
             cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(wait_s)
         proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=60)
+        try:
+            out, err = proc.communicate(timeout=60)
+        finally:
+            proc.kill()  # (a console still there after 60 s fails the test, and goes)
         assert "Traceback" not in err, err
         if "console at http://" in out:
             continue  # it had started: stopped as after any SIGTERM
