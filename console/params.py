@@ -112,6 +112,11 @@ def _param(default: Any, label: str, help: str, folder: str | None, unit: str = 
 
 _HAND, _IK, _OUT, _SAFE = FOLDERS
 
+# The parameters checked against another (validation and the tuning reference): each must
+# exceed its partner.
+MUST_EXCEED = {"collision_slow_distance_m": "collision_stop_distance_m",
+               "singularity_stop_cond": "singularity_slow_cond"}
+
 
 @dataclass(frozen=True)
 class Params:
@@ -279,10 +284,9 @@ class Params:
                 why = param_info(f.name).rule.refusal(f.name, v, isinstance(v, int))
                 if why is not None:
                     raise ValueError(why)
-        if self.collision_slow_distance_m <= self.collision_stop_distance_m:
-            raise ValueError("collision_slow_distance_m must exceed collision_stop_distance_m")
-        if self.singularity_stop_cond <= self.singularity_slow_cond:
-            raise ValueError("singularity_stop_cond must exceed singularity_slow_cond")
+        for name, below in MUST_EXCEED.items():
+            if getattr(self, name) <= getattr(self, below):
+                raise ValueError(f"{name} must exceed {below}")
         return self
 
     def replace(self, **changes: Any) -> Params:

@@ -10,7 +10,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-from console.params import FOLDERS, PRESETS, Params, param_info
+from console.params import FOLDERS, MUST_EXCEED, PRESETS, Params, param_info
 
 PAGE = Path(__file__).resolve().parent.parent / "docs" / "tuning.md"
 
@@ -43,13 +43,8 @@ def _allowed(name: str, default: Any) -> str:
         return "on, off"
     rule = param_info(name).rule
     if rule.low is None and rule.high is None:
-        return "any (see the note)" if name in _PAIRED else "any"
+        return "any (see the note)" if name in MUST_EXCEED else "any"
     return rule.text(isinstance(default, int))
-
-
-# The two parameters checked against another: each must exceed its partner.
-_PAIRED = {"collision_slow_distance_m": "collision_stop_distance_m",
-           "singularity_stop_cond": "singularity_slow_cond"}
 
 
 def tuning_markdown() -> str:
@@ -68,8 +63,8 @@ def tuning_markdown() -> str:
             slider = (f"{info.low:g} .. {info.high:g} (step {info.step:g})"
                       if info.low is not None and info.high is not None else "")
             help_text = info.help
-            if f.name in _PAIRED:
-                help_text += f" Must exceed `{_PAIRED[f.name]}`."
+            if f.name in MUST_EXCEED:
+                help_text += f" Must exceed `{MUST_EXCEED[f.name]}`."
             lines.append(f"| `{f.name}` | {info.label} | {help_text} | {info.unit} "
                          f"| {_value(default)} | {_value(getattr(study, f.name))} "
                          f"| {slider} | {_allowed(f.name, default)} |")
