@@ -210,7 +210,7 @@ def test_out_of_reach_the_arm_follows_the_nearest_pose_and_says_so(hdt):
             solve = d.c.ik.solve
 
             def spy(*args, _solve=solve, _d=d, **kw):
-                budgets.append((_d.c._unreachable, kw["budget_s"]))
+                budgets.append((_d.c.ik_step.unreachable, kw["budget_s"]))
                 return _solve(*args, **kw)
 
             d.c.ik.solve = spy
