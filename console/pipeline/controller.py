@@ -181,6 +181,11 @@ class Controller:
         the control thread picks up the new one, whole, at its next tick."""
         self.collision = self.robot.collision.with_keep_out(volumes)
 
+    def use_collision(self, checker: CollisionChecker) -> None:
+        """A checker built elsewhere (``set_keep_out``'s, in another thread), from the
+        next tick."""
+        self.collision = checker
+
     @property
     def keep_out(self) -> tuple[KeepOutBox, ...]:
         return self.collision.keep_out

@@ -11,21 +11,16 @@ the loop can run in a process of its own (``console.runtime.loop_process``).
 
 from __future__ import annotations
 
-import math
 import queue
 import sys
 import threading
 import time
 from collections import Counter, deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from console.camera.frames import CameraFrame
 from console.inputs.base import (
-    Counting,
-    Describing,
     InputSource,
     KeyedPage,
     Restartable,
@@ -33,20 +28,11 @@ from console.inputs.base import (
     ServingAPage,
     SyntheticHand,
     TakingTargets,
-    TellingTheState,
 )
-from console.links.base import (
-    CarryingACamera,
-    HardwareLink,
-    JointState,
-    RefusingStates,
-    ReportingEvents,
-)
+from console.links.base import HardwareLink, JointState, RefusingStates
 from console.params import Params
-from console.pipeline.collision import KeepOutBox
+from console.pipeline.collision import CollisionChecker, KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
-from console.pipeline.fidelity import LiveFidelity
-from console.pipeline.leap import ParsedFrame
 from console.pipeline.link_health import StateWatchdog
 from console.pipeline.mapping import palm_offset_mm
 from console.pipeline.states import State, Transition, Unseen
@@ -54,8 +40,23 @@ from console.pipeline.touch import TouchSensor
 from console.pipeline.trial import BuoyTrial, TrialStatus
 from console.recording.mcap_recorder import McapRecorder
 from console.runtime import inbox
+from console.runtime.after_tick import (
+    AfterTick,
+    FollowingFidelity,
+    LinkExtras,
+    LinkStatus,
+    LoopStats,
+    LoopTiming,
+    SlowStatus,
+    TickDone,
+    TickRecording,
+    TrialRun,
+    loop_stats,
+)
 from console.runtime.priority import raise_thread_priority
 from console.runtime.watch import Watch
+
+__all__ = ["ControlLoop", "LinkStatus", "LoopReport", "LoopStats", "Snapshot"]
 
 # A tick that starts later than this fraction of a period after its slot is late.
 LATE_FRACTION = 0.5
@@ -63,45 +64,9 @@ LATE_FRACTION = 0.5
 # stall the loop skips the missed slots rather than running a burst of ticks with no time
 # between them (which would do nothing useful and count every one of them late).
 RESYNC_PERIODS = 1
-RATE_WINDOW = 240
 MAX_DT_PERIODS = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
-STATS_EVERY_S = 0.1
 RECENT_EVENTS = 32  # state changes a snapshot carries: a reader that skipped some misses none
-FIDELITY_EVERY_S = 1.0  # the live lag and jitter: a search over shifts, once a second
-
-
-@dataclass(frozen=True)
-class LoopStats:
-    ticks: int = 0
-    late_ticks: int = 0
-    loop_hz: float = 0.0
-    input_hz: float = 0.0
-    tick_ms_p50: float = 0.0
-    ik_ms_p50: float = 0.0
-    latency_ms_p50: float = 0.0  # frame arrival -> command handed to the link
-    rejections: dict[str, int] = field(default_factory=dict)
-    # Over the last few seconds: the commanded tool's lag behind the hand's own target
-    # (None while the hand has not moved enough), and its path per second while the hand
-    # is still (None while it moves).
-    lag_ms: float | None = None
-    jitter_mm_s: float | None = None
-    hand_choices: dict[str, int] = field(default_factory=dict)  # hands followed / ignored
-
-    @property
-    def late_fraction(self) -> float:
-        return self.late_ticks / self.ticks if self.ticks else 0.0
-
-
-@dataclass(frozen=True)
-class LinkStatus:
-    """What the watchdog says of the link this tick."""
-
-    fresh: bool  # measured states are coming
-    state_age_s: float | None  # since the newest one; None before the first
-    states: int  # received so far
-    commands_sent: int
-    commands_withheld: int  # ticks with nothing sent because the link was lost
 
 
 @dataclass(frozen=True)
@@ -180,9 +145,14 @@ class _TrialReady:
     sensor: TouchSensor
 
 
-def source_status(source: InputSource | None) -> str:
-    """What a live source says of itself (its connection, its device), or ""."""
-    return source.describe() if isinstance(source, Describing) else ""
+@dataclass(frozen=True)
+class _KeepOutReady:
+    """New keep-out volumes' checker, built in the caller's thread (``post``)."""
+
+    checker: CollisionChecker
+
+
+_Queued = inbox.InboxMessage | _TrialReady | _KeepOutReady
 
 
 class ControlLoop:
@@ -212,91 +182,71 @@ class ControlLoop:
         self._auto_started = False
         self.on_tick = on_tick
         self._clock = clock
-        self._inbox: queue.Queue[inbox.InboxMessage] = queue.Queue()
+        self.watch = watch
+        self._inbox: queue.Queue[_Queued] = queue.Queue()
         self.refused: Counter[str] = Counter()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._snapshot: Snapshot | None = None
         self._t0: float | None = None
-        self._tick_durations: deque[float] = deque(maxlen=RATE_WINDOW)
-        self._frame_times: deque[float] = deque(maxlen=RATE_WINDOW)
-        self._ik_times: deque[float] = deque(maxlen=RATE_WINDOW)
-        self._latencies: deque[float] = deque(maxlen=RATE_WINDOW)
         self._ticks = 0
         self._late = 0
         self.error: BaseException | None = None
         self.scheduling = "not started"
-        self._stats_cache: LoopStats | None = None
-        self._stats_at = 0.0
-        # When each tick and each late tick started (loop time): the loop rate, and the
-        # windows a benchmark counts in.
-        self.tick_log: deque[float] = deque(maxlen=200_000)
+        # When each late tick started (loop time): the windows a benchmark counts in.
         self.late_log: deque[float] = deque(maxlen=200_000)
-        self._trial: BuoyTrial | None = None
-        self._touch: TouchSensor | None = None
-        self._was_held = False
         self._watchdog = StateWatchdog()
-        self._fidelity = LiveFidelity()
-        self._fidelity_at = -math.inf
-        self._fidelity_figures: tuple[float | None, float | None] = (None, None)
-        self._tell_source_the_hand(controller.params)
-        self._link_fresh: bool | None = None
-        self._states_recorded = -1
         self.commands_sent = 0
         self.commands_withheld = 0
         self._events: tuple[Transition, ...] = ()
         self._events_seen = 0
-        self._said = ("", "")  # the input's and the link's own words, refreshed with the stats
-        self._camera_said = ""
-        self._camera_seen = 0  # the seq of the newest camera frame a snapshot carried
-        # Each new frame's age (ms) when it was accepted and when the loop first carried
-        # it, the newest thousand: bench camera's stages, beside the UI's sent ages.
-        self.camera_ages_ms: deque[tuple[float, float]] = deque(maxlen=1000)
-        self._input_counts: dict[str, int] = {}
         self._web_page = source.page_url if isinstance(source, ServingAPage) else None
-        # What this link and this source do beyond the interface, asked once.
-        self._link_events = link if isinstance(link, ReportingEvents) else None
-        self._link_camera = link if isinstance(link, CarryingACamera) else None
-        self._source_counts = source if isinstance(source, Counting) else None
-        self._source_page = source if isinstance(source, TellingTheState) else None
         self._recording = str(recorder.path) if recorder is not None else None
         self._closed = False
-        self.watch = watch
+        self._tell_source_the_hand(controller.params)
+        # The after-tick work, in the order it runs (``runtime.after_tick``).
+        self._timing = LoopTiming()
+        self._fidelity = FollowingFidelity()
+        self._trial = TrialRun(recorder)
+        self._link_extras = LinkExtras(link, recorder)
+        self._status = SlowStatus(source, link, self._stats, self._lock_hint,
+                                  lambda: self.controller.states.message,
+                                  self._link_extras.camera_status)
+        self._after_tick: tuple[AfterTick, ...] = (
+            self._timing, self._fidelity, self._trial, self._link_extras,
+            *((TickRecording(recorder),) if recorder is not None else ()), self._status)
+
+    @property
+    def tick_log(self) -> deque[float]:
+        """When each tick started (loop time)."""
+        return self._timing.tick_log
+
+    @property
+    def camera_ages_ms(self) -> deque[tuple[float, float]]:
+        """Each new camera frame's age (ms) when accepted and when first carried."""
+        return self._link_extras.camera_ages_ms
 
     # Thread-safe entry points ---------------------------------------------------------
 
     def post(self, message: object) -> str | None:
         """Queue an inbox message for the next tick; a bad one is refused (counted by its
-        reason, which is returned) and changes nothing."""
+        reason, which is returned) and changes nothing. Every message takes effect on the
+        control thread, between ticks, in the order posted."""
         reason = inbox.refusal(message)
         if reason is not None:
             self.refused[reason] += 1
             return reason
         if isinstance(message, inbox.SetKeepOut):
-            # The new checker is built here, in the caller's thread; the control thread
-            # picks it up, whole, at its next tick.
-            self.controller.set_keep_out(message.volumes)
-            return None
-        if isinstance(message, inbox.StartTrial):
-            # Its contact checks too.
-            spec = message.spec
+            # The new checker is built here, in the caller's thread (it takes a while):
+            # the control thread swaps it in, whole, at its next tick.
+            checker = self.controller.robot.collision.with_keep_out(message.volumes)
+            self._inbox.put(_KeepOutReady(checker))
+        elif isinstance(message, inbox.StartTrial):
+            spec = message.spec  # its contact checks too
             sensor = TouchSensor(self.controller.collision, (spec.left, spec.right))
-            self._inbox.put(_TrialReady(BuoyTrial(spec), sensor))  # type: ignore[arg-type]
-            return None
-        if isinstance(message, inbox.WebKey):
-            # At once, not at the next tick: the web input's own thread reads it.
-            if isinstance(self.source, KeyedPage):
-                self.source.known_keys = message.known
-                self.source.accept_key = message.key
-            return None
-        if isinstance(message, inbox.Viewers):
-            # At once too: the watch socket's thread reads them.
-            if self.watch is not None:
-                self.watch.set_viewers(message.keys, message.holder)
-            else:
-                self.refused["no watch"] += 1
-            return None
-        self._inbox.put(message)  # type: ignore[arg-type]
+            self._inbox.put(_TrialReady(BuoyTrial(spec), sensor))
+        else:
+            self._inbox.put(message)  # type: ignore[arg-type]
         return None
 
     def command(self, cmd: Command) -> None:
@@ -329,25 +279,36 @@ class ControlLoop:
         if isinstance(self.source, ScaledHand):
             self.source.scale_m_per_mm = params.scale_m_per_mm
 
-    def _apply(self, message: inbox.InboxMessage | _TrialReady, now_s: float) -> None:
+    def _apply(self, message: _Queued, now_s: float) -> None:
         if isinstance(message, inbox.SendCommand):
             self.controller.command(message.command)
         elif isinstance(message, inbox.SetParams):
             self.controller.set_params(message.params)  # validated there
             self._tell_source_the_hand(message.params)
+        elif isinstance(message, _KeepOutReady):
+            self.controller.use_collision(message.checker)
         elif isinstance(message, _TrialReady):
-            self._trial, self._touch = message.trial, message.sensor
-            self._trial.start(now_s)
+            self._trial.start(message.trial, message.sensor, now_s)
             # A scripted operator starts its moves again: every trial times the same ones.
             if isinstance(self.source, Restartable):
                 self.source.restart(now_s)
-        elif isinstance(message, inbox.AbortTrial) and self._trial is not None:
+        elif isinstance(message, inbox.AbortTrial):
             self._trial.abort(now_s)
         elif isinstance(message, inbox.GizmoTarget):
             if isinstance(self.source, TakingTargets):
                 self.source.set_target(message.pose())
             else:
                 self.refused["no gizmo input"] += 1
+        elif isinstance(message, inbox.WebKey):
+            # The web input's own thread reads them: the page of the tab in control.
+            if isinstance(self.source, KeyedPage):
+                self.source.known_keys = message.known
+                self.source.accept_key = message.key
+        elif isinstance(message, inbox.Viewers):
+            if self.watch is not None:  # the watch socket's thread reads them
+                self.watch.set_viewers(message.keys, message.holder)
+            else:
+                self.refused["no watch"] += 1
         elif isinstance(message, inbox.RecordEvent) and self.recorder is not None:
             self.recorder.event(message.topic, message.data, message.time_s)
 
@@ -442,7 +403,8 @@ class ControlLoop:
     # One tick (also called directly by tests and benchmarks) -----------------------------
 
     def step(self, now_s: float, dt_s: float) -> Snapshot:
-        t_start = self._clock()
+        """The inbox, the tick, the send policy, the after-tick work, the snapshot."""
+        started = self._clock()
         while True:
             try:
                 message = self._inbox.get_nowait()
@@ -453,12 +415,12 @@ class ControlLoop:
         arrival = self._clock()
         measured = self.link.measured()
         self._watchdog.observe(self.link.state_count, now_s)
-        fresh = self.link.connected and self._watchdog.fresh(
-            now_s, self.controller.params.link_timeout_s)
+        params = self.controller.params
+        fresh = self.link.connected and self._watchdog.fresh(now_s, params.link_timeout_s)
         names = self.controller.robot.joint_names
         measured_q = measured.position if fresh and measured is not None \
             and measured.names == names else None
-        unseen = self.watch.unseen(self._clock(), self.controller.params.view_timeout_s) \
+        unseen = self.watch.unseen(self._clock(), params.view_timeout_s) \
             if self.watch is not None else None
         tick = self.controller.tick(now_s, dt_s, frames, fresh, measured_q, unseen)
         # The demo's own start (as if S were pressed) waits until someone sees the arm.
@@ -480,138 +442,35 @@ class ControlLoop:
         sent = self._clock()
         link = LinkStatus(fresh, self._watchdog.age_s(now_s), self.link.state_count,
                           self.commands_sent, self.commands_withheld)
-
         self._ticks += 1
-        self.tick_log.append(now_s)
-        self._tick_durations.append(sent - t_start)
-        for _ in range(tick.accepted_frames):
-            self._frame_times.append(now_s)
-        if frames:
-            self._latencies.append(sent - arrival)
-        if tick.ik_time_s is not None:
-            self._ik_times.append(tick.ik_time_s)
-        if tick.state is State.RUNNING and tick.raw_target_pose is not None:
-            self._fidelity.add(now_s, tick.raw_target_pose.translation,
-                               tick.ee_pose.translation)
-        elif tick.state is not State.UNREACHABLE:
-            self._fidelity.clear()  # figures of following only
-        if now_s - self._fidelity_at >= FIDELITY_EVERY_S:
-            self._fidelity_at = now_s
-            f = self._fidelity.figures()
-            self._fidelity_figures = (f.lag_ms, f.jitter_mm_s)
-        trial = None
-        if self._trial is not None and self._touch is not None:
-            phase = self._trial.phase
-            touched = self._touch.touched(tick.q, tick.ee_pose.translation) \
-                if self._trial.active else frozenset()
-            trial = self._trial.update(now_s, touched)
-            if trial.phase is not phase and self.recorder is not None:
-                self.recorder.event("trial", {
-                    "phase": trial.phase.value, "elapsed_s": trial.elapsed_s,
-                    "left_buoy_s": trial.left_buoy_s, "total_s": trial.total_s,
-                    "reason": trial.reason}, now_s)
-        # What the link saw happen (a simulated arm's contacts), drained every tick.
-        link_events: list[dict[str, object]] = \
-            self._link_events.drain_events() if self._link_events is not None else []
-        camera: CameraFrame | None = \
-            self._link_camera.camera_frame() if self._link_camera is not None else None
-        new_camera = camera if camera is not None and camera.seq != self._camera_seen else None
-        if new_camera is not None:
-            self._camera_seen = new_camera.seq
-            self.camera_ages_ms.append(((new_camera.received_s - new_camera.stamp_s) * 1e3,
-                                        (time.time() - new_camera.stamp_s) * 1e3))
-        if self.recorder is not None:
-            for event in link_events:
-                detail = {k: v for k, v in event.items() if k != "event"}
-                self.recorder.event(str(event.get("event", "link")), detail, now_s)
-            if new_camera is not None:  # each frame recorded once
-                self.recorder.camera(new_camera.jpeg, new_camera.stamp_s, now_s)
-            self._record(tick, frames, command if send else None, measured, link)
-        # Medians over the windows cost more than the rest of the bookkeeping: refresh the
-        # figures a few times a second, which is as often as anyone reads them.
-        if self._stats_cache is None or now_s - self._stats_at >= STATS_EVERY_S:
-            self._stats_cache = self._stats()
-            self._stats_at = now_s
-            self._said = (source_status(self.source), self.link.describe())
-            self._camera_said = \
-                self._link_camera.camera_status() if self._link_camera is not None else ""
-            self._input_counts = \
-                self._source_counts.counts() if self._source_counts is not None else {}
-            # A web page shows the operator the arm's state beside its own pairing.
-            if self._source_page is not None:
-                self._source_page.tell_state(tick.state.value, self.controller.states.message,
-                                             self._lock_hint(tick))
-        events = self.controller.states.events
-        if len(events) != self._events_seen:
-            self._events_seen = len(events)
-            self._events = tuple(events[-RECENT_EVENTS:])
-        snap = Snapshot(tick, measured, self.controller.params, self._stats_cache, names, trial,
-                        link, keep_out=self.controller.keep_out, input_status=self._said[0],
-                        link_status=self._said[1], web_page=self._web_page,
-                        input_counts=self._input_counts,
-                        recording=self._recording,
-                        events=self._events, refused=dict(self.refused),
-                        resume=self.controller.resume_point(), t0_perf=self.t0_perf,
-                        camera=camera, camera_status=self._camera_said, unseen=unseen,
-                        view_age_s=self.watch.view_age_s() if self.watch is not None
-                        else None)
-        self._snapshot = snap
+        done = TickDone(self._ticks, tick, frames, command if send else None, measured,
+                        link, started, arrival, sent)
+        for part in self._after_tick:
+            part.after_tick(done)
+        snap = self._snapshot = self._snapshot_of(done, unseen)
         if self.on_tick is not None:
             self.on_tick(snap)
         return snap
 
-    def _record(self, tick: TickResult, frames: Sequence[str | ParsedFrame],
-                command: JointState | None, measured: JointState | None,
-                link: LinkStatus) -> None:
-        rec = self.recorder
-        assert rec is not None
-        # Every frame as received, good or bad, so a replay meets the same input.
-        for raw in frames:
-            rec.hand(raw, tick.time_s)
-        if command is not None:  # what was sent, and only that
-            rec.joint_command(command)
-        if link.fresh != self._link_fresh:  # the first tick's status, then each change
-            rec.event("link", {"fresh": link.fresh, "state_age_s": link.state_age_s,
-                               "states": link.states, "commands_sent": link.commands_sent},
-                      tick.time_s)
-            self._link_fresh = link.fresh
-        if measured is not None and link.states != self._states_recorded:
-            # Each measured state once, stamped when the loop first saw it.
-            self._states_recorded = link.states
-            rec.joint_state(JointState(tick.time_s, measured.names, measured.position,
-                                       measured.velocity))
-        rec.ee_pose(tick.ee_pose, tick.time_s)
-        if tick.target_pose is not None:
-            rec.target_pose(tick.target_pose, tick.time_s)
-        for t in tick.transitions:
-            rec.state(t.after.value, t.message, t.time_s)
-        if self._ticks == 1 and not tick.transitions:  # the state the run starts in
-            rec.state(tick.state.value, tick.message, tick.time_s)
-        if tick.collision_held != self._was_held:  # the guard stopped the arm, or let go
-            self._was_held = tick.collision_held
-            rec.event("collision_hold" if tick.collision_held else "collision_clear",
-                      {"notice": tick.notice}, tick.time_s)
+    def _snapshot_of(self, done: TickDone, unseen: Unseen | None) -> Snapshot:
+        events = self.controller.states.events
+        if len(events) != self._events_seen:
+            self._events_seen = len(events)
+            self._events = tuple(events[-RECENT_EVENTS:])
+        status = self._status
+        assert status.stats is not None  # the first tick refreshed it
+        return Snapshot(
+            done.tick, done.measured, self.controller.params, status.stats,
+            self.controller.robot.joint_names, self._trial.status, done.link,
+            keep_out=self.controller.keep_out, input_status=status.input_said,
+            link_status=status.link_said, web_page=self._web_page,
+            input_counts=status.input_counts, recording=self._recording,
+            events=self._events, refused=dict(self.refused),
+            resume=self.controller.resume_point(), t0_perf=self.t0_perf,
+            camera=self._link_extras.camera, camera_status=status.camera_said,
+            unseen=unseen,
+            view_age_s=self.watch.view_age_s() if self.watch is not None else None)
 
     def _stats(self) -> LoopStats:
-        def rate(times: deque[float]) -> float:
-            """Events per second over the last RATE_WINDOW of them."""
-            n = min(len(times), RATE_WINDOW)
-            if n < 2 or times[-1] <= times[-n]:
-                return 0.0
-            return (n - 1) / (times[-1] - times[-n])
-
-        def p50(xs: deque[float]) -> float:
-            return float(np.median(xs)) * 1e3 if xs else 0.0
-
-        return LoopStats(
-            ticks=self._ticks,
-            late_ticks=self._late,
-            loop_hz=rate(self.tick_log),
-            input_hz=rate(self._frame_times),
-            tick_ms_p50=p50(self._tick_durations),
-            ik_ms_p50=p50(self._ik_times),
-            latency_ms_p50=p50(self._latencies),
-            rejections=dict(Counter(self.controller.rejections)),
-            lag_ms=self._fidelity_figures[0], jitter_mm_s=self._fidelity_figures[1],
-            hand_choices=dict(self.controller.hand_choices),
-        )
+        return loop_stats(self._timing, self._ticks, self._late, self._fidelity,
+                          self.controller.rejections, self.controller.hand_choices)
