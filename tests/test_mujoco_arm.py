@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from console.links.base import JointState
+from console.links.base import Contact, JointState, PhysicsReset
 from console.links.mujoco_arm import (
     MujocoArm,
     MujocoLink,
@@ -80,13 +80,14 @@ def test_against_a_buoy_it_stops_short_and_the_contact_is_reported(hdt):
     t = drive(arm, goal, 3.0)
     assert np.abs(arm.q[0] - goal[0]) > 0.2  # stopped short
     events = arm.drain_events()
-    touching = [e for e in events if e["touching"]]
-    assert touching and all(e["with"] == "buoy_left" and e["force_n"] > 0 for e in touching)
-    assert {e["body"] for e in touching} <= set(hdt.full_model.names) | {
+    touching = [e for e in events if isinstance(e, Contact) and e.touching]
+    assert touching and all(e.with_body == "buoy_left" and (e.force_n or 0) > 0
+                            for e in touching)
+    assert {e.body for e in touching} <= set(hdt.full_model.names) | {
         "palm", "index_prox_link", "middle_prox_link", "thumb_base_link", "thumb_prox_link"}
     assert arm.touching
     drive(arm, initial(hdt), 2.0, t)  # back off: the contact ends, once
-    ended = [e for e in arm.drain_events() if not e["touching"]]
+    ended = [e for e in arm.drain_events() if isinstance(e, Contact) and not e.touching]
     assert ended and not arm.touching
 
 
@@ -111,7 +112,8 @@ def test_the_console_sees_the_arm_stopped_by_a_buoy_and_holds(hdt):
     assert "not following" in r.message
     assert np.allclose(r.q, given)  # holding where the arm is, not pushing on
     assert "touching" in link.describe() and "buoy_right" in link.describe()
-    assert any(e["with"] == "buoy_right" for e in link.drain_events())
+    assert any(isinstance(e, Contact) and e.with_body == "buoy_right"
+               for e in link.drain_events())
 
 
 def test_the_hand_closes_on_a_buoy_in_it_a_three_finger_grasp(hdt):
@@ -138,7 +140,7 @@ def test_the_hand_closes_on_a_buoy_in_it_a_three_finger_grasp(hdt):
     fingers = {"thumb_prox_link", "index_prox_link", "middle_prox_link"}
     assert fingers <= {body for body, with_ in arm.touching if with_ == "buoy_held"}
     assert np.all(arm.q[8:] < closed[8:] - 0.5)  # each stopped on the buoy, well short
-    assert fingers <= {e["body"] for e in arm.drain_events() if e["touching"]}
+    assert fingers <= {e.body for e in arm.drain_events() if isinstance(e, Contact) and e.touching}
     forces = {body: f for (body, _), f in arm.contacts().items()}
     assert all(forces[b] > 1.0 for b in fingers)  # pressing on it: held, not grazed
 
@@ -198,7 +200,7 @@ def test_each_robot_loads_holds_still_and_stops_short_only_against_something(nam
         goal[j] += 0.2
         t = drive(arm, goal, 1.5, t)
         error = float(np.max(np.abs(arm.q - goal)))
-        touched = any(e["touching"] for e in arm.drain_events())
+        touched = any(isinstance(e, Contact) and e.touching for e in arm.drain_events())
         assert error < 0.01 or touched, (j, error)
         t = drive(arm, q0, 1.5, t)
         assert np.all(np.isfinite(arm.q))
@@ -231,10 +233,10 @@ def test_physics_that_diverges_says_so_and_writes_no_log_file(diverging_ur5, mon
     for _ in range(round(0.5 / DT)):
         t += DT
         link.send(JointState(t, ur5.joint_names, goal, np.zeros(len(goal))))
-    resets = [e for e in link.drain_events() if e["event"] == "physics_reset"]
-    assert resets and resets[0]["joint"] == ur5.joint_names[5]
+    resets = [e for e in link.drain_events() if isinstance(e, PhysicsReset)]
+    assert resets and resets[0].joint == ur5.joint_names[5]
     assert len(resets) <= round(0.5 / DT)  # one a tick at most, not one a physics step
-    counts = [e["resets"] for e in resets]
+    counts = [e.resets for e in resets]
     assert counts == sorted(counts) and counts[-1] >= len(resets)
     assert f"diverged at {ur5.joint_names[5]}" in link.describe()  # the first, the cause
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
@@ -247,7 +249,7 @@ def test_every_reset_is_counted_however_many_fall_in_one_tick(diverging_ur5):
     ticks = 5
     for k in range(1, ticks + 1):
         link.send(JointState(0.1 * k, ur5.joint_names, goal, np.zeros(len(goal))))
-    resets = [e for e in link.drain_events() if e["event"] == "physics_reset"]
+    resets = [e for e in link.drain_events() if isinstance(e, PhysicsReset)]
     assert 0 < len(resets) <= ticks
-    assert resets[-1]["resets"] > ticks  # more resets than ticks: several in one counted
-    assert f"({resets[-1]['resets']} times)" in link.describe()
+    assert resets[-1].resets > ticks  # more resets than ticks: several in one counted
+    assert f"({resets[-1].resets} times)" in link.describe()

@@ -28,7 +28,7 @@ from console.camera.frames import (
     CameraStream,
     compressed_image_cdr,
 )
-from console.links.base import JointState
+from console.links.base import JointState, PhysicsReset
 from console.links.faults import DelayLine, Stall
 from console.links.mujoco_arm import MujocoArm, MujocoCamera, arm_in_scene
 from console.links.ros2_wire import TopicWire
@@ -186,14 +186,14 @@ class ArmSimProcess:
         self.model.advance(now)
         if isinstance(self.model, MujocoArm):
             for event in self.model.drain_events():
-                if event["event"] == "physics_reset":
+                if isinstance(event, PhysicsReset):
                     if not self.counts["physics_resets"]:  # said once: it resets every tick
                         print(f"warning: {self.model.diverged}", flush=True)
-                    self.counts["physics_resets"] = event["resets"]
-                elif event["touching"]:
+                    self.counts["physics_resets"] = event.resets
+                elif event.touching:
                     self.counts["contacts"] += 1
-                    print(f"contact: {event['body']} on {event['with']}, "
-                          f"{event['force_n']:.1f} N", flush=True)
+                    print(f"contact: {event.body} on {event.with_body}, "
+                          f"{event.force_n or 0.0:.1f} N", flush=True)
         if stalled:
             self.counts["states_stalled"] += 1
         elif self._outgoing.push(encode_joint_state(self.model.state()), now):

@@ -1,12 +1,13 @@
 """The hardware-link interface: ROS-style JointState in both directions; and what some
-links also do: report what happened to the arm (``ReportingEvents``), carry the vehicle's
+links also do: report what happened to the arm (``ReportingEvents``, as ``LinkEvent``
+values), carry the vehicle's
 camera (``CarryingACamera``), count the states they refused (``RefusingStates``)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
     from console.camera.frames import CameraFrame
@@ -60,9 +61,45 @@ class HardwareLink(Protocol):
     def close(self) -> None: ...
 
 
+@dataclass(frozen=True)
+class Contact:
+    """An arm body began or stopped touching an obstacle (a simulated arm's physics)."""
+
+    body: str
+    with_body: str
+    touching: bool
+    force_n: float | None = None  # the normal force as it began (None as it ends)
+
+    kind = "contact"
+
+    def detail(self) -> dict[str, object]:
+        """As recorded under ``/console/events``."""
+        out: dict[str, object] = {"body": self.body, "with": self.with_body}
+        if self.force_n is not None:
+            out["force_n"] = self.force_n
+        out["touching"] = self.touching
+        return out
+
+
+@dataclass(frozen=True)
+class PhysicsReset:
+    """The physics diverged and the simulator reset the arm (``resets`` so far)."""
+
+    joint: str
+    resets: int
+
+    kind = "physics_reset"
+
+    def detail(self) -> dict[str, object]:
+        return {"joint": self.joint, "resets": self.resets}
+
+
+LinkEvent = Contact | PhysicsReset
+
+
 @runtime_checkable
 class ReportingEvents(Protocol):
-    def drain_events(self) -> list[dict[str, Any]]:
+    def drain_events(self) -> list[LinkEvent]:
         """What happened since the last call (a simulated arm's contacts), oldest first."""
 
 

@@ -47,7 +47,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from console.camera.frames import CameraStream, encode_jpeg  # noqa: E402
-from console.links.base import JointState  # noqa: E402
+from console.links.base import Contact, JointState, LinkEvent, PhysicsReset  # noqa: E402
 from console.links.sim import ArmModel  # noqa: E402
 from console.pipeline.camera_projection import look_at_rotation  # noqa: E402
 from console.robots.config import CameraMount, Robot  # noqa: E402
@@ -232,7 +232,7 @@ class MujocoArm:
                             for n in names}
         self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
         self._in_contact: dict[tuple[str, str], float] = {}  # pair -> last seen, sim s
-        self._events: list[dict[str, Any]] = []
+        self._events: list[LinkEvent] = []
         self._resets_seen = 0
         self._first_diverged = ""  # the joint: the cause (a reset arm may diverge elsewhere)
 
@@ -264,8 +264,7 @@ class MujocoArm:
                 joint = self._watch_divergence()
                 diverged_at = diverged_at or joint
             if diverged_at:  # one event a call, however many steps were reset in it
-                self._events.append({"event": "physics_reset", "joint": diverged_at,
-                                     "resets": self._resets_seen})
+                self._events.append(PhysicsReset(diverged_at, self._resets_seen))
             self._watch_contacts()
 
     def state(self) -> JointState:
@@ -320,20 +319,18 @@ class MujocoArm:
             if f < CONTACT_MIN_N:
                 continue
             if key not in self._in_contact:
-                self._events.append({"event": "contact", "body": key[0], "with": key[1],
-                                     "force_n": round(f, 2), "touching": True})
+                self._events.append(Contact(key[0], key[1], True, round(f, 2)))
             self._in_contact[key] = t
         for key, seen in list(self._in_contact.items()):
             if t - seen > CONTACT_END_S:  # gone for a while, not one step's chatter
                 del self._in_contact[key]
-                self._events.append({"event": "contact", "body": key[0], "with": key[1],
-                                     "touching": False})
+                self._events.append(Contact(key[0], key[1], False))
 
     @property
     def touching(self) -> tuple[tuple[str, str], ...]:
         return tuple(sorted(self._in_contact))
 
-    def drain_events(self) -> list[dict[str, Any]]:
+    def drain_events(self) -> list[LinkEvent]:
         events, self._events = self._events, []
         return events
 
@@ -458,7 +455,7 @@ class MujocoLink:
     def measured(self) -> JointState | None:
         return self._latest
 
-    def drain_events(self) -> list[dict[str, Any]]:
+    def drain_events(self) -> list[LinkEvent]:
         with self._lock:
             return self.arm.drain_events()
 

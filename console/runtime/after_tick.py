@@ -217,8 +217,7 @@ class LinkExtras(AfterTick):
         if self._recorder is None:
             return
         for event in events:
-            detail = {k: v for k, v in event.items() if k != "event"}
-            self._recorder.event(str(event.get("event", "link")), detail, done.now_s)
+            self._recorder.event(event.kind, event.detail(), done.now_s)
         if new is not None:  # each frame recorded once
             self._recorder.camera(new.jpeg, new.stamp_s, done.now_s)
 
