@@ -64,7 +64,7 @@ def _window(robot: Robot, camera: bool, seconds: float, rate_hz: float,
     if not camera:
         extra.append("--no-camera")
     proc, _ = _start_console(robot, port, rate_hz, report, extra)
-    shown: list[list[float]] = []
+    shown: list[tuple[float, float]] = []
     try:
         time.sleep(2.0)
         page = browser.new_page(viewport={"width": 1280, "height": 800})

@@ -98,9 +98,10 @@ def _press_estop(app: ConsoleApp, operator: ViserWire, timeout_s: float = 5.0) -
     deadline = sent + timeout_s
     while time.perf_counter() < deadline:
         snap = app.loop.snapshot()
-        for t in snap.events if snap is not None else ():
-            if t.after is State.ESTOP and t.time_s > last_s:
-                return snap.t0_perf + t.time_s - sent
+        if snap is not None:
+            for t in snap.events:
+                if t.after is State.ESTOP and t.time_s > last_s:
+                    return snap.t0_perf + t.time_s - sent
         time.sleep(0.0005)
     raise RuntimeError("the emergency stop did not reach the loop in time")
 

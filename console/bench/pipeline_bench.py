@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def out_of_reach_frames(n: int) -> list[str]:
 def run_out_of_reach(robot: Robot, n: int) -> dict:
     frames = out_of_reach_frames(n + 1)
     dt = 1 / 110
-    runs = {}
+    runs: dict[str, tuple[Controller, Any, list[float]]] = {}
     for name in ("adaptive", "study"):
         controller = Controller(robot, PRESETS[name])
         controller.tick(0.0, dt, [frames[0]])
@@ -103,7 +104,7 @@ def _summary(ms: np.ndarray, with_ik: np.ndarray) -> dict:
 def run_pipeline_bench(robot: Robot, n: int) -> dict:
     frames = bench_frames(n + 1)
     dt = 1 / 120
-    runs = {}
+    runs: dict[str, tuple[Controller, Any, np.ndarray, np.ndarray]] = {}
     # The default with and without the collision guard, and the study's preset, tick by
     # tick under the same machine load.
     for key, params in (("guarded", Params()), ("plain", Params(collision_check=False)),

@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -134,7 +135,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
     proc, _loop_pid = _start_console(robot, port, rate_hz, report)
     windows: list[tuple[str, float, float]] = []  # (phase, perf start, perf end)
     probes: list[tuple[float, float]] = []  # (arrival perf time, tick loop time)
-    stall: dict[str, float] = {}
+    stall: dict[str, Any] = {}  # stopped, resumed (perf times); after: the probes
     try:
         time.sleep(2.0)  # the console settles (robot loaded, loop and UI thread running)
         with sync_playwright() as pw:
@@ -158,8 +159,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
                     os.kill(proc.pid, signal.SIGCONT)
                     resumed = time.perf_counter()
                     after = _watch(page, recorder, 2.0)
-                    stall = {"stopped": stopped, "resumed": resumed,
-                             "after": after}  # type: ignore[dict-item]
+                    stall = {"stopped": stopped, "resumed": resumed, "after": after}
                 page.close()
             browser.close()
     finally:

@@ -13,8 +13,9 @@ import time
 from collections import deque
 from collections.abc import Callable
 from enum import StrEnum
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import viser
@@ -100,6 +101,16 @@ def input_note(input_spec: str, auto_start: bool) -> str:
     return "A Leap Motion controller, through its service: hold your hand over it."
 
 
+
+def _xyz(value: object, what: str) -> tuple[float, float, float]:
+    """Three numbers from a vector field (a hostile tab may send anything): ValueError
+    saying what is wrong."""
+    try:
+        x, y, z = (float(v) for v in value)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        raise ValueError(f"the {what} must be three numbers") from None
+    return x, y, z
+
 class ControlPanel:
     def __init__(
         self,
@@ -157,7 +168,7 @@ class ControlPanel:
                             (self.pause_button, Command.TOGGLE_PAUSE),
                             (self.home_button, Command.HOME),
                             (self.reset_button, Command.RESET)):
-            handle.on_click(self._acting(lambda c=cmd: self._send(c)))
+            handle.on_click(self._acting(partial(self._send, cmd)))
 
         # The emergency stop: a coroutine, so viser runs it on its event loop at once
         # (a plain callback waits its turn in viser's thread pool behind everything else).
@@ -166,10 +177,10 @@ class ControlPanel:
 
         self.estop_button.on_click(emergency_stop)
         # viser delivers key-down only: each key is one command, never a hold.
-        for label, key, cmd in (("Start", "S", Command.START),
-                                ("Pause / resume", "space", Command.TOGGLE_PAUSE)):
-            gui.add_command(label, hotkey=key).on_trigger(
-                self._acting(lambda c=cmd: self._send(c)))
+        hotkeys: tuple[tuple[str, Literal["S", "space"], Command], ...] = (
+            ("Start", "S", Command.START), ("Pause / resume", "space", Command.TOGGLE_PAUSE))
+        for label, key, cmd in hotkeys:
+            gui.add_command(label, hotkey=key).on_trigger(self._acting(partial(self._send, cmd)))
         gui.add_command("Emergency stop", hotkey="escape").on_trigger(emergency_stop)
 
         with gui.add_folder("Robot and input"):
@@ -196,7 +207,7 @@ class ControlPanel:
                     for name in names:
                         self.controls[name] = add_control(gui, name, p)
             for name, h in self.controls.items():
-                h.on_update(self._acting(lambda n=name: self._control_changed(n),
+                h.on_update(self._acting(partial(self._control_changed, name),
                                          refused=lambda: self.show_params(get_params())))
             self.settings_path = gui.add_text("Settings name", initial_value=settings_name)
             save = self.save_button = gui.add_button("Save settings")
@@ -232,9 +243,9 @@ class ControlPanel:
             series_ee = [uplot.Series(label="t (s)")]
             for axis, colour in zip("xyz", AXIS_COLOURS, strict=True):
                 series_ee.append(uplot.Series(label=f"{axis} hand", stroke=colour, width=1,
-                                              dash=[2, 3]))
+                                              dash=(2, 3)))
                 series_ee.append(uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
-                                              dash=[6, 4]))
+                                              dash=(6, 4)))
                 series_ee.append(uplot.Series(label=f"{axis} done", stroke=colour, width=2))
             seconds = {"x": uplot.Scale(time=False)}
             self.ee_plot = gui.add_uplot((empty,) * 10, tuple(series_ee),
@@ -314,7 +325,7 @@ class ControlPanel:
         self._set_params(params)
         self._updating = True
         try:
-            self.preset.value = preset_name(params)
+            self.preset.value = preset_name(params)  # type: ignore[misc]  # (viser's stubs)
         finally:
             self._updating = False
         self.tuning_note.content = (f"{RANGES[name].label if name in RANGES else name} = "
@@ -333,7 +344,7 @@ class ControlPanel:
     def show_params(self, params: Params) -> None:
         self._updating = True
         try:
-            self.preset.value = preset_name(params)
+            self.preset.value = preset_name(params)  # type: ignore[misc]  # (viser's stubs)
             for name in self.controls:
                 self._show_value(name, getattr(params, name))
         finally:
@@ -380,8 +391,8 @@ class ControlPanel:
                 raise ValueError(f"a name of 1 to {KEEP_OUT_NAME_CHARS} characters, please")
             if any(b.name == name for b in volumes):
                 raise ValueError(f"there is already a volume called {name!r}")
-            box = KeepOutBox(name, tuple(self.keep_out_centre.value),
-                             tuple(self.keep_out_size.value), added_by_operator=True)
+            box = KeepOutBox(name, _xyz(self.keep_out_centre.value, "centre"),
+                             _xyz(self.keep_out_size.value, "size"), added_by_operator=True)
         except ValueError as exc:
             self.keep_out_note.content = f"**Not added:** {md(exc)}"
             return
@@ -459,8 +470,8 @@ class ControlPanel:
                       or "none")
             lag = "-" if s.lag_ms is None else f"{s.lag_ms:.0f} ms"
             jitter = "-" if s.jitter_mm_s is None else f"{s.jitter_mm_s:.1f} mm/s"
-            hands = md(", ".join(f"{k}: {v}" for k, v in sorted(s.hand_choices.items()))
-                       or "one hand")
+            followed = md(", ".join(f"{k}: {v}" for k, v in sorted(s.hand_choices.items()))
+                          or "one hand")
             self.figures.content = "\n".join([
                 "| figure | value |", "|---|---|",
                 f"| control loop | {s.loop_hz:.1f} Hz, {s.late_fraction:.2%} late |",
@@ -470,7 +481,7 @@ class ControlPanel:
                 f"| frame to link p50 | {s.latency_ms_p50:.2f} ms |",
                 f"| tool behind the hand (last 3 s) | {lag} |",
                 f"| tool jitter, hand still | {jitter} |",
-                f"| hands seen | {hands} |",
+                f"| hands seen | {followed} |",
                 f"| condition number | {tick.condition_number:.0f} |",
                 f"| nearest contact (red when close) | {clearance} |",
                 f"| also close | {also} |",

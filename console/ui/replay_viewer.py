@@ -124,7 +124,7 @@ def _add_plots(gui: viser.GuiApi, run: RecordedRun) -> None:
         cols: list[np.ndarray] = [t]
         for a, (axis, colour) in enumerate(zip("xyz", AXIS_COLOURS, strict=True)):
             series += [uplot.Series(label=f"{axis} asked", stroke=colour, width=1,
-                                    dash=[6, 4]),
+                                    dash=(6, 4)),
                        uplot.Series(label=f"{axis} done", stroke=colour, width=2)]
             cols += [asked[:, a], done[:, a]]
         gui.add_uplot(tuple(cols), tuple(series), title="Tool position (m)", aspect=1.6,
@@ -208,7 +208,7 @@ class ReplayPanel:
         # between would replace the time the user asked for. Paused, the slider is theirs.
         if playing and abs(float(self.time_slider.value) - t_s) > 0.005:
             self.slider_written = round(t_s, 2)
-            self.time_slider.value = self.slider_written
+            self.time_slider.value = self.slider_written  # type: ignore[misc]  # (viser's stubs)
 
 
 class ReplayViewer:

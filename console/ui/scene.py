@@ -102,7 +102,8 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
     return np.array([q.w, q.x, q.y, q.z])
 
 
-def hull_face(box: KeepOutBox, tool_m: np.ndarray) -> tuple[np.ndarray, tuple[float, ...]]:
+def hull_face(box: KeepOutBox,
+              tool_m: np.ndarray) -> tuple[np.ndarray, tuple[float, float, float]]:
     """The face of ``box`` that the tool works beyond (the vehicle's belly, for an arm
     hanging below it), as a thin plate: (centre, dimensions)."""
     centre, size = np.array(box.centre_m), np.array(box.size_m)
@@ -113,7 +114,7 @@ def hull_face(box: KeepOutBox, tool_m: np.ndarray) -> tuple[np.ndarray, tuple[fl
     plate_centre[axis] += side * (size[axis] / 2 - HULL_THICKNESS_M / 2)
     plate = size.copy()
     plate[axis] = HULL_THICKNESS_M
-    return plate_centre, tuple(float(x) for x in plate)
+    return plate_centre, (float(plate[0]), float(plate[1]), float(plate[2]))
 
 
 def operator_view(robot: Robot, fov_deg: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
@@ -255,14 +256,16 @@ class ConsoleScene:
         for box in volumes:
             large = box.name in self._keep_out_large
             colour = self._keep_out_colour(box.name, near=False)
-            common = {"dimensions": box.size_m, "position": box.centre_m, "color": colour,
-                      "cast_shadow": False, "receive_shadow": False}
+            scene = self.server.scene
             self._keep_out[box.name] = (
-                self.server.scene.add_box(f"/base/keep_out/{box.name}", wireframe=True,
-                                          visible=not large, **common),
-                self.server.scene.add_box(f"/base/keep_out/{box.name}/faces",
-                                          opacity=KEEP_OUT_OPACITY, visible=not large,
-                                          **common | {"position": (0.0, 0.0, 0.0)}),
+                scene.add_box(f"/base/keep_out/{box.name}", wireframe=True,
+                              visible=not large, dimensions=box.size_m,
+                              position=box.centre_m, color=colour, cast_shadow=False,
+                              receive_shadow=False),
+                scene.add_box(f"/base/keep_out/{box.name}/faces", opacity=KEEP_OUT_OPACITY,
+                              visible=not large, dimensions=box.size_m,
+                              position=(0.0, 0.0, 0.0), color=colour, cast_shadow=False,
+                              receive_shadow=False),
             )
             if large:
                 centre, size = hull_face(box, tool)
@@ -323,7 +326,7 @@ class ConsoleScene:
     def clear_trail(self) -> None:
         """Forget the tool's trail (a replay jumped in time)."""
         self._trail.clear()
-        self.trail.points = np.zeros((1, 3))
+        self.trail.points = np.zeros((1, 3), dtype=np.float32)
 
     def _cfg_of(self, q: np.ndarray) -> np.ndarray:
         for k, i in enumerate(self._index):

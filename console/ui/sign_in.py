@@ -92,7 +92,9 @@ class SignIn:
 
     async def _clicked(self, event: viser.GuiEvent) -> None:
         """Judge a sign-in try, on viser's event loop."""
-        cid = event.client_id
+        cid, client = event.client_id, event.client
+        if cid is None or client is None:  # not from a tab
+            return
         prompt = self.prompts.get(cid)
         if cid in self.signed or prompt is None or self.token is None:
             return
@@ -114,7 +116,7 @@ class SignIn:
         self.signed.add(cid)
         log.info("tab %d signed in from %s", cid, address)
         # Building a panel takes a while: not on the event loop (the e-stop runs there).
-        await asyncio.get_running_loop().run_in_executor(None, self._finish, event.client)
+        await asyncio.get_running_loop().run_in_executor(None, self._finish, client)
 
     def _finish(self, client: viser.ClientHandle) -> None:
         with self._lock:

@@ -126,9 +126,9 @@ class TrialPanel:
             series = (uplot.Series(label="input #"),
                       uplot.Series(label="total mean (s)", stroke="#3b6fd9", width=0,
                                    points={"show": True, "size": 12}),
-                      uplot.Series(label="mean - sd", stroke="#3b6fd9", width=0, dash=[4, 4],
+                      uplot.Series(label="mean - sd", stroke="#3b6fd9", width=0, dash=(4, 4),
                                    points={"show": True, "size": 6}),
-                      uplot.Series(label="mean + sd", stroke="#3b6fd9", width=0, dash=[4, 4],
+                      uplot.Series(label="mean + sd", stroke="#3b6fd9", width=0, dash=(4, 4),
                                    points={"show": True, "size": 6}),
                       uplot.Series(label="completed (%)", stroke="#3aa657", width=0,
                                    scale="pct", points={"show": True, "size": 10}))
