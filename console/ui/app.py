@@ -16,6 +16,7 @@ emergency stop, which any signed-in tab may press.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import secrets
@@ -110,7 +111,26 @@ class UiOptions:
                              "characters (an empty or short one is guessed)")
 
 
+@dataclass(frozen=True)
+class ConsoleSession:
+    """What one robot and one input make: the loop process driving the arm, the scene
+    drawn for it, its trials and (with the gizmo input) the gizmo. Built whole by
+    ``ConsoleApp._build`` and replaced whole on a switch or a restart, so a reader never
+    meets one robot's scene over another's loop."""
+
+    robot: Robot
+    input_spec: str
+    loop: LoopProcess
+    scene: ConsoleScene
+    trials: TrialKeeper
+    trial_spec: TrialSpec | None  # the buoy trial this robot offers
+    gizmo: GizmoDrive | None  # the gizmo, when it is the input
+    web_page: str | None  # the webcam or gamepad page's address, if any
+
+
 class ConsoleApp:
+    session: ConsoleSession
+
     def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
         if options.web_tls is not None:
             options.web_tls.context()  # files that do not load: said before anything starts
@@ -128,48 +148,40 @@ class ConsoleApp:
         self._auto_trial = options.trial
         self.lease = ControlLease(options.takeover_after_s)
         self.consoles: dict[int, ClientConsole] = {}
-        self.gizmo: GizmoDrive | None = None  # the gizmo, when it is the input
         self._t0 = time.monotonic()  # the control lease's clock: the UI's, across loops
         self.loop_down: str | None = None  # why the control loop is not running
         self.loop_report: LoopReport | None = None  # the last loop's, once it stopped
         self.loop_restarts = 0
         self.drawn_tick_s = -1.0  # the loop time of the newest snapshot drawn
         self.ui_errors = 0  # drawing failures the UI thread caught and went on from
-        self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         self.camera_sent_ages_ms: list[float] = []  # closed tabs' (bench camera reads them)
         self._countdown_at = 0.0  # when the take-over countdown is next redrawn
         self._camera_seq = -1  # the newest camera frame every tab has been sent
         self._camera_down_said = False
-        self.web_page: str | None = None  # the webcam or gamepad page's address, if any
+        self._page_said: str | None = None  # the web page last told on the console's log
         # Each signed-in tab's key to the camera's socket (while the tab is open).
         self._camera_streams: dict[int, TabCamera] = {}
         # The camera's socket, in a process of its own (console.camera.relay): started
         # now, so that it loads while the loop does; it serves once the loop runs.
         self.camera_socket: CameraRelay | None = None
-        if self._camera_may_come():
-            self.camera_socket = CameraRelay(RelayConfig(
-                options.host, options.camera_port, options.port, options.allow_origins,
-                options.web_tls))
-        # The loop first: an input that cannot start is one error, before any server runs.
-        try:
+        self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
+        # Whatever fails on the way, what was started before it is stopped (last first).
+        with contextlib.ExitStack() as started:
+            if self._camera_may_come():
+                self.camera_socket = CameraRelay(RelayConfig(
+                    options.host, options.camera_port, options.port, options.allow_origins,
+                    options.web_tls))
+                started.callback(self.camera_socket.close)
+            # The loop first: an input that cannot start is one error, before any server.
             loop = self._start_loop(robot, input_spec)
-        except BaseException:
-            if self.camera_socket is not None:
-                self.camera_socket.close()
-            raise
-        try:
+            started.callback(loop.stop)
             self.guard = viser_guard.protect(
                 options.host, options.port, options.allow_origins,
                 options.web_tls.context() if options.web_tls is not None else None)
-        except BaseException:  # (a TLS file that does not load, say): nothing left running
-            loop.stop()
-            if self.camera_socket is not None:
-                self.camera_socket.close()
-            raise
-        server: viser.ViserServer | None = None
-        try:
-            self.server = server = viser.ViserServer(host=options.host, port=options.port,
-                                                     label="Gesture teleoperation console")
+            started.callback(viser_guard.release, self.guard)
+            self.server = viser.ViserServer(host=options.host, port=options.port,
+                                            label="Gesture teleoperation console")
+            started.callback(self.server.stop)
             if self.server.get_port() != options.port:
                 raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
                                    f"{options.port}")
@@ -185,26 +197,11 @@ class ConsoleApp:
                 ensure_port_free(options.host, options.camera_port, "--camera-port")
                 self.camera_socket.serve()
             self._build(robot, input_spec, loop)
-        except BaseException:
-            loop.stop()
-            if self.camera_socket is not None:
-                self.camera_socket.close()
-            if server is not None:
-                server.stop()
-            viser_guard.release(self.guard)
-            raise
-        if options.foxglove_port is not None:
-            try:
+            if options.foxglove_port is not None:
                 self.foxglove = FoxgloveLive(self.robot, self._foxglove_frame,
                                              options.foxglove_port,
                                              allow_origins=options.allow_origins)
-            except BaseException:
-                self.loop.stop()
-                if self.camera_socket is not None:
-                    self.camera_socket.close()
-                self.server.stop()
-                viser_guard.release(self.guard)
-                raise
+            started.pop_all()  # all running: close() stops them from here on
         self.guard.attach(self.server, self)
         self.server.on_client_connect(self.sign_in.connected)
         self.server.on_client_disconnect(self._client_disconnected)
@@ -247,22 +244,20 @@ class ConsoleApp:
 
     def _build(self, robot: Robot, input_spec: str, loop: LoopProcess,
                gizmo_target: pin.SE3 | None = None) -> None:
-        """The scene and every signed-in tab's panels, over a loop that runs."""
-        self.robot = robot
+        """A session over a loop that runs: the scene, then every signed-in tab's panels."""
         if self.camera_socket is not None:
             self.camera_socket.set_robot(robot.settings)
-        self.input_spec = input_spec
         if self.foxglove is not None and self.foxglove.robot is not robot:
             self.foxglove.set_robot(robot)
-        self.trial_spec = self._trial_override or robot.settings.trial
+        trial_spec = self._trial_override or robot.settings.trial
         self._trial_override = None  # a command-line trial is for the robot it started with
         first = loop.snapshot()
         assert first is not None
         self.keep_out = first.keep_out
-        if first.web_page is not None and first.web_page != self.web_page:
+        if first.web_page is not None and first.web_page != self._page_said:
             print(f"{input_spec} page: {first.web_page} (open it from the link under Control "
                   "in the tab in control: that link carries the browser's key)", flush=True)
-        self.web_page = first.web_page
+        self._page_said = first.web_page
         position, look_at = operator_view(robot)
         self.server.initial_camera.position = position
         self.server.initial_camera.look_at = look_at
@@ -270,25 +265,57 @@ class ConsoleApp:
             # (position first: viser moves the look-at point along with the position)
             console.client.camera.position = position
             console.client.camera.look_at = look_at
-        self.scene = ConsoleScene(self.server, robot, gizmo_is_input=input_spec == "gizmo")
-        self.scene.show_buoys(self.trial_spec)
-        self.scene.show_keep_out(self.keep_out)
-        self.loop = loop  # the scene is ready for its snapshots
-        self.loop_down = None
-        self.gizmo = GizmoDrive(self.scene.gizmo, gizmo_target or robot.initial_pose,
-                                loop.post, self.lease.is_holder) \
-            if input_spec == "gizmo" else None
-        if self.gizmo is not None and gizmo_target is not None:
-            self.gizmo.move(gizmo_target)  # on screen where the operator left it
+        scene = ConsoleScene(self.server, robot, gizmo_is_input=input_spec == "gizmo")
+        scene.show_buoys(trial_spec)
+        scene.show_keep_out(self.keep_out)
+        gizmo = GizmoDrive(scene.gizmo, gizmo_target or robot.initial_pose, loop.post,
+                           self.lease.is_holder) if input_spec == "gizmo" else None
+        if gizmo is not None and gizmo_target is not None:
+            gizmo.move(gizmo_target)  # on screen where the operator left it
         auto = self._auto_trial
         self._auto_trial = None  # the command line's trial runs once
-        self.trials = TrialKeeper(self.loop, robot.name, input_spec, self.results,
-                                  auto_start=auto.spec if auto and self.trial_spec else None,
-                                  operator=operator_name(auto.operator) if auto
-                                  else "anonymous")
+        trials = TrialKeeper(loop, robot.name, input_spec, self.results,
+                             auto_start=auto.spec if auto and trial_spec else None,
+                             operator=operator_name(auto.operator) if auto else "anonymous")
+        self.session = ConsoleSession(robot, input_spec, loop, scene, trials, trial_spec,
+                                      gizmo, first.web_page)  # the scene takes snapshots now
+        self.loop_down = None
         self._route_web_input()
         for cid in list(self.consoles):  # after a switch: each signed-in tab's panel anew
             self._open_console(self.consoles[cid].client)
+
+    # The session's parts, read-only (replaced only as a whole session).
+    @property
+    def robot(self) -> Robot:
+        return self.session.robot
+
+    @property
+    def input_spec(self) -> str:
+        return self.session.input_spec
+
+    @property
+    def loop(self) -> LoopProcess:
+        return self.session.loop
+
+    @property
+    def scene(self) -> ConsoleScene:
+        return self.session.scene
+
+    @property
+    def trials(self) -> TrialKeeper:
+        return self.session.trials
+
+    @property
+    def trial_spec(self) -> TrialSpec | None:
+        return self.session.trial_spec
+
+    @property
+    def gizmo(self) -> GizmoDrive | None:
+        return self.session.gizmo
+
+    @property
+    def web_page(self) -> str | None:
+        return self.session.web_page
 
     def _rebuild(self, robot: Robot, input_spec: str, loop: LoopProcess,
                  gizmo_target: pin.SE3 | None = None) -> None:
@@ -442,20 +469,15 @@ class ConsoleApp:
             return self.lease.is_holder(cid)
 
         panel = ControlPanel(
-            gui, send=self.command, estop=self.emergency_stop, may_act=in_control,
-            set_params=self.set_params,
-            get_params=lambda: self.params, robots=available_robots(), robot=self.robot.name,
+            gui, self, may_act=in_control, robots=available_robots(), robot=self.robot.name,
             inputs=input_choices(self.input_spec), input_spec=self.input_spec,
-            on_switch=self.switch, joint_names=self.robot.joint_names,
+            joint_names=self.robot.joint_names,
             settings_dir=self.options.sessions / "settings",
             settings_name=self.options.settings_name,
-            get_keep_out=lambda: self.keep_out,
-            set_keep_out=self.set_keep_out,
             set_camera_background=client.scene.set_background_image,
             camera_overlay=camera_overlay(self.robot), camera_stream=stream,
             auto_start=self.options.auto_start)
-        trial_panel = TrialPanel(gui, self.results, start=self.start_trial,
-                                 abort=self.abort_trial, may_act=in_control,
+        trial_panel = TrialPanel(gui, self.results, self, may_act=in_control,
                                  available=self.trial_spec is not None,
                                  order=panel.trial_order)
         self.consoles[cid] = ClientConsole(client, panel, trial_panel, control, key,

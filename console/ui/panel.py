@@ -29,6 +29,7 @@ from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State, input_kind
 from console.runtime.loop import Snapshot
+from console.ui.actions import ConsoleActions
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
 from console.ui.camera_view import CameraView
 from console.ui.tuning import CHOICES, FIRST, GROUPS, RANGES, SWITCHES, hint
@@ -115,34 +116,26 @@ class ControlPanel:
     def __init__(
         self,
         gui: viser.GuiApi,
+        actions: ConsoleActions,
         *,
-        send: Callable[[Command], None],
-        estop: Callable[[], None],
         may_act: Callable[[], bool],
-        set_params: Callable[[Params], None],
-        get_params: Callable[[], Params],
         robots: list[str],
         robot: str,
         inputs: list[str],
         input_spec: str,
-        on_switch: Callable[[str, str], None],
         joint_names: tuple[str, ...],
         settings_dir: Path,
         settings_name: str,
-        get_keep_out: Callable[[], tuple[KeepOutBox, ...]],
-        set_keep_out: Callable[[tuple[KeepOutBox, ...]], None],
         set_camera_background: Callable[[Any], Any] | None = None,
         camera_overlay: CameraOverlay | None = None,
         camera_stream: TabCamera | None = None,
         auto_start: bool = False,
     ) -> None:
-        self._send = send
+        self._actions = actions
         self._in_control = False
         self._state: State | None = None  # the state the command buttons were last set for
         self._may_act = may_act
-        self._set_params = set_params
         self.settings_dir = settings_dir
-        self._get_params = get_params
         self._updating = False  # true while the panel writes controls itself
         self.input_status = ""  # what a live input says of itself (connection, device)
         self._hand_input = input_kind(input_spec) in ("hand", "webcam", "xr")  # a tracked hand
@@ -168,19 +161,20 @@ class ControlPanel:
                             (self.pause_button, Command.TOGGLE_PAUSE),
                             (self.home_button, Command.HOME),
                             (self.reset_button, Command.RESET)):
-            handle.on_click(self._acting(partial(self._send, cmd)))
+            handle.on_click(self._acting(partial(actions.command, cmd)))
 
         # The emergency stop: a coroutine, so viser runs it on its event loop at once
         # (a plain callback waits its turn in viser's thread pool behind everything else).
         async def emergency_stop(_event: Any) -> None:
-            estop()
+            actions.emergency_stop()
 
         self.estop_button.on_click(emergency_stop)
         # viser delivers key-down only: each key is one command, never a hold.
         hotkeys: tuple[tuple[str, Literal["S", "space"], Command], ...] = (
             ("Start", "S", Command.START), ("Pause / resume", "space", Command.TOGGLE_PAUSE))
         for label, key, cmd in hotkeys:
-            gui.add_command(label, hotkey=key).on_trigger(self._acting(partial(self._send, cmd)))
+            gui.add_command(label, hotkey=key).on_trigger(
+                self._acting(partial(actions.command, cmd)))
         gui.add_command("Emergency stop", hotkey="escape").on_trigger(emergency_stop)
 
         with gui.add_folder("Robot and input"):
@@ -188,12 +182,12 @@ class ControlPanel:
             self.input_dropdown = gui.add_dropdown("Input", inputs, initial_value=input_spec)
             self.input_note = gui.add_markdown(md(input_note(input_spec, auto_start)))
             apply = self.switch_button = gui.add_button("Switch")
-            apply.on_click(self._acting(lambda: on_switch(self.robot_dropdown.value,
+            apply.on_click(self._acting(lambda: actions.switch(self.robot_dropdown.value,
                                                           self.input_dropdown.value)))
 
         self.controls: dict[str, Any] = {}
         with gui.add_folder("Tuning"):
-            p = get_params()
+            p = actions.params
             # A preset sets every parameter at once: "adaptive" (the default) or "study"
             # (the study's stages and values); any change after makes the set "custom".
             self.preset = gui.add_dropdown("Preset", (*PRESETS, "custom"),
@@ -208,7 +202,7 @@ class ControlPanel:
                         self.controls[name] = add_control(gui, name, p)
             for name, h in self.controls.items():
                 h.on_update(self._acting(partial(self._control_changed, name),
-                                         refused=lambda: self.show_params(get_params())))
+                                         refused=lambda: self.show_params(actions.params)))
             self.settings_path = gui.add_text("Settings name", initial_value=settings_name)
             save = self.save_button = gui.add_button("Save settings")
             load = self.load_button = gui.add_button("Load settings")
@@ -219,8 +213,6 @@ class ControlPanel:
             self.tuning_note = gui.add_markdown(
                 f"Settings are kept in {md(settings_dir)}")
 
-        self._get_keep_out = get_keep_out
-        self._set_keep_out = set_keep_out
         with gui.add_folder("Keep-out volumes", expand_by_default=False):
             self.keep_out_list = gui.add_markdown("")
             self.keep_out_name = gui.add_text("Name", initial_value="obstacle 1")
@@ -234,7 +226,7 @@ class ControlPanel:
             self.keep_out_note = gui.add_markdown("")
             add.on_click(self._acting(self._add_keep_out))
             remove.on_click(self._acting(self._remove_keep_out))
-        self.show_keep_out(get_keep_out())
+        self.show_keep_out(actions.keep_out)
 
         with gui.add_folder("Plots"):
             empty = np.zeros(2)
@@ -315,14 +307,14 @@ class ControlPanel:
             return
         value = self.controls[name].value
         try:
-            params = self._get_params().replace(**{name: value})
+            params = self._actions.params.replace(**{name: value})
         except ValueError as exc:
-            in_force = getattr(self._get_params(), name)
+            in_force = getattr(self._actions.params, name)
             self.tuning_note.content = (f"**Not applied:** {md(exc)}; "
                                         f"{md(in_force)} stays in force")
             self._show_value(name, in_force)  # the field shows what is in force
             return
-        self._set_params(params)
+        self._actions.set_params(params)
         self._updating = True
         try:
             self.preset.value = preset_name(params)  # type: ignore[misc]  # (viser's stubs)
@@ -337,7 +329,7 @@ class ControlPanel:
             self._apply(PRESETS[name], f"preset {md(name)} applied")
 
     def _apply(self, params: Params, note: str) -> None:
-        self._set_params(params)
+        self._actions.set_params(params)
         self.show_params(params)
         self.tuning_note.content = note
 
@@ -361,7 +353,7 @@ class ControlPanel:
         try:
             path = settings_file(self.settings_dir, self.settings_path.value)
             path.parent.mkdir(parents=True, exist_ok=True)
-            save_params(self._get_params(), path)
+            save_params(self._actions.params, path)
             self.tuning_note.content = f"saved to {md(path)}"
         except (OSError, ValueError) as exc:
             self.tuning_note.content = f"**Not saved:** {md(exc)}"
@@ -384,7 +376,7 @@ class ControlPanel:
         self.keep_out_remove.options = mine or ("(none)",)
 
     def _add_keep_out(self) -> None:
-        volumes = self._get_keep_out()
+        volumes = self._actions.keep_out
         name = self.keep_out_name.value.strip()
         try:
             if not name or len(name) > KEEP_OUT_NAME_CHARS:
@@ -396,16 +388,16 @@ class ControlPanel:
         except ValueError as exc:
             self.keep_out_note.content = f"**Not added:** {md(exc)}"
             return
-        self._set_keep_out((*volumes, box))
+        self._actions.set_keep_out((*volumes, box))
         self.keep_out_note.content = f"added **{md(name)}**"
 
     def _remove_keep_out(self) -> None:
         name = self.keep_out_remove.value
-        volumes = self._get_keep_out()
+        volumes = self._actions.keep_out
         if not any(b.name == name and b.added_by_operator for b in volumes):
             self.keep_out_note.content = "**Nothing removed:** only volumes you added can go"
             return
-        self._set_keep_out(tuple(b for b in volumes if b.name != name))
+        self._actions.set_keep_out(tuple(b for b in volumes if b.name != name))
         self.keep_out_note.content = f"removed **{md(name)}**"
 
     # Each UI frame ------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from console.recording.trial_results import (
     TrialResults,
     compare_inputs,
 )
+from console.ui.actions import ConsoleActions
 from console.web.escape import md
 
 RECENT_ROWS = 8
@@ -89,8 +90,7 @@ def plot_layout(summaries: list[InputSummary]) -> tuple[dict[str, uplot.Scale],
 
 
 class TrialPanel:
-    def __init__(self, gui: viser.GuiApi, results: TrialResults, *,
-                 start: Callable[[str], None], abort: Callable[[], None],
+    def __init__(self, gui: viser.GuiApi, results: TrialResults, actions: ConsoleActions, *,
                  may_act: Callable[[], bool], available: bool,
                  order: float | None = None) -> None:
         """``order``: where in the panel its folders go (viser's order; None: last)."""
@@ -98,8 +98,7 @@ class TrialPanel:
         self._may_act = may_act
         self._available = available
         self._in_control = True
-        self._start = start
-        self._abort = abort
+        self._actions = actions
         self.answer_for: str | None = None  # the trial the questionnaire is about
         def place(k: int) -> float | None:
             return None if order is None else order + 0.01 * k
@@ -110,8 +109,9 @@ class TrialPanel:
             self.operator = gui.add_text("Operator", initial_value="anonymous")
             self.start_button = gui.add_button("Start trial", disabled=not available)
             self.abort_button = gui.add_button("Abort trial", disabled=True)
-            self.start_button.on_click(self._acting(lambda _e: self._start(self.operator.value)))
-            self.abort_button.on_click(self._acting(lambda _e: self._abort()))
+            self.start_button.on_click(
+                self._acting(lambda _e: actions.start_trial(self.operator.value)))
+            self.abort_button.on_click(self._acting(lambda _e: actions.abort_trial()))
             self.table = gui.add_markdown(results_table(results.records))
             export = gui.add_button("Export CSV")
             export.on_click(self._acting(self._export))
