@@ -58,7 +58,6 @@ from foxglove.websocket import (
     ServerListener,
     StatusLevel,
 )
-from rosbags.typesys import Stores, get_typestore
 
 from console.camera.frames import CameraFrame, compressed_image_cdr
 from console.links.base import JointState
@@ -66,6 +65,8 @@ from console.links.ros_cdr import encode_joint_state
 from console.params import Params
 from console.robots.config import Robot
 from console.robots.paths import resolve_package_uri
+from console.ros.types import STORE as _STORE
+from console.ros.types import msgdef
 from console.runtime.loop import Snapshot
 from console.web.foxglove_front import FoxgloveFront, PrivateTls
 
@@ -74,7 +75,6 @@ RATE_HZ = 30.0
 DESCRIPTION_EVERY_S = 2.0
 STATE_EVERY_S = 1.0  # the state again, for a client that joined after it changed
 ASSET_SUFFIXES = (".dae", ".stl", ".obj", ".glb", ".gltf", ".png", ".jpg", ".jpeg")
-_STORE = get_typestore(Stores.ROS2_HUMBLE)
 TOPICS = {
     "/robot_description": "std_msgs/msg/String",
     "/tf": "tf2_msgs/msg/TFMessage",
@@ -123,12 +123,6 @@ def parameters_of(params: Params) -> dict[str, Any]:
     """The pipeline's parameters as Foxglove shows them (the scalar ones, by name)."""
     return {k: v for k, v in dataclasses.asdict(params).items()
             if isinstance(v, (bool, int, float, str))}
-
-
-def msgdef(typename: str) -> str:
-    """The ROS 2 message definition of ``typename`` with its dependencies, as rosbag2
-    stores it (and Foxglove reads a ``ros2msg`` schema)."""
-    return str(_STORE.generate_msgdef(typename, ros_version=2)[0])
 
 
 def _stamp(t_ns: int) -> Any:

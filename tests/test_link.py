@@ -20,7 +20,7 @@ from console.params import Params
 from console.pipeline.controller import Command
 from console.pipeline.link_health import StateWatchdog, TrackingMonitor
 from console.pipeline.states import State
-from console.recording import msgdefs
+from console.ros.types import msgdef
 from console.runtime.loop import ControlLoop
 from tests.budget import examples
 from tests.driver import DT, Driver
@@ -33,7 +33,8 @@ def test_cdr_is_byte_for_byte_what_ros2_writes():
     js = JointState(0.0, NAMES, np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, -3.0]))
     ours = encode_joint_state(js, stamp_wall_s=1765536000.25)
     # mcap-ros2-support's encoder, from the message definition ROS 2 ships.
-    encoders = serialize_dynamic("sensor_msgs/msg/JointState", msgdefs.JOINT_STATE)
+    encoders = serialize_dynamic("sensor_msgs/msg/JointState",
+                                 msgdef("sensor_msgs/msg/JointState"))
     theirs = encoders["sensor_msgs/msg/JointState"]({
         "header": {"stamp": {"sec": 1765536000, "nanosec": 250_000_000}, "frame_id": ""},
         "name": list(NAMES), "position": [0.1, -0.2, 0.3], "velocity": [1.0, 2.0, -3.0],

@@ -19,13 +19,13 @@ from typing import Any
 
 import numpy as np
 from PIL import Image
-from rosbags.typesys import Stores, get_typestore
+
+from console.ros.types import from_cdr, msg_type, to_cdr
 
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
 CAMERA_KEY = "camera/image/compressed"
 MAX_JPEG_BYTES = 150_000  # a snapshot (a 256 kB slot) carries the frame: 320x240 is ~6 kB
 MAX_SIDE = 1920
-_STORE = get_typestore(Stores.ROS2_HUMBLE)
 
 
 class BadImage(ValueError):
@@ -71,12 +71,11 @@ def check_jpeg(data: bytes) -> tuple[int, int]:
 
 def compressed_image_cdr(jpeg: bytes, stamp_s: float, frame_id: str = "camera") -> bytes:
     sec = math.floor(stamp_s)
-    T = _STORE.types
-    msg = T[COMPRESSED_IMAGE](
-        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+    msg = msg_type(COMPRESSED_IMAGE)(
+        header=msg_type("std_msgs/msg/Header")(stamp=msg_type("builtin_interfaces/msg/Time")(
             sec=sec, nanosec=min(int((stamp_s - sec) * 1e9), 999_999_999)), frame_id=frame_id),
         format="jpeg", data=np.frombuffer(jpeg, dtype=np.uint8))
-    return bytes(_STORE.serialize_cdr(msg, COMPRESSED_IMAGE))
+    return to_cdr(msg, COMPRESSED_IMAGE)
 
 
 def decode_compressed_image(payload: bytes) -> tuple[float, bytes]:
@@ -86,7 +85,7 @@ def decode_compressed_image(payload: bytes) -> tuple[float, bytes]:
     if len(payload) > MAX_JPEG_BYTES + 4096:
         raise BadImage(f"message of {len(payload)} bytes (at most {MAX_JPEG_BYTES} of image)")
     try:
-        msg: Any = _STORE.deserialize_cdr(payload, COMPRESSED_IMAGE)  # rosbags: untyped
+        msg: Any = from_cdr(payload, COMPRESSED_IMAGE)  # rosbags: untyped
     except Exception as exc:  # rosbags raises several types on truncated or foreign data
         raise BadImage(f"not a CDR CompressedImage ({type(exc).__name__})") from exc
     fmt = str(msg.format).lower()

@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from rosbags.interfaces import Nodetype
-from rosbags.typesys import Stores, get_typestore
+
+from console.ros.types import STORE
 
 RIHS01_PREFIX = "RIHS01_"
 ADMIN_SPACE = "@ros2_lv"
@@ -51,7 +52,6 @@ ATTACHMENT_SIZE = 8 + 8 + 1 + GID_SIZE
 QOS_DEFAULT_DEPTH_10 = "::,10:,:,:,,"
 EntityKind = Literal["NN", "MP", "MS"]
 
-_STORE = get_typestore(Stores.ROS2_HUMBLE)
 
 # type_description_interfaces/msg/FieldType: the id of each primitive, then the offsets
 # that make it a fixed array, a bounded sequence or an unbounded sequence of it.
@@ -110,7 +110,7 @@ def _individual_description(typename: str, store: Any) -> tuple[dict[str, Any], 
     return {"type_name": typename, "fields": out}, nested
 
 
-def type_description(typename: str, store: Any = _STORE) -> dict[str, Any]:
+def type_description(typename: str, store: Any = STORE) -> dict[str, Any]:
     """REP-2016's TypeDescription of ``typename`` (default values left out, as the hash
     leaves them out): the type, then every type it refers to, directly or not, by name."""
     main, pending = _individual_description(typename, store)
@@ -125,7 +125,7 @@ def type_description(typename: str, store: Any = _STORE) -> dict[str, Any]:
             "referenced_type_descriptions": [referenced[k] for k in sorted(referenced)]}
 
 
-def type_hash(typename: str, store: Any = _STORE) -> str:
+def type_hash(typename: str, store: Any = STORE) -> str:
     """RIHS01 hash of ``typename``: SHA-256 of its description as rosidl writes it
     (``json.dumps`` with ``", "`` and ``": "`` separators, keys in field order)."""
     text = json.dumps(type_description(typename, store), separators=(", ", ": "))

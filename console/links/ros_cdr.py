@@ -1,8 +1,9 @@
 """sensor_msgs/msg/JointState in CDR, byte for byte as ROS 2 puts it on the wire.
 
-The serialiser is rosbags' (its ROS 2 Humble type store), including the 4-byte CDR
-encapsulation header that rmw and zenoh-bridge-ros2dds carry, so a ROS 2 driver behind the
-bridge reads what the console writes and the console reads what the driver publishes.
+The serialiser is rosbags' (the console's one type store, ``console.ros.types``),
+including the 4-byte CDR encapsulation header that rmw and zenoh-bridge-ros2dds carry, so
+a ROS 2 driver behind the bridge reads what the console writes and the console reads what
+the driver publishes.
 """
 
 from __future__ import annotations
@@ -12,15 +13,14 @@ import time
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
 from console.links.base import JointState
+from console.ros.types import from_cdr, msg_type, to_cdr
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
-_STORE = get_typestore(Stores.ROS2_HUMBLE)
-_Msg = _STORE.types[JOINT_STATE]
-_Header = _STORE.types["std_msgs/msg/Header"]
-_Time = _STORE.types["builtin_interfaces/msg/Time"]
+_Msg = msg_type(JOINT_STATE)
+_Header = msg_type("std_msgs/msg/Header")
+_Time = msg_type("builtin_interfaces/msg/Time")
 
 
 class BadMessage(ValueError):
@@ -40,14 +40,14 @@ def encode_joint_state(js: JointState, stamp_wall_s: float | None = None) -> byt
         velocity=np.asarray(js.velocity, dtype=np.float64),
         effort=np.zeros(0, dtype=np.float64),
     )
-    return bytes(_STORE.serialize_cdr(msg, JOINT_STATE))
+    return to_cdr(msg, JOINT_STATE)
 
 
 def decode_joint_state(payload: bytes) -> JointState:
     """A JointState from CDR bytes; raises ``BadMessage`` with the reason when unusable
     (garbage, a length mismatch, NaN or inf)."""
     try:
-        msg: Any = _STORE.deserialize_cdr(payload, JOINT_STATE)  # rosbags: untyped
+        msg: Any = from_cdr(payload, JOINT_STATE)  # rosbags: untyped
     except Exception as exc:  # rosbags raises several types on truncated or foreign data
         raise BadMessage(f"not a CDR JointState ({type(exc).__name__})") from exc
     names = tuple(str(n) for n in msg.name)

@@ -36,8 +36,8 @@ from mcap_ros2.writer import Writer
 
 from console.links.base import JointState
 from console.pipeline.leap import ParsedFrame
-from console.recording import msgdefs
 from console.recording.bounded_mcap import RecordStream
+from console.ros.types import msgdef
 
 _STOP = object()
 FLUSH_EVERY_S = 1.0
@@ -88,14 +88,11 @@ class McapRecorder:
         self._fh = path.open("wb")
         self._writer = Writer(self._fh)
         self._schemas = {
-            "joint_state": self._writer.register_msgdef("sensor_msgs/msg/JointState",
-                                                        msgdefs.JOINT_STATE),
-            "pose": self._writer.register_msgdef("geometry_msgs/msg/PoseStamped",
-                                                 msgdefs.POSE_STAMPED),
-            "string": self._writer.register_msgdef("std_msgs/msg/String", msgdefs.STRING),
-            "image": self._writer.register_msgdef("sensor_msgs/msg/CompressedImage",
-                                                  msgdefs.COMPRESSED_IMAGE),
-        }
+            key: self._writer.register_msgdef(typename, msgdef(typename))
+            for key, typename in (("joint_state", "sensor_msgs/msg/JointState"),
+                                  ("pose", "geometry_msgs/msg/PoseStamped"),
+                                  ("string", "std_msgs/msg/String"),
+                                  ("image", "sensor_msgs/msg/CompressedImage"))}
         if metadata:
             self._writer.add_metadata("console", metadata)
         self._base_frame = base_frame
