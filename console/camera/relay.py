@@ -11,11 +11,12 @@ carry) runs in a child process of the UI's:
 - frames: the loop process writes each new camera frame, with the tick it first went out
   with, into a shared-memory channel of its own (``CameraChannel``: the newest wins, and a
   byte down a pipe wakes this process); no frame goes to a tab through the UI process;
-- in, down a pipe from the UI process, in order: ``serve`` (bind the port), the robot (for
-  the arm drawn over the frames), each tab's key as it opens, its "arm over it" choice,
-  its going, ``stop``;
-- out: ``ready`` or ``failed`` (with the reason) for ``serve``; on stopping, what it sent
-  (``bench camera`` reads the frames' ages).
+- in, down a pipe from the UI process, in order (``RelayCommand``): ``Serve`` (bind the
+  port), ``SetRobot`` (for the arm drawn over the frames), each tab's key as it opens
+  (``OpenTab``), its "arm over it" choice (``ShowArm``), its going (``DropTab``),
+  ``StopRelay``;
+- out (``RelayReply``): ``Ready`` or ``Failed`` (with the reason) for ``Serve``; on
+  stopping, what it sent (``Stopped``: ``bench camera`` reads the frames' ages).
 
 The UI is its parent: when the pipe closes or it is re-parented, it stops serving. It
 never drives the arm: it reads frames and sends them, nothing else.
@@ -56,6 +57,62 @@ START_TIMEOUT_S = 60.0  # a cold machine: imports, the robot's model
 STOP_TIMEOUT_S = 5.0
 
 
+# Down the pipe from the UI process, in order.
+@dataclass(frozen=True)
+class Serve:
+    """Bind the camera's port (``Ready`` or ``Failed`` comes back)."""
+
+
+@dataclass(frozen=True)
+class SetRobot:
+    settings: Any  # the robot's settings: its arm is drawn over the frames
+
+
+@dataclass(frozen=True)
+class OpenTab:
+    key: str
+    url: str
+    show_arm: bool
+
+
+@dataclass(frozen=True)
+class ShowArm:
+    key: str
+    show_arm: bool
+
+
+@dataclass(frozen=True)
+class DropTab:
+    key: str
+
+
+@dataclass(frozen=True)
+class StopRelay:
+    pass
+
+
+RelayCommand = Serve | SetRobot | OpenTab | ShowArm | DropTab | StopRelay
+
+
+# Back up the pipe.
+@dataclass(frozen=True)
+class Ready:
+    pass
+
+
+@dataclass(frozen=True)
+class Failed:
+    reason: str
+
+
+@dataclass(frozen=True)
+class Stopped:
+    stats: dict[str, Any]  # what it sent: the frames' ages, how many, what it refused
+
+
+RelayReply = Ready | Failed | Stopped
+
+
 @dataclass(frozen=True)
 class RelayConfig:
     host: str = "127.0.0.1"
@@ -90,7 +147,7 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
     socket: CameraSocket | None = None
     fed: object | None = None  # the last post fed to the socket
     os.set_blocking(ready.fileno(), False)
-    message: Any = None
+    message: RelayCommand | None = None
     try:
         while os.getppid() == parent:
             woken = mpc.wait([commands, ready], timeout=WAKE_S)
@@ -105,35 +162,32 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
                 message = commands.recv() if commands in woken else None
             except (EOFError, OSError):
                 break  # the UI is gone
-            if message is not None:
-                kind = message[0]
-                if kind == "stop":
-                    break
-                if kind == "serve":
-                    try:
-                        socket = CameraSocket(config.host, config.port, None,
-                                              console_port=config.console_port,
-                                              allow_origins=config.allow_origins,
-                                              tls=config.tls)
-                    except CameraSocketError as exc:
-                        replies.send(("failed", str(exc)))
-                        return
-                    replies.send(("ready", None))
-                elif socket is None:
-                    pass  # nothing is served yet: there is no tab to tell
-                elif kind == "robot":
-                    # Built aside (a URDF to load): meanwhile tabs open and frames go on.
-                    robots_told[0] += 1
-                    threading.Thread(target=set_overlay,
-                                     args=(socket, message[1], robots_told[0]),
-                                     name="overlay", daemon=True).start()
-                elif kind == "open":
-                    _, key, url, show_arm = message
-                    socket.add(TabCamera(key, url, show_arm))
-                elif kind == "show_arm":
-                    socket.show_arm(message[1], message[2])
-                elif kind == "drop":
-                    socket.drop_key(message[1])
+            if isinstance(message, StopRelay):
+                break
+            if isinstance(message, Serve):
+                try:
+                    socket = CameraSocket(config.host, config.port, None,
+                                          console_port=config.console_port,
+                                          allow_origins=config.allow_origins,
+                                          tls=config.tls)
+                except CameraSocketError as exc:
+                    replies.send(Failed(str(exc)))
+                    return
+                replies.send(Ready())
+            elif message is None or socket is None:
+                pass  # nothing is served yet: there is no tab to tell
+            elif isinstance(message, SetRobot):
+                # Built aside (a URDF to load): meanwhile tabs open and frames go on.
+                robots_told[0] += 1
+                threading.Thread(target=set_overlay,
+                                 args=(socket, message.settings, robots_told[0]),
+                                 name="overlay", daemon=True).start()
+            elif isinstance(message, OpenTab):
+                socket.add(TabCamera(message.key, message.url, message.show_arm))
+            elif isinstance(message, ShowArm):
+                socket.show_arm(message.key, message.show_arm)
+            elif isinstance(message, DropTab):
+                socket.drop_key(message.key)
             if socket is not None:
                 # The newest whole post (the same object when none came since): a frame
                 # written while this one was read is read at its own wake.
@@ -148,7 +202,7 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
             stats = {"sent_ages_ms": list(socket.sent_ages_ms),
                      "frames_sent": socket.frames_sent, "refused": dict(socket.refused)}
         with contextlib.suppress(OSError, ValueError):
-            replies.send(("stopped", stats))
+            replies.send(Stopped(stats))
 
 
 class CameraRelay:
@@ -182,22 +236,23 @@ class CameraRelay:
     def sent_ages_ms(self) -> list[float]:
         return list(self.stats.get("sent_ages_ms", []))
 
-    def _send(self, *message: Any) -> None:
+    def _send(self, message: RelayCommand) -> None:
         with self._send_lock, contextlib.suppress(OSError, ValueError):  # gone: down()
             self._commands.send(message)
 
     def serve(self, timeout_s: float = START_TIMEOUT_S) -> None:
         """Bind the camera's port; CameraSocketError with the reason when it cannot."""
-        self._send("serve")
+        self._send(Serve())
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             try:
                 if self._replies.poll(0.05):
-                    kind, said = self._replies.recv()
-                    if kind == "ready":
+                    reply: RelayReply = self._replies.recv()
+                    if isinstance(reply, Ready):
                         self.serving = True
                         return
-                    raise CameraSocketError(str(said))
+                    raise CameraSocketError(reply.reason if isinstance(reply, Failed)
+                                            else f"unexpected reply {reply!r}")
             except (EOFError, OSError):
                 break
             if not self.process.is_alive():
@@ -208,21 +263,21 @@ class CameraRelay:
 
     def set_robot(self, settings: Any) -> None:
         """The robot whose commanded arm is drawn over the frames (its camera's pose)."""
-        self._send("robot", settings)
+        self._send(SetRobot(settings))
 
     def stream_for(self, page_host: str | None = None) -> TabCamera:
         """A new key for one tab (which reached the console by ``page_host``)."""
         stream = new_stream(page_url_base(self._policy, self._scheme, self.config.host,
                                           self.config.port, page_host))
         stream.changed = self._changed
-        self._send("open", stream.key, stream.url, stream.show_arm)
+        self._send(OpenTab(stream.key, stream.url, stream.show_arm))
         return stream
 
     def _changed(self, stream: TabCamera) -> None:
-        self._send("show_arm", stream.key, stream.show_arm)
+        self._send(ShowArm(stream.key, stream.show_arm))
 
     def drop(self, stream: TabCamera) -> None:
-        self._send("drop", stream.key)
+        self._send(DropTab(stream.key))
 
     def down(self) -> str | None:
         """Why the relay is not serving (its process exited), or None."""
@@ -233,14 +288,14 @@ class CameraRelay:
     def close(self, timeout_s: float = STOP_TIMEOUT_S) -> None:
         """Stop it (its port closed); what it sent, in ``stats``."""
         if self.process.is_alive():
-            self._send("stop")
+            self._send(StopRelay())
             deadline = time.monotonic() + timeout_s
             with contextlib.suppress(EOFError, OSError):
                 while time.monotonic() < deadline and self._replies.poll(
                         max(0.0, deadline - time.monotonic())):
-                    kind, value = self._replies.recv()
-                    if kind == "stopped":
-                        self.stats = dict(value)
+                    reply = self._replies.recv()
+                    if isinstance(reply, Stopped):
+                        self.stats = dict(reply.stats)
                         break
             self.process.join(timeout=max(0.1, deadline - time.monotonic()))
         self.kill()

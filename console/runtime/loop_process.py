@@ -34,6 +34,7 @@ import os
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -86,6 +87,25 @@ def _start_watch(spec: Any, loop: Any) -> Any:
                        tls=o.web_tls)
 
 
+# The loop process's results, up a pipe of their own (snapshots go by shared memory).
+@dataclass(frozen=True)
+class PriorityTaken:
+    said: str  # what the loop's process got of its priority, in words
+
+
+@dataclass(frozen=True)
+class StartFailed:
+    reason: str  # the loop could not be built: said in one line
+
+
+@dataclass(frozen=True)
+class LoopStopped:
+    report: LoopReport
+
+
+LoopResult = PriorityTaken | StartFailed | LoopStopped
+
+
 def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer: Any,
                 camera: CameraChannel | None = None, ui_beat: Any = None) -> None:
     """The loop process: build the loop from its spec, run it, relay the inbox.
@@ -98,7 +118,7 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     parent = os.getppid()
     # Before any thread starts (they inherit it): the control loop ahead of the browser.
     # Told to the UI, which says it with its own start line (stdout may be a --json's).
-    results_out.send(("priority", raise_priority(spec.options.loop_nice)))
+    results_out.send(PriorityTaken(raise_priority(spec.options.loop_nice)))
     from console.runner import build_loop
 
     watch = None
@@ -120,7 +140,7 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
         # A bad input, robot or port says what is wrong itself; anything else names its kind.
         said = str(exc) if isinstance(exc, ValueError | OSError) and str(exc) \
             else f"{type(exc).__name__}: {exc}"
-        results_out.send(("failed", said))
+        results_out.send(StartFailed(said))
         return
     writer = SnapshotWriter(buffer)
     camera_writer = None if camera is None else SnapshotWriter(camera.slot, CAMERA_SLOT_BYTES)
@@ -175,7 +195,7 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     finally:
         report = loop.stop()
         with contextlib.suppress(OSError):  # the UI is gone: the recording says what happened
-            results_out.send(("stopped", report))
+            results_out.send(LoopStopped(report))
         if watch_socket is not None:
             with contextlib.suppress(Exception):  # (the report is out already)
                 watch_socket.close()
@@ -284,15 +304,15 @@ class LoopProcess:
     def _collect(self) -> None:
         try:
             while self._results.poll():
-                kind, value = self._results.recv()
-                if kind == "priority":
-                    self.priority = str(value)
-                elif kind == "failed":
-                    self.failure = str(value)
-                elif kind == "stopped" and isinstance(value, LoopReport):
-                    self.report = value
-                    if value.error is not None:
-                        self.failure = f"the control loop stopped: {value.error}"
+                result: LoopResult = self._results.recv()
+                if isinstance(result, PriorityTaken):
+                    self.priority = result.said
+                elif isinstance(result, StartFailed):
+                    self.failure = result.reason
+                elif isinstance(result, LoopStopped):
+                    self.report = result.report
+                    if result.report.error is not None:
+                        self.failure = f"the control loop stopped: {result.report.error}"
         except (EOFError, OSError):
             pass
 
