@@ -1,11 +1,12 @@
 """The input-source interface the control thread polls, and what some sources also do.
 
-Every source is an ``InputSource``. A source may also say how it is (``Describing``),
-start its script again (``Restartable``), take the 3D gizmo's target (``TakingTargets``),
-count what it took and refused (``Counting``), show the operator the arm's state on its
-own page (``TellingTheState``, ``ServingAPage``) and take only the page of the tab in
-control (``KeyedPage``), or be a synthetic hand of a side and a scale (``SyntheticHand``,
-``ScaledHand``). The control loop checks which with ``isinstance``.
+Every source is an ``InputSource`` (poll, finished, close). What a source may do beyond
+that is one base class with a default for each (``SourceFeatures``): say how it is, count
+what it took and refused, start its script again, take the 3D gizmo's target, show the
+operator the arm's state on its own page, take only the page of the tab in control, be a
+synthetic hand of a side and a scale. A source class derives from it and overrides what
+it does; the control loop calls them all on ``features_of(source)``, so a source that
+does not have one does nothing (and a gizmo target it cannot take is refused, counted).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol
 
 from console.pipeline.leap import ParsedFrame
 
@@ -33,56 +34,50 @@ class InputSource(Protocol):
     def close(self) -> None: ...
 
 
-@runtime_checkable
-class Describing(Protocol):
+class SourceFeatures:
+    """The optional features of a source, each with its default (none)."""
+
+    page_url: str | None = None  # the page the operator opens to feed this source
+    takes_targets = False  # it takes the 3D gizmo's target (``set_target``)
+
     def describe(self) -> str:
         """What the source says of itself (its connection, its device), for the operator."""
+        return ""
 
-
-@runtime_checkable
-class Restartable(Protocol):
-    def restart(self, now_s: float) -> None:
-        """Start again from the beginning at ``now_s`` (a scripted operator, a trial)."""
-
-
-@runtime_checkable
-class TakingTargets(Protocol):
-    def set_target(self, target: pin.SE3) -> None:
-        """Make the hand reach for ``target`` (base frame): the 3D gizmo's drag."""
-
-
-@runtime_checkable
-class Counting(Protocol):
     def counts(self) -> dict[str, int]:
         """Frames taken, and messages refused by reason."""
+        return {}
 
+    def restart(self, now_s: float) -> None:
+        """Start again from the beginning at ``now_s`` (a scripted operator, at a trial's
+        start); by default there is nothing to start again."""
 
-@runtime_checkable
-class TellingTheState(Protocol):
+    def set_target(self, target: pin.SE3) -> None:
+        """Make the hand reach for ``target`` (base frame): the 3D gizmo's drag. Only
+        called when ``takes_targets``."""
+        raise NotImplementedError(f"{type(self).__name__} takes no gizmo target")
+
     def tell_state(self, state: str, message: str,
                    lock: dict[str, Any] | None = None) -> None:
         """The arm's state for the source's own page, a few times a second."""
 
+    def set_page_keys(self, accept: str | None, known: tuple[str, ...]) -> None:
+        """``accept``: the key of the tab in control (its page's frames are taken);
+        ``known``: every signed-in tab's page key (any other is wrong)."""
 
-@runtime_checkable
-class ServingAPage(Protocol):
-    page_url: str  # the page the operator opens to feed this source
+    def set_operating_hand(self, side: str) -> None:
+        """A synthetic hand pretends to be this side: the pipeline's operating hand."""
 
-
-@runtime_checkable
-class KeyedPage(Protocol):
-    accept_key: str | None  # the key of the tab in control: its page's frames are taken
-    known_keys: tuple[str, ...]  # every signed-in tab's page key (any other is wrong)
-
-
-@runtime_checkable
-class SyntheticHand(Protocol):
-    hand_type: str  # the side it pretends to be: the pipeline's operating hand
+    def set_scale(self, scale_m_per_mm: float) -> None:
+        """The pipeline's scale, for a source that maps a target back to a hand."""
 
 
-@runtime_checkable
-class ScaledHand(Protocol):
-    scale_m_per_mm: float  # the pipeline's scale, to map a drag back to a hand
+_NO_FEATURES = SourceFeatures()
+
+
+def features_of(source: object) -> SourceFeatures:
+    """What ``source`` does beyond ``InputSource`` (the defaults for a plain one)."""
+    return source if isinstance(source, SourceFeatures) else _NO_FEATURES
 
 
 class FrameQueue:

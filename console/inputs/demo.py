@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from console.inputs.base import SourceFeatures
 from console.inputs.leap_json import PALM_HOME_MM, frame_json, hand_json
 
 FRAME_RATE_HZ = 110.0
@@ -71,7 +72,7 @@ def phase_at(t_s: float) -> tuple[Phase, float]:
     return SCRIPT[-1], 1.0
 
 
-class ScriptedOperator:
+class ScriptedOperator(SourceFeatures):
     """An input source: frames of the scripted hand up to the time asked for."""
 
     def __init__(self, seed: int = 7, frame_rate_hz: float = FRAME_RATE_HZ,
@@ -109,6 +110,9 @@ class ScriptedOperator:
             return travel * (1.0 - k), grab * (1.0 - k)
         start, end = self._at[phase.start], self._at[phase.end]
         return start + (end - start) * k, phase.grab_from + (phase.grab_to - phase.grab_from) * k
+
+    def set_operating_hand(self, side: str) -> None:
+        self.hand_type = side
 
     def restart(self, now_s: float) -> None:
         """Start the script again at ``now_s`` (a trial begins): the hand returns home

@@ -21,6 +21,7 @@ import threading
 import numpy as np
 import pinocchio as pin
 
+from console.inputs.base import SourceFeatures
 from console.inputs.leap_json import PALM_HOME_MM, direction_and_normal, frame_json, hand_json
 from console.pipeline.mapping import LEAP_ANGLES, AxisMap, palm_offset_mm
 
@@ -48,7 +49,7 @@ def frame_for_target(target: pin.SE3, initial: pin.SE3, axis_map: AxisMap,
     return json.dumps(frame)
 
 
-class GizmoOperator:
+class GizmoOperator(SourceFeatures):
     """An input source fed by the UI thread with the gizmo's latest pose."""
 
     def __init__(self, initial: pin.SE3, axis_map: AxisMap, scale_m_per_mm: float) -> None:
@@ -79,6 +80,14 @@ class GizmoOperator:
                 self._scale_m_per_mm)
             self._initial = pin.SE3(self._initial.rotation, self._target.translation.copy())
             self._scale_m_per_mm = scale
+
+    takes_targets = True
+
+    def set_operating_hand(self, side: str) -> None:
+        self.hand_type = side
+
+    def set_scale(self, scale_m_per_mm: float) -> None:
+        self.scale_m_per_mm = scale_m_per_mm
 
     def set_target(self, target: pin.SE3) -> None:
         with self._lock:

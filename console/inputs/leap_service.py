@@ -44,7 +44,7 @@ from websockets.exceptions import (
 )
 from websockets.frames import CloseCode
 
-from console.inputs.base import FrameQueue
+from console.inputs.base import FrameQueue, SourceFeatures
 from console.pipeline.leap import MAX_FRAME_BYTES, ParsedFrame
 from console.web.limits import TokenBucket
 
@@ -73,7 +73,7 @@ class LeapStatus:
     message: str  # for the operator
 
 
-class LeapServiceSource:
+class LeapServiceSource(SourceFeatures):
     """An input source fed by a Leap service over its WebSocket."""
 
     def __init__(self, url: str = DEFAULT_URL) -> None:

@@ -13,6 +13,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from console.inputs.base import SourceFeatures
 from console.recording.mcap_recorder import read_hand_frames
 
 RECORDINGS = Path(__file__).resolve().parent / "recordings"
@@ -63,7 +64,7 @@ def load_recording(path: Path) -> list[TimedFrame]:
     return load_leap_recording(path)
 
 
-class ReplaySource:
+class ReplaySource(SourceFeatures):
     def __init__(self, frames: list[TimedFrame], speed: float = 1.0) -> None:
         if speed <= 0:
             raise ValueError("speed must be > 0")

@@ -68,7 +68,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from console.inputs.base import FrameQueue
+from console.inputs.base import FrameQueue, SourceFeatures
 from console.inputs.gamepad import GamepadJog
 from console.inputs.landmarks import CameraModel, landmarks_to_frame
 from console.inputs.xr_hands import xr_frame
@@ -113,7 +113,7 @@ def static_file(root: Path, url_path: str) -> Path | None:
     return path
 
 
-class BrowserHandSource:
+class BrowserHandSource(SourceFeatures):
     """An input source fed by one of the console's web pages."""
 
     def __init__(self, kind: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
@@ -187,6 +187,14 @@ class BrowserHandSource:
         """Frames made from the pages' messages so far."""
         with self._lock:
             return self._frames
+
+    def set_operating_hand(self, side: str) -> None:
+        self.hand_type = side
+
+    def set_page_keys(self, accept: str | None, known: tuple[str, ...]) -> None:
+        # (read by the page server's thread: the known keys first, then the one taken)
+        self.known_keys = known
+        self.accept_key = accept
 
     def counts(self) -> dict[str, int]:
         """Frames taken, and messages refused by reason (a loop's snapshot carries them)."""

@@ -1,13 +1,11 @@
 """The hardware-link interface: ROS-style JointState in both directions; and what some
-links also do: report what happened to the arm (``ReportingEvents``, as ``LinkEvent``
-values), carry the vehicle's
-camera (``CarryingACamera``), count the states they refused (``RefusingStates``)."""
+links also do (``LinkFeatures``, each with a default): report what happened to the arm
+(``LinkEvent`` values), carry the vehicle's camera, count the states they refused."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:
     from console.camera.frames import CameraFrame
@@ -97,21 +95,33 @@ class PhysicsReset:
 LinkEvent = Contact | PhysicsReset
 
 
-@runtime_checkable
-class ReportingEvents(Protocol):
+class LinkFeatures:
+    """What a link may do beyond ``HardwareLink``, each with its default (none): a link
+    class derives from it and overrides what it does; the control loop asks
+    ``link_features_of(link)``."""
+
     def drain_events(self) -> list[LinkEvent]:
         """What happened since the last call (a simulated arm's contacts), oldest first."""
+        return []
 
-
-@runtime_checkable
-class CarryingACamera(Protocol):
     def camera_frame(self) -> CameraFrame | None:
-        """The newest camera frame, checked whole; None before the first."""
+        """The newest camera frame, checked whole; None before the first (or without a
+        camera)."""
+        return None
 
     def camera_status(self) -> str:
-        """What the camera says of itself (frames, age, what was dropped), or why none."""
+        """What the camera says of itself (frames, age, what was dropped), or why none;
+        "" without a camera."""
+        return ""
+
+    def refused_states(self) -> dict[str, int]:
+        """Measured states refused, by reason."""
+        return {}
 
 
-@runtime_checkable
-class RefusingStates(Protocol):
-    rejected: Mapping[str, int]  # measured states refused, by reason
+_NO_FEATURES = LinkFeatures()
+
+
+def link_features_of(link: object) -> LinkFeatures:
+    """What ``link`` does beyond ``HardwareLink`` (the defaults for a plain one)."""
+    return link if isinstance(link, LinkFeatures) else _NO_FEATURES

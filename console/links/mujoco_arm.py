@@ -47,7 +47,13 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from console.camera.frames import CameraStream, encode_jpeg  # noqa: E402
-from console.links.base import Contact, JointState, LinkEvent, PhysicsReset  # noqa: E402
+from console.links.base import (  # noqa: E402
+    Contact,
+    JointState,
+    LinkEvent,
+    LinkFeatures,
+    PhysicsReset,
+)
 from console.links.sim import ArmModel  # noqa: E402
 from console.pipeline.camera_projection import look_at_rotation  # noqa: E402
 from console.robots.config import CameraMount, Robot  # noqa: E402
@@ -413,7 +419,7 @@ class MujocoCamera:
         self._thread.join(timeout=2)
 
 
-class MujocoLink:
+class MujocoLink(LinkFeatures):
     """The embedded link with the arm in MuJoCo (``--sim mujoco``): each ``send`` steps the
     physics to the command's time, as ``SimulatedArm`` advances its servo model. With a
     camera on the robot, its images render on a thread of their own (``camera_frame``)."""

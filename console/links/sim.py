@@ -18,7 +18,7 @@ import threading
 
 import numpy as np
 
-from console.links.base import JointState, in_joint_order
+from console.links.base import JointState, LinkFeatures, in_joint_order
 
 
 class ArmModel:
@@ -65,7 +65,7 @@ class ArmModel:
         return JointState(self.t_s or 0.0, self.names, self.q.copy(), self.v.copy())
 
 
-class SimulatedArm:
+class SimulatedArm(LinkFeatures):
     """The embedded default link: the arm model in the console's own process."""
 
     def __init__(self, names: tuple[str, ...], initial: np.ndarray,

@@ -40,7 +40,7 @@ from console.camera.frames import (
     CameraStream,
     decode_compressed_image,
 )
-from console.links.base import JointState, in_joint_order
+from console.links.base import JointState, LinkFeatures, in_joint_order
 from console.links.ros2_wire import Ros2Wire, TopicWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 
@@ -180,7 +180,7 @@ def open_session(options: ZenohOptions) -> zenoh.Session:
                            f"{reason}") from exc
 
 
-class ZenohLink:
+class ZenohLink(LinkFeatures):
     """A ``HardwareLink`` to an arm at the far end of a Zenoh session."""
 
     def __init__(self, names: tuple[str, ...], options: ZenohOptions) -> None:
@@ -258,6 +258,9 @@ class ZenohLink:
             self.camera.refuse(str(exc))
             return
         self.camera.offer(jpeg, stamp)
+
+    def refused_states(self) -> dict[str, int]:
+        return dict(self.rejected)
 
     def camera_frame(self) -> CameraFrame | None:
         return self.camera.latest()

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from console.camera.frames import CameraFrame
-from console.inputs.base import Counting, Describing, InputSource, TellingTheState
-from console.links.base import CarryingACamera, HardwareLink, JointState, ReportingEvents
+from console.inputs.base import InputSource, features_of
+from console.links.base import HardwareLink, JointState, link_features_of
 from console.pipeline.controller import TickResult
 from console.pipeline.fidelity import LiveFidelity
 from console.pipeline.leap import ParsedFrame
@@ -193,8 +193,7 @@ class LinkExtras(AfterTick):
     a camera (each new frame recorded once, its ages kept for ``bench camera``)."""
 
     def __init__(self, link: HardwareLink, recorder: McapRecorder | None) -> None:
-        self._events = link if isinstance(link, ReportingEvents) else None
-        self._camera = link if isinstance(link, CarryingACamera) else None
+        self._link = link_features_of(link)
         self._recorder = recorder
         self._seen = 0  # the seq of the newest camera frame a snapshot carried
         self.camera: CameraFrame | None = None  # the newest, for the snapshot
@@ -203,12 +202,11 @@ class LinkExtras(AfterTick):
         self.camera_ages_ms: deque[tuple[float, float]] = deque(maxlen=1000)
 
     def camera_status(self) -> str:
-        return self._camera.camera_status() if self._camera is not None else ""
+        return self._link.camera_status()
 
     def after_tick(self, done: TickDone) -> None:
-        events = self._events.drain_events() if self._events is not None else []
-        camera = self.camera = self._camera.camera_frame() if self._camera is not None \
-            else None
+        events = self._link.drain_events()
+        camera = self.camera = self._link.camera_frame()
         new = camera if camera is not None and camera.seq != self._seen else None
         if new is not None:
             self._seen = new.seq
@@ -263,11 +261,6 @@ class TickRecording(AfterTick):
                       {"notice": tick.notice}, tick.time_s)
 
 
-def source_status(source: InputSource | None) -> str:
-    """What a live source says of itself (its connection, its device), or ""."""
-    return source.describe() if isinstance(source, Describing) else ""
-
-
 class SlowStatus(AfterTick):
     """Medians over the windows cost more than the rest of the bookkeeping: the figures
     and the input's and link's own words are refreshed a few times a second, which is as
@@ -277,14 +270,12 @@ class SlowStatus(AfterTick):
                  stats: Callable[[], LoopStats],
                  lock_hint: Callable[[TickResult], dict[str, object] | None],
                  state_message: Callable[[], str], camera_status: Callable[[], str]) -> None:
-        self._source = source
+        self._source = features_of(source)
         self._link = link
         self._stats = stats
         self._lock_hint = lock_hint
         self._state_message = state_message
         self._camera_status = camera_status
-        self._counts = source if isinstance(source, Counting) else None
-        self._page = source if isinstance(source, TellingTheState) else None
         self._at = 0.0
         self.stats: LoopStats | None = None
         self.input_said = ""
@@ -297,13 +288,12 @@ class SlowStatus(AfterTick):
             return
         self.stats = self._stats()
         self._at = done.now_s
-        self.input_said, self.link_said = source_status(self._source), self._link.describe()
+        self.input_said, self.link_said = self._source.describe(), self._link.describe()
         self.camera_said = self._camera_status()
-        self.input_counts = self._counts.counts() if self._counts is not None else {}
+        self.input_counts = self._source.counts()
         # A web page shows the operator the arm's state beside its own pairing.
-        if self._page is not None:
-            self._page.tell_state(done.tick.state.value, self._state_message(),
-                                  self._lock_hint(done.tick))
+        self._source.tell_state(done.tick.state.value, self._state_message(),
+                                self._lock_hint(done.tick))
 
 
 def loop_stats(timing: LoopTiming, ticks: int, late: int, fidelity: FollowingFidelity,

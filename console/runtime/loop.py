@@ -20,16 +20,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from console.camera.frames import CameraFrame
-from console.inputs.base import (
-    InputSource,
-    KeyedPage,
-    Restartable,
-    ScaledHand,
-    ServingAPage,
-    SyntheticHand,
-    TakingTargets,
-)
-from console.links.base import HardwareLink, JointState, RefusingStates
+from console.inputs.base import InputSource, features_of
+from console.links.base import HardwareLink, JointState, link_features_of
 from console.params import Params
 from console.pipeline.collision import CollisionChecker, KeepOutBox
 from console.pipeline.controller import Command, Controller, ResumePoint, TickResult
@@ -200,7 +192,8 @@ class ControlLoop:
         self.commands_withheld = 0
         self._events: tuple[Transition, ...] = ()
         self._events_seen = 0
-        self._web_page = source.page_url if isinstance(source, ServingAPage) else None
+        self._features = features_of(source)  # what the source does beyond polling
+        self._web_page = self._features.page_url
         self._recording = str(recorder.path) if recorder is not None else None
         self._closed = False
         self._tell_source_the_hand(controller.params)
@@ -274,10 +267,8 @@ class ControlLoop:
     def _tell_source_the_hand(self, params: Params) -> None:
         """A synthetic hand (the demo, the gamepad, the gizmo) is the operating hand, and
         the gizmo's drag maps back to a hand at the pipeline's scale."""
-        if isinstance(self.source, SyntheticHand):
-            self.source.hand_type = params.operating_hand.value
-        if isinstance(self.source, ScaledHand):
-            self.source.scale_m_per_mm = params.scale_m_per_mm
+        self._features.set_operating_hand(params.operating_hand.value)
+        self._features.set_scale(params.scale_m_per_mm)
 
     def _apply(self, message: _Queued, now_s: float) -> None:
         if isinstance(message, inbox.SendCommand):
@@ -290,20 +281,17 @@ class ControlLoop:
         elif isinstance(message, _TrialReady):
             self._trial.start(message.trial, message.sensor, now_s)
             # A scripted operator starts its moves again: every trial times the same ones.
-            if isinstance(self.source, Restartable):
-                self.source.restart(now_s)
+            self._features.restart(now_s)
         elif isinstance(message, inbox.AbortTrial):
             self._trial.abort(now_s)
         elif isinstance(message, inbox.GizmoTarget):
-            if isinstance(self.source, TakingTargets):
-                self.source.set_target(message.pose())
+            if self._features.takes_targets:
+                self._features.set_target(message.pose())
             else:
                 self.refused["no gizmo input"] += 1
         elif isinstance(message, inbox.WebKey):
             # The web input's own thread reads them: the page of the tab in control.
-            if isinstance(self.source, KeyedPage):
-                self.source.known_keys = message.known
-                self.source.accept_key = message.key
+            self._features.set_page_keys(message.key, message.known)
         elif isinstance(message, inbox.Viewers):
             if self.watch is not None:  # the watch socket's thread reads them
                 self.watch.set_viewers(message.keys, message.holder)
@@ -355,8 +343,7 @@ class ControlLoop:
             scheduling=self.scheduling, tick_times_s=tuple(self.tick_log),
             late_tick_times_s=tuple(self.late_log), commands_sent=self.commands_sent,
             commands_withheld=self.commands_withheld, states_received=self.link.state_count,
-            states_refused=dict(self.link.rejected)
-            if isinstance(self.link, RefusingStates) else {},
+            states_refused=link_features_of(self.link).refused_states(),
             final_state=snap.tick.state.value if snap else None,
             rejected_frames=dict(Counter(self.controller.rejections)),
             refused_messages=dict(self.refused),
