@@ -173,16 +173,9 @@ def add_console_arguments(p: Any) -> None:
 def access_token(args: argparse.Namespace) -> str | None:
     """The token the command line gives, or one generated when the console listens on
     another address than loopback; None on loopback without one. ValueError when short."""
-    from console.ui.app import MIN_TOKEN_CHARS
-    from console.web.origin import is_loopback
+    from console.web.token import token_for
 
-    token: str | None = args.token
-    if token is not None and len(token) < MIN_TOKEN_CHARS:
-        raise ValueError(f"--token must be at least {MIN_TOKEN_CHARS} characters (an empty "
-                         "or short token is easily guessed)")
-    if token is None and not is_loopback(args.host):
-        token = secrets.token_urlsafe(12)
-    return token
+    return token_for(args.host, args.token)
 
 
 def page_key(args: argparse.Namespace) -> str | None:

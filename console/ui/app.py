@@ -69,6 +69,7 @@ from console.web.escape import md
 from console.web.origin import OriginPolicy
 from console.web.ports import CAMERA_PORT, ensure_port_free
 from console.web.tls import TlsFiles
+from console.web.token import check_token
 from console.web.watch_socket import DEFAULT_PORT as WATCH_PORT
 from console.web.watch_socket import SOCKET_PATH as WATCH_PATH
 
@@ -76,7 +77,6 @@ log = logging.getLogger("console.ui")
 UI_RATE_HZ = 30.0
 CAMERA_POLL_S = 0.005  # between draws, how often the UI looks for a new camera frame
 UI_ERRORS_LOGGED = 5  # a drawing failure repeating at 30 Hz is logged this often, then counted
-MIN_TOKEN_CHARS = 12
 
 
 @dataclass
@@ -106,9 +106,7 @@ class UiOptions:
     watch_port: int = WATCH_PORT
 
     def __post_init__(self) -> None:
-        if self.token is not None and len(self.token) < MIN_TOKEN_CHARS:
-            raise ValueError(f"the access token must be at least {MIN_TOKEN_CHARS} "
-                             "characters (an empty or short one is guessed)")
+        check_token(self.token, "the access token")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import secrets
 import sys
 import threading
 import time
@@ -42,8 +41,7 @@ from console.web import viser_guard
 from console.web.escape import md
 from console.web.origin import is_loopback
 from console.web.ports import ensure_port_free
-
-MIN_TOKEN_CHARS = 12
+from console.web.token import check_token, token_for
 
 UI_RATE_HZ = 30.0
 SPEEDS = ("0.25", "0.5", "1", "2", "4")
@@ -216,6 +214,7 @@ class ReplayViewer:
                  port: int = 8080, speed: float = 1.0, token: str | None = None) -> None:
         """``token``: what a tab must give before it gets a panel (required off
         loopback: ValueError without one)."""
+        check_token(token)
         if token is None and not is_loopback(host):
             raise ValueError(f"a replay served on {host} needs an access token (--token): a "
                              "recording is as private as the run it holds")
@@ -375,11 +374,8 @@ def main(argv: list[str]) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        token = args.token
-        if token is not None and len(token) < MIN_TOKEN_CHARS:
-            raise ValueError(f"--token must be at least {MIN_TOKEN_CHARS} characters")
-        if token is None and not is_loopback(args.host):
-            token = secrets.token_urlsafe(12)
+        token = token_for(args.host, args.token)
+        if token is not None and args.token is None:
             print(f"access token (give it in the page to watch): {token}", flush=True)
         run = RecordedRun.load(args.file)
         robot = load_robot(args.robot or run.metadata.get("robot", "hdt_adroit"), args.urdf,
