@@ -20,14 +20,19 @@ def test_arm_sim_camera_reaches_the_console_and_its_recording(tmp_path):
     port = free_port()
     sim = Proc(["arm-sim", "--sim", "mujoco", "--zenoh-listen", f"tcp/127.0.0.1:{port}",
                 "--duration", "20", "--stats", str(tmp_path / "sim.json")])
-    run = Proc(["--headless", "--input", "demo", "--auto-start", "--quiet", "--link", "zenoh",
-                "--zenoh-connect", f"tcp/127.0.0.1:{port}", "--duration", "9",
-                "--record", str(tmp_path / "run.mcap"), "--report", str(tmp_path / "r.json")])
+    run = None
     try:
-        sim.wait_for("camera on 'camera/image/compressed'", 30)
+        # The console connects once the sim listens (a connect to nobody fails at once, as
+        # it should: test_attack_zenoh); its ready line says it listens, camera and all.
+        sim.wait_for("camera on 'camera/image/compressed'", 60)
+        run = Proc(["--headless", "--input", "demo", "--auto-start", "--quiet", "--link",
+                    "zenoh", "--zenoh-connect", f"tcp/127.0.0.1:{port}", "--duration", "9",
+                    "--record", str(tmp_path / "run.mcap"), "--report",
+                    str(tmp_path / "r.json")])
         assert run.finish(60) == 0, "\n".join(run.lines)
     finally:
-        run.kill()
+        if run is not None:
+            run.kill()
         sim.kill()
     counts = json.loads((tmp_path / "sim.json").read_text())
     assert counts["images_published"] > 50  # 15 a second
