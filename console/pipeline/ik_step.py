@@ -48,11 +48,6 @@ class IkStep:
         self._solved_offset: np.ndarray | None = None
         self.unreachable = False  # the last solve found no solution
 
-    def reset(self, q_arm: np.ndarray) -> None:
-        """The goal is where the command is; the next target is solved afresh."""
-        self.q = q_arm.copy()
-        self._solved_offset = None
-
     def hold_goal(self, q_arm: np.ndarray) -> None:
         """The goal is where the command is (the output filters started there again);
         a target already solved for is not solved again."""

@@ -201,9 +201,6 @@ class LinkExtras(AfterTick):
         # it, the newest thousand: bench camera's stages, beside the UI's sent ages.
         self.camera_ages_ms: deque[tuple[float, float]] = deque(maxlen=1000)
 
-    def camera_status(self) -> str:
-        return self._link.camera_status()
-
     def after_tick(self, done: TickDone) -> None:
         events = self._link.drain_events()
         camera = self.camera = self._link.camera_frame()
@@ -269,13 +266,13 @@ class SlowStatus(AfterTick):
     def __init__(self, source: InputSource | None, link: HardwareLink,
                  stats: Callable[[], LoopStats],
                  lock_hint: Callable[[TickResult], dict[str, object] | None],
-                 state_message: Callable[[], str], camera_status: Callable[[], str]) -> None:
+                 state_message: Callable[[], str]) -> None:
         self._source = features_of(source)
         self._link = link
+        self._link_features = link_features_of(link)
         self._stats = stats
         self._lock_hint = lock_hint
         self._state_message = state_message
-        self._camera_status = camera_status
         self._at = 0.0
         self.stats: LoopStats | None = None
         self.input_said = ""
@@ -289,7 +286,7 @@ class SlowStatus(AfterTick):
         self.stats = self._stats()
         self._at = done.now_s
         self.input_said, self.link_said = self._source.describe(), self._link.describe()
-        self.camera_said = self._camera_status()
+        self.camera_said = self._link_features.camera_status()
         self.input_counts = self._source.counts()
         # A web page shows the operator the arm's state beside its own pairing.
         self._source.tell_state(done.tick.state.value, self._state_message(),

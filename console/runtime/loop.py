@@ -203,8 +203,7 @@ class ControlLoop:
         self._trial = TrialRun(recorder)
         self._link_extras = LinkExtras(link, recorder)
         self._status = SlowStatus(source, link, self._stats, self._lock_hint,
-                                  lambda: self.controller.states.message,
-                                  self._link_extras.camera_status)
+                                  lambda: self.controller.states.message)
         self._after_tick: tuple[AfterTick, ...] = (
             self._timing, self._fidelity, self._trial, self._link_extras,
             *((TickRecording(recorder),) if recorder is not None else ()), self._status)
