@@ -32,7 +32,7 @@ def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0) -> Non
 def wait_seen(page, app: ConsoleApp, timeout_s: float = 30.0) -> None:
     """Until the tab in control has shown the arm (its watch reported it): before that the
     arm does not start (S is refused, the demo waits)."""
-    wait_for(page, lambda: (snap := app.loop.snapshot()) is not None and snap.unseen is None,
+    wait_for(page, lambda: (snap := app.probe.snapshot()) is not None and snap.unseen is None,
              timeout_s)
 
 

@@ -36,7 +36,7 @@ def running_console(tmp: Path, input_spec: str = "gizmo", robot: str = "hdt_adro
     options.setdefault("sessions", tmp / "sessions")
     app = ConsoleApp(load_robot(robot), Params(), input_spec, UiOptions(**options))
     try:
-        eventually(lambda: app.loop.snapshot() is not None)
+        eventually(lambda: app.probe.snapshot() is not None)
         yield app
     finally:
         app.close()
@@ -54,26 +54,26 @@ def signed_in(app: ConsoleApp, wire: ViserWire) -> bool:
     """The tab has its panel, and the console has finished building it."""
     if wire.find("EMERGENCY STOP (Esc)", timeout_s=10) is None:
         return False
-    eventually(lambda: app.sign_in.signed <= set(app.consoles))
+    eventually(lambda: app.probe.signed_in_ids() <= app.probe.tab_ids())
     return True
 
 
 def seen(app: ConsoleApp) -> bool:
     """The tab in control has shown the arm (its watch reported it): until then the arm
     does not start (S is refused, the demo and ``auto_start`` wait)."""
-    snap = app.loop.snapshot()
+    snap = app.probe.snapshot()
     return snap is not None and snap.unseen is None
 
 
 def state(app: ConsoleApp) -> State:
-    snap = app.loop.snapshot()
+    snap = app.probe.snapshot()
     assert snap is not None
     return snap.tick.state
 
 
 def counts(app: ConsoleApp) -> dict[str, int]:
     """A web input's frames taken and messages refused, as the loop's snapshot says."""
-    snap = app.loop.snapshot()
+    snap = app.probe.snapshot()
     assert snap is not None
     return snap.input_counts
 

@@ -90,14 +90,14 @@ def _flood(url: str, seconds: float, sockets: int, counts: Any) -> None:
 
 def _press_estop(app: ConsoleApp, operator: ViserWire, timeout_s: float = 5.0) -> float:
     """One e-stop press: seconds from the click leaving to the loop applying it."""
-    before = app.loop.snapshot()
+    before = app.probe.snapshot()
     assert before is not None
     last_s = before.events[-1].time_s if before.events else -1.0
     sent = time.perf_counter()
     operator.click("EMERGENCY STOP (Esc)")
     deadline = sent + timeout_s
     while time.perf_counter() < deadline:
-        snap = app.loop.snapshot()
+        snap = app.probe.snapshot()
         if snap is not None:
             for t in snap.events:
                 if t.after is State.ESTOP and t.time_s > last_s:
@@ -109,7 +109,7 @@ def _press_estop(app: ConsoleApp, operator: ViserWire, timeout_s: float = 5.0) -
 def _reset(app: ConsoleApp, operator: ViserWire) -> None:
     operator.click("Reset after emergency stop")
     deadline = time.monotonic() + 5
-    while app.loop.snapshot().tick.state is not State.WAITING:  # type: ignore[union-attr]
+    while app.probe.snapshot().tick.state is not State.WAITING:  # type: ignore[union-attr]
         if time.monotonic() > deadline:
             raise RuntimeError("reset did not take")
         time.sleep(0.005)
@@ -232,7 +232,7 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
             for phase in ("quiet", "flood"):
                 flooder = None
                 counts = mp.get_context("spawn").Array("q", 2)
-                failures_before = app.sign_in.failures
+                failures_before = app.probe.sign_in_failures
                 if phase == "flood":
                     seconds = presses * 0.6 + 10
                     flooder = mp.get_context("spawn").Process(
@@ -254,9 +254,9 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
                         "tries_sent": int(counts[0]),
                         "tries_per_s": round(counts[0] / seconds, 1),
                         "connections_refused": int(counts[1]),
-                        "tries_judged": app.sign_in.failures - failures_before,
-                        "tries_locked_out": app.sign_in.limits.refused,
-                        "connections_closed_for_flooding": app.guard.closed_connections,
+                        "tries_judged": app.probe.sign_in_failures - failures_before,
+                        "tries_locked_out": app.probe.sign_in_tries_refused,
+                        "connections_closed_for_flooding": app.probe.closed_connections,
                     })
                 result[phase] = phase_result
             operator.close()

@@ -17,12 +17,12 @@ from console.ui.app import ConsoleApp, UiOptions
 def write_report(app: ConsoleApp, path: Path) -> None:
     """What a benchmark driving this process from outside needs to know afterwards: the
     last loop's own report (its tick log), and the UI's draws."""
-    report = app.loop_report
+    probe = app.probe
+    report = probe.loop_report
     data: dict[str, Any] = report.as_dict(timing=True) if report is not None else {}
-    data.update(draws=app.draw_count, loop_pid=app.loop.pid, ui_pid=os.getpid(),
-                loop_restarts=app.loop_restarts,
-                camera_sent_ages_ms=app.camera_sent_ages_ms + [
-                    a for c in app.consoles.values() for a in c.panel.camera_view.sent_ages_ms]
+    data.update(draws=probe.draw_count, loop_pid=probe.loop_pid, ui_pid=os.getpid(),
+                loop_restarts=probe.loop_restarts,
+                camera_sent_ages_ms=probe.camera_sent_ages_ms
                 # The relay's (stopped with the app: what it sent, all of it).
                 + (app.camera_socket.sent_ages_ms if app.camera_socket is not None else []))
     path.write_text(json.dumps(data))
@@ -32,9 +32,9 @@ def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
           report: Path | None = None) -> int:
     app = ConsoleApp(robot, params, input_spec, options)
     print(f"console at {app.url} (robot {robot.name}, input {input_spec}, control loop "
-          f"process {app.loop.pid}); Ctrl-C stops", flush=True)
-    if app.loop.priority:
-        print(app.loop.priority, flush=True)
+          f"process {app.session.loop.pid}); Ctrl-C stops", flush=True)
+    if app.session.loop.priority:
+        print(app.session.loop.priority, flush=True)
     if options.token is not None:
         print(f"access token: {options.token} (a tab must give it before it can control)",
               flush=True)

@@ -25,7 +25,6 @@ from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
 from console.runner import TrialOptions
-from console.runtime import inbox
 from console.ui.app import ConsoleApp, UiOptions
 from console.ui.tuning import RANGES, group_of
 from console.web.ports import PortTaken, ensure_port_free, free_port
@@ -55,7 +54,7 @@ def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]
 
 
 def state(app: ConsoleApp) -> State:
-    return app.loop.snapshot().tick.state
+    return app.probe.snapshot().tick.state
 
 
 def slider(page, name: str):
@@ -96,7 +95,7 @@ def test_buttons_change_the_backend_state(console):
     wait_for(page, lambda: state(app) is State.PAUSED)
     page.get_by_role("button", name="Pause / Resume (space)").click()
     # Resumed: locked, and the gizmo (the "hand") is on the sphere, so it unlocks at once.
-    wait_for(page, lambda: "resume" in [e.cause for e in app.loop.snapshot().events])
+    wait_for(page, lambda: "resume" in [e.cause for e in app.probe.snapshot().events])
     page.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
     wait_for(page, lambda: state(app) is State.ESTOP)
     page.get_by_role("button", name="Reset after emergency stop").click()
@@ -120,10 +119,10 @@ def test_a_slider_change_reaches_the_running_pipeline(console):
     assert thumb.get_attribute("aria-valuenow") == "0.5"
     thumb.focus()
     page.keyboard.press("ArrowRight")
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
-    assert math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55)
+    wait_for(page, lambda: math.isclose(app.probe.snapshot().params.velocity_limit_rad_s, 0.55))
+    assert math.isclose(app.probe.snapshot().params.velocity_limit_rad_s, 0.55)
     # The preset the panel shows follows: a change makes the set "custom".
-    wait_for(page, lambda: app.consoles[next(iter(app.consoles))].panel.preset.value
+    wait_for(page, lambda: app.probe.tabs()[0].panel.preset.value
              == "custom")
 
 
@@ -132,16 +131,16 @@ def test_settings_save_reset_and_load_from_the_panel(console):
     thumb = slider(page, "velocity_limit_rad_s")
     thumb.focus()
     page.keyboard.press("ArrowRight")
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
+    wait_for(page, lambda: math.isclose(app.probe.snapshot().params.velocity_limit_rad_s, 0.55))
     page.get_by_role("button", name="Save settings").click()
     path = app.options.sessions / "settings" / f"{app.options.settings_name}.json"
     wait_for(page, path.exists)
     assert '"velocity_limit_rad_s": 0.55' in path.read_text()
     page.get_by_role("button", name="Reset to defaults").click()
-    wait_for(page, lambda: app.loop.snapshot().params == Params())
+    wait_for(page, lambda: app.probe.snapshot().params == Params())
     wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.5")
     page.get_by_role("button", name="Load settings").click()
-    wait_for(page, lambda: math.isclose(app.loop.snapshot().params.velocity_limit_rad_s, 0.55))
+    wait_for(page, lambda: math.isclose(app.probe.snapshot().params.velocity_limit_rad_s, 0.55))
     wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.55")
 
 
@@ -150,13 +149,13 @@ def test_the_study_preset_is_one_click_away(console):
     page.get_by_role("combobox", name="Preset").click()
     page.get_by_role("option", name="study", exact=True).click()
     page.get_by_role("button", name="Apply preset").click()
-    wait_for(page, lambda: app.loop.snapshot().params == PRESETS["study"])
+    wait_for(page, lambda: app.probe.snapshot().params == PRESETS["study"])
     thumb = slider(page, "alpha")
     wait_for(page, lambda: thumb.get_attribute("aria-valuenow") == "0.4")  # the study's
     page.get_by_role("combobox", name="Preset").click()
     page.get_by_role("option", name="adaptive", exact=True).click()
     page.get_by_role("button", name="Apply preset").click()
-    wait_for(page, lambda: app.loop.snapshot().params == Params())
+    wait_for(page, lambda: app.probe.snapshot().params == Params())
 
 
 def test_switching_robots_reloads_the_scene(console):
@@ -165,9 +164,9 @@ def test_switching_robots_reloads_the_scene(console):
     page.get_by_role("option", name="panda", exact=True).click()
     recorder.take()
     page.get_by_role("button", name="Switch").click()
-    wait_for(page, lambda: app.robot.name == "panda", 30)
-    wait_for(page, lambda: app.loop.snapshot() is not None
-             and app.loop.snapshot().joint_names[0] == "panda_joint1", 30)
+    wait_for(page, lambda: app.probe.session.robot.name == "panda", 30)
+    wait_for(page, lambda: app.probe.snapshot() is not None
+             and app.probe.snapshot().joint_names[0] == "panda_joint1", 30)
     # Until the browser gets the new robot's links (waited for, not a fixed time: a
     # loaded machine delivers late).
     names: set[str] = set()
@@ -197,7 +196,7 @@ def test_dragging_the_gizmo_moves_the_arm(console):
     app, page, _ = console
     page.get_by_role("button", name="Start (S)").click()
     wait_for(page, lambda: state(app) is State.RUNNING)
-    start = app.loop.snapshot().tick.ee_pose.translation.copy()
+    start = app.probe.snapshot().tick.ee_pose.translation.copy()
     g = app.scene.gizmo
     centre = np.asarray(g.position)
     (cid,) = app.server.get_clients()
@@ -205,7 +204,7 @@ def test_dragging_the_gizmo_moves_the_arm(console):
                        lambda: np.linalg.norm(np.asarray(g.position) - centre) > 0.02)
     assert moved, "the drag did not move the gizmo"
     wait_for(page, lambda: np.linalg.norm(
-        app.loop.snapshot().tick.ee_pose.translation - start) > 0.02, 10)
+        app.probe.snapshot().tick.ee_pose.translation - start) > 0.02, 10)
 
 
 def _greens(page) -> int:
@@ -221,7 +220,7 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
     before = _greens(page)
     page.get_by_role("button", name="Pause / Resume (space)").click()
     wait_for(page, lambda: state(app) is State.PAUSED)
-    here = app.gizmo_target
+    here = app.probe.gizmo_target
     # While paused the operator's "hand" wanders off: on resume the arm stays locked.
     away = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.15, 0.05]))
     app.move_gizmo(away)
@@ -266,7 +265,7 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         assert not app.scene._ghost_shown  # the arm is still: no ghost
         wait_seen(page, app)  # (S is refused until the tab shows the arm)
         recorder.take()
-        app.loop.post(inbox.SendCommand(Command.START))
+        app.command(Command.START)
         # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
         # simulated servos trail the command while it moves.
         wait_for(page, lambda: app.scene._ghost_shown, 30)
@@ -298,14 +297,14 @@ def test_keep_out_volumes_are_drawn_and_the_operator_can_add_and_remove_one(cons
     name.fill("rock")
     name.press("Enter")
     page.get_by_role("button", name="Add box").click()
-    wait_for(page, lambda: [b.name for b in app.loop.snapshot().keep_out] == ["vehicle", "rock"])
-    rock = app.loop.snapshot().keep_out[1]
+    wait_for(page, lambda: [b.name for b in app.probe.snapshot().keep_out] == ["vehicle", "rock"])
+    rock = app.probe.snapshot().keep_out[1]
     assert rock.added_by_operator and rock.size_m == (0.2, 0.2, 0.2)
     wait_for(page, lambda: ("BoxMessage", "/base/keep_out/rock") in {
         (m["type"], m.get("name")) for _, msgs in recorder.take() for m in msgs})
     # The vehicle came with the robot: the operator can only remove what they added.
     page.get_by_role("button", name="Remove selected").click()
-    wait_for(page, lambda: [b.name for b in app.loop.snapshot().keep_out] == ["vehicle"])
+    wait_for(page, lambda: [b.name for b in app.probe.snapshot().keep_out] == ["vehicle"])
 
 
 def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(console):
@@ -316,10 +315,10 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     page.get_by_role("button", name="Start (S)").click()
     wait_for(page, lambda: state(app) is State.RUNNING)
     assert app.scene.label.text == "RUNNING"  # the state's name: its message is in the panel
-    here = app.gizmo_target
+    here = app.probe.gizmo_target
     recorder.take()
     app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
-    wait_for(page, lambda: app.loop.snapshot().tick.collision_held, 30)
+    wait_for(page, lambda: app.probe.snapshot().tick.collision_held, 30)
     wait_for(page, lambda: len(app.scene.links_shown_too_close()) > 0, 5)
     wait_for(page, lambda: page.get_by_text("Holding:").count() > 0, 5)
     msgs = [m for _, ms in recorder.take() for m in ms]
@@ -330,7 +329,7 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     assert edges.visible and faces.visible
     # Back down: the hold ends and the red goes.
     app.move_gizmo(here)
-    wait_for(page, lambda: not app.loop.snapshot().tick.collision_held, 10)
+    wait_for(page, lambda: not app.probe.snapshot().tick.collision_held, 10)
     wait_for(page, lambda: not app.scene.links_shown_too_close(), 30)
     wait_for(page, lambda: not edges.visible, 10)
 
@@ -353,14 +352,14 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
         page.get_by_role("button", name="Start (S)").click()
         wait_for(page, lambda: state(app) is State.RUNNING)
         # Started by itself once the arm ran (the command-line trial), shown in the panel.
-        wait_for(page, lambda: app.loop.snapshot().trial is not None, 5)
+        wait_for(page, lambda: app.probe.snapshot().trial is not None, 5)
         page.get_by_text("Buoy trial").click()
         wait_for(page, lambda: page.get_by_text("to left buoy").count() > 0, 5)
-        here = app.gizmo_target
+        here = app.probe.gizmo_target
         app.move_gizmo(pin.SE3(here.rotation, np.array(spec.left.centre_m)))
         wait_for(page, lambda: page.get_by_text("Holding the left buoy").count() > 0, 20)
         assert "left" in app.scene.buoys_touched()
-        wait_for(page, lambda: app.loop.snapshot().trial.phase.value == "to right buoy", 10)
+        wait_for(page, lambda: app.probe.snapshot().trial.phase.value == "to right buoy", 10)
         app.move_gizmo(pin.SE3(here.rotation, np.array(spec.right.centre_m)))
         wait_for(page, lambda: len(app.results.records) == 1, 30)
         kept = app.results.records[0]
@@ -428,7 +427,7 @@ def test_the_trial_tables_fit_the_panel_and_the_comparison_plot_is_labelled(brow
         assert page.locator("abbr[title='How easy was it to take a break?']").count() > 0
         assert page.get_by_text("easy_break").count() == 0
         # The plot as sent: a tick per input, named, and the top point inside the range.
-        (console,) = app.consoles.values()
+        (console,) = app.probe.tabs()
         plot = console.trial_panel.plot
         assert plot.axes[0]["values"] == ("#1", "#2") and plot.axes[0]["label"] == "input"
         assert plot.scales["x"]["range"] == (0.5, 2.5)

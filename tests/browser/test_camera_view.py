@@ -68,7 +68,7 @@ def test_the_camera_image_follows_the_arm_in_the_panel(browser, tmp_path):
         page.get_by_text("Commanded arm over it").click()
         wait_for(page, lambda: drawn(page)[-1][3] == 1)
         # The demo hand sweeps left from 3 s on: the picture changes with the arm.
-        wait_for(page, lambda: app.loop.snapshot().tick.time_s > 6.0, 30)
+        wait_for(page, lambda: app.probe.snapshot().tick.time_s > 6.0, 30)
         page.wait_for_timeout(500)
         log = drawn(page)
         assert log[-1][0] > first_seq
@@ -92,7 +92,7 @@ def test_the_camera_image_follows_the_arm_in_the_panel(browser, tmp_path):
             m for _, msgs in recorder.take() for m in msgs
             if m.get("type") == "BackgroundImageMessage") or len(backgrounds) >= 3, 10)
         assert all(m.get("rgb_data") for m in backgrounds[:3])
-        assert app.ui_errors == 0
+        assert app.probe.ui_errors == 0
     finally:
         page.close()
         app.close()

@@ -87,15 +87,15 @@ def open_tab(browser, app: ConsoleApp, signed_in: bool = True):
     wait_for(page, lambda: len(set(app.server.get_clients()) - before) == 1, 20)
     (cid,) = set(app.server.get_clients()) - before
     if signed_in:
-        wait_for(page, lambda: cid in app.consoles, 20)
+        wait_for(page, lambda: cid in app.probe.tab_ids(), 20)
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
-        if app.lease.holder == cid:
+        if app.probe.holder == cid:
             wait_seen(page, app)
     return context, page, cid
 
 
 def state(app: ConsoleApp) -> State:
-    return app.loop.snapshot().tick.state
+    return app.probe.snapshot().tick.state
 
 
 def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
@@ -103,7 +103,7 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
     ctx_a, a, cid_a = open_tab(browser, app)
     ctx_b, b, cid_b = open_tab(browser, app)
     try:
-        assert app.lease.holder == cid_a
+        assert app.probe.holder == cid_a
         wait_for(b, lambda: b.get_by_text("Watching: another tab is in control").count() > 0)
         assert b.get_by_role("button", name="Start (S)").is_disabled()
         assert a.get_by_role("button", name="Start (S)").is_enabled()
@@ -117,18 +117,18 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         finally:
             script.close()
         # The gizmo: a real drag in the watching tab is put back, not followed.
-        target = app.gizmo_target
-        drag_gizmo(b, app, cid_b, lambda: app.ignored_gizmo_moves > 0)
-        wait_for(b, lambda: app.ignored_gizmo_moves > 0, 5)
+        target = app.probe.gizmo_target
+        drag_gizmo(b, app, cid_b, lambda: app.probe.ignored_gizmo_moves > 0)
+        wait_for(b, lambda: app.probe.ignored_gizmo_moves > 0, 5)
         b.wait_for_timeout(300)
-        assert np.allclose(app.gizmo_target.translation, target.translation)
+        assert np.allclose(app.probe.gizmo_target.translation, target.translation)
         assert np.allclose(app.scene.gizmo.position, target.translation, atol=1e-6)
         # Take control would be refused while the holder is there: it is disabled, and a
         # click that reaches the backend anyway (a forged one) is refused, with the reason.
         assert b.get_by_role("button", name="Take control").is_disabled()
         app.take_control(cid_b)
         wait_for(b, lambda: b.get_by_text("Cannot take control").count() > 0)
-        assert app.lease.holder == cid_a
+        assert app.probe.holder == cid_a
         # Emergency stop works from every signed-in tab.
         b.get_by_role("button", name="EMERGENCY STOP (Esc)").click()
         wait_for(b, lambda: state(app) is State.ESTOP)
@@ -149,12 +149,12 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         # elsewhere (the gizmo moved off); B takes control: locked, not running, until B
         # brings the hand to the sphere.
         a.get_by_role("button", name="Release control").click()
-        wait_for(a, lambda: app.lease.holder is None)
+        wait_for(a, lambda: app.probe.holder is None)
         wait_for(a, lambda: state(app) is State.PAUSED)
-        here = app.gizmo_target
+        here = app.probe.gizmo_target
         app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
         b.get_by_role("button", name="Take control").click()
-        wait_for(b, lambda: app.lease.holder == cid_b)
+        wait_for(b, lambda: app.probe.holder == cid_b)
         # Everyone is told (a notification that closes itself after 6 s: look at once).
         wait_for(a, lambda: a.get_by_text("control: nobody -> tab").count() > 0)
         wait_for(b, lambda: state(app) is State.LOCKED)
@@ -169,11 +169,11 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         assert b.get_by_role("button", name="Start (S)").is_disabled()
         # B's tab closes: the arm holds; A can take over only once the timeout has passed.
         ctx_b.close()
-        wait_for(a, lambda: cid_b not in app.consoles)
+        wait_for(a, lambda: cid_b not in app.probe.tab_ids())
         wait_for(a, lambda: state(app) is State.PAUSED)
         take = a.get_by_role("button", name="Take control")
         wait_for(a, lambda: a.get_by_text("you can take over in").count() > 0)
-        assert take.is_disabled() and app.lease.holder == cid_b  # it would be refused
+        assert take.is_disabled() and app.probe.holder == cid_b  # it would be refused
         assert a.get_by_text("another tab is in control").count() == 0  # one story told
         counts = set()
 
@@ -187,8 +187,8 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         assert len([c for c in counts if "take over in" in c]) >= 2, counts
         assert a.get_by_text("take control to drive the arm").count() > 0
         take.click()
-        wait_for(a, lambda: app.lease.holder == cid_a)
-        assert [e.cause for e in app.lease.events] == ["first", "released", "taken",
+        wait_for(a, lambda: app.probe.holder == cid_a)
+        assert [e.cause for e in app.probe.control_events] == ["first", "released", "taken",
                                                        "taken_after_disconnect"]
     finally:
         ctx_a.close()
@@ -210,14 +210,14 @@ def test_without_the_token_a_tab_sees_no_controls(browser, make_console):
         page.wait_for_timeout(300)
         page.get_by_role("button", name="Sign in").click()
         wait_for(page, lambda: page.get_by_text("Wrong token").count() > 0)
-        assert cid not in app.consoles and app.lease.holder is None
+        assert cid not in app.probe.tab_ids() and app.probe.holder is None
         assert page.get_by_role("button", name="Start (S)").count() == 0
         field.fill("s3cret-token")
         field.press("Enter")
         page.wait_for_timeout(300)
         page.get_by_role("button", name="Sign in").click()
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 10)
-        assert app.lease.holder == cid
+        assert app.probe.holder == cid
     finally:
         ctx.close()
 
@@ -229,7 +229,7 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, make_consol
     ctx_a, a, cid_a = open_tab(browser, app)
     ctx_b, b, cid_b = open_tab(browser, app)
     port = app.options.web_port
-    key_a, key_b = app.consoles[cid_a].web_key, app.consoles[cid_b].web_key
+    key_a, key_b = app.probe.web_key(cid_a), app.probe.web_key(cid_b)
     assert key_a != key_b
     wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
     message = json.dumps({"kind": "gamepad", "t": 1.0, "axes": [0, 0, 0, 0],
@@ -250,11 +250,11 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, make_consol
              and counts(app).get("wrong_key") == 1)
     assert counts(app)["frames"] == 1  # the holder's page only (the running loop took it)
     a.get_by_role("button", name="Release control").click()
-    wait_for(a, lambda: app.lease.holder is None)
+    wait_for(a, lambda: app.probe.holder is None)
     send(key_a)  # nobody in control: no page drives the arm
     wait_for(a, lambda: counts(app)["not_in_control"] == 2)
     b.get_by_role("button", name="Take control").click()
-    wait_for(b, lambda: app.lease.holder == cid_b)
+    wait_for(b, lambda: app.probe.holder == cid_b)
     # The new holder's page drives the arm (sent until the key has reached the loop).
     wait_for(b, lambda: send(key_b) or counts(app)["frames"] >= 2)
     ctx_a.close()
@@ -269,22 +269,22 @@ def test_the_operators_reload_keeps_control_and_another_browser_still_waits(brow
     ctx_a, a, cid_a = open_tab(browser, app)
     ctx_b, b, _ = open_tab(browser, app)
     try:
-        assert app.lease.holder == cid_a
-        key_a = app.consoles[cid_a].web_key
+        assert app.probe.holder == cid_a
+        key_a = app.probe.web_key(cid_a)
         before = set(app.server.get_clients())
         a.reload()
         wait_for(a, lambda: len(set(app.server.get_clients()) - before) == 1, 20)
         (cid_new,) = set(app.server.get_clients()) - before
-        wait_for(a, lambda: app.lease.holder == cid_new, 20)
-        assert app.lease.events[-1].cause == "resumed"
+        wait_for(a, lambda: app.probe.holder == cid_new, 20)
+        assert app.probe.control_events[-1].cause == "resumed"
         wait_for(a, lambda: a.get_by_text("You are in control").count() > 0, 20)
-        assert app.consoles[cid_new].web_key == key_a
+        assert app.probe.web_key(cid_new) == key_a
         assert b.get_by_role("button", name="Take control").is_disabled()
         # The watcher's browser is another one: its reload gives it nothing.
         b.reload()
         wait_for(b, lambda: b.get_by_text("Watching: another tab is in control").count() > 0,
                  20)
-        assert app.lease.holder == cid_new
+        assert app.probe.holder == cid_new
         # The state was held across the reload: nothing moved the arm meanwhile.
         assert state(app) is State.WAITING
     finally:
@@ -319,6 +319,6 @@ def test_the_web_page_says_whether_it_drives_and_why_not(browser, make_console):
     keyless.goto(f"http://127.0.0.1:{app.options.web_port}/gamepad.html")
     wait_for(b, lambda: "this page has no key" in keyless.locator("#pairing").inner_text())
     # The panel's input line never offers the keyless address.
-    assert app.loop.snapshot().input_status.startswith("gamepad page connected")
+    assert app.probe.snapshot().input_status.startswith("gamepad page connected")
     ctx_a.close()
     ctx_b.close()

@@ -42,12 +42,12 @@ def test_a_switch_that_cannot_start_is_said_and_the_page_lives_on(browser, tmp_p
         wait_for(page, lambda: page.get_by_text("Switch failed").count() > 0, 30)
         assert page.get_by_text("address already in use").count() > 0
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
-        assert app.input_spec == "gizmo" and app.loop_down is None
+        assert app.probe.session.input_spec == "gizmo" and app.probe.loop_down is None
         wait_for(page, lambda: page.get_by_role("combobox", name="Input").input_value()
                  == "gizmo")
         page.reload()
         wait_for(page, lambda: page.get_by_role("button", name="Start (S)").count() == 1, 20)
-        assert app.ui_errors == 0
+        assert app.probe.ui_errors == 0
     finally:
         page.close()
         app.close()
@@ -71,7 +71,7 @@ def test_a_refused_value_typed_into_a_field_goes_back_to_what_is_in_force(browse
         wait_for(page, lambda: page.get_by_text("Not applied").count() > 0, 10)
         in_force = Params().alpha
         wait_for(page, lambda: float(field.input_value()) == in_force, 10)
-        assert app.loop.snapshot().params.alpha == in_force
+        assert app.probe.snapshot().params.alpha == in_force
     finally:
         page.close()
         app.close()

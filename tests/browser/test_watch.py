@@ -23,7 +23,7 @@ pytest.importorskip("playwright.sync_api")
 
 
 def _state(app: ConsoleApp) -> State:
-    snap = app.loop.snapshot()
+    snap = app.probe.snapshot()
     assert snap is not None
     return snap.tick.state
 
@@ -61,7 +61,7 @@ def test_a_frozen_tab_holds_the_arm_and_escape_in_a_text_field_stops_it(browser,
         page.goto(app.url)
         # The demo starts once the tab in control shows the arm.
         wait_for(page, lambda: _state(app) is State.RUNNING, 60)
-        snap = app.loop.snapshot()
+        snap = app.probe.snapshot()
         assert snap is not None and snap.view_age_s is not None and snap.view_age_s < 1.0
         # The browser freezes (its page processes stopped): the page reports nothing more.
         # (Headless Chromium keeps every page "visible", so a hidden tab, which the
@@ -72,20 +72,20 @@ def test_a_frozen_tab_holds_the_arm_and_escape_in_a_text_field_stops_it(browser,
             os.kill(pid, signal.SIGSTOP)
         try:
             _until(lambda: _state(app) is State.DISPLAY_STOPPED, 10)
-            snap = app.loop.snapshot()
+            snap = app.probe.snapshot()
             assert snap is not None and snap.unseen is not None
             assert snap.unseen.cause == "view_stale"
             assert "stopped showing the arm" in snap.tick.message
             held = snap.tick.q.copy()
             time.sleep(0.5)
-            after = app.loop.snapshot()
+            after = app.probe.snapshot()
             assert after is not None and (after.tick.q == held).all()  # it holds
         finally:
             for pid in frozen:
                 os.kill(pid, signal.SIGCONT)
         # Back in view: locked (the demo's hand finds the sphere), never straight to running.
         wait_for(page, lambda: _state(app) is not State.DISPLAY_STOPPED, 20)
-        events = [e.after for e in app.loop.snapshot().events]  # type: ignore[union-attr]
+        events = [e.after for e in app.probe.snapshot().events]  # type: ignore[union-attr]
         back = events[events.index(State.DISPLAY_STOPPED) + 1:]
         assert back[0] is State.LOCKED
         # Escape while typing in a text field (viser's own hotkey does not fire there):

@@ -28,7 +28,7 @@ window.xrDevice = device;
 
 
 def state(app: ConsoleApp) -> State:
-    return app.loop.snapshot().tick.state
+    return app.probe.snapshot().tick.state
 
 
 @pytest.fixture
@@ -64,12 +64,12 @@ def headset(browser, tmp_path):
 def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
     app, tab, page = headset
     wait_for(page, lambda: "Driving the arm" in page.locator("#pairing").inner_text(), 10)
-    wait_for(tab, lambda: app.loop.snapshot().tick.hand is not None, 10)
+    wait_for(tab, lambda: app.probe.snapshot().tick.hand is not None, 10)
     tab.get_by_role("button", name="Start (S)").click()
     wait_for(tab, lambda: state(app) is State.RUNNING, 10)
-    robot = app.robot
-    before = app.loop.snapshot().tick.ee_pose.translation.copy()
-    hand_q0 = app.loop.snapshot().tick.q[len(robot.joint_names) - len(robot.hand_names):]
+    robot = app.probe.session.robot
+    before = app.probe.snapshot().tick.ee_pose.translation.copy()
+    hand_q0 = app.probe.snapshot().tick.q[len(robot.joint_names) - len(robot.hand_names):]
     # The palm 20 mm to the operator's right (the headset's +x: the sensor faces -z).
     page.evaluate("""() => { const p = window.xrDevice.hands.right.position;
                              p.set(p.x + 0.02, p.y, p.z); }""")
@@ -78,19 +78,19 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
     want = 20.0 * app.params.scale_m_per_mm  # metres of tool per mm of hand
 
     def moved() -> float:
-        return float(app.loop.snapshot().tick.ee_pose.translation[axis] - before[axis]) * sign
+        return float(app.probe.snapshot().tick.ee_pose.translation[axis] - before[axis]) * sign
 
     wait_for(tab, lambda: moved() > 0.8 * want, 10)
     assert moved() < 1.3 * want
     # Curling three fingers (IWER's "point" pose) is a grab: the robot's hand closes.
     page.evaluate("window.xrDevice.hands.right.poseId = 'point'")
     def grab() -> float:  # the hand of the newest tick that took a frame
-        hand = app.loop.snapshot().tick.hand
+        hand = app.probe.snapshot().tick.hand
         return hand.grab_strength if hand is not None else -1.0
 
     wait_for(tab, lambda: grab() > 0.5, 10)
-    hand_q = app.loop.snapshot().tick.q[len(robot.joint_names) - len(robot.hand_names):]
-    wait_for(tab, lambda: np.abs(app.loop.snapshot().tick.q[
+    hand_q = app.probe.snapshot().tick.q[len(robot.joint_names) - len(robot.hand_names):]
+    wait_for(tab, lambda: np.abs(app.probe.snapshot().tick.q[
         len(robot.joint_names) - len(robot.hand_names):] - hand_q0).max() > 0.2, 10)
     assert hand_q.shape == hand_q0.shape
     # The console's words are on the panel in front of the operator.
@@ -100,7 +100,7 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
 def test_hand_tracking_lost_in_the_headset_is_hand_lost_and_the_sphere_shows_the_way_back(
         headset):
     app, tab, page = headset
-    wait_for(tab, lambda: app.loop.snapshot().tick.hand is not None, 10)
+    wait_for(tab, lambda: app.probe.snapshot().tick.hand is not None, 10)
     tab.get_by_role("button", name="Start (S)").click()
     wait_for(tab, lambda: state(app) is State.RUNNING, 10)
     page.evaluate("""() => { window.xrDevice.hands.right.connected = false;
@@ -123,7 +123,7 @@ def test_hand_tracking_lost_in_the_headset_is_hand_lost_and_the_sphere_shows_the
     seen: list[np.ndarray] = []
 
     def console_palm() -> bool:
-        hand = app.loop.snapshot().tick.hand
+        hand = app.probe.snapshot().tick.hand
         if hand is not None:
             seen.append(hand.palm_position_m * 1000.0)
         return bool(seen)

@@ -67,8 +67,8 @@ def test_the_consoles_websocket_refuses_other_origins_before_any_gui(tmp_path):
         # DNS rebinding: the attacker's name in both Origin and Host.
         assert refused_handshake(url, f"http://rebind.example:{port}",
                                  host=f"rebind.example:{port}")
-        assert app.server.get_clients() == {} and app.consoles == {}
-        assert sum(app.guard.refused_requests.values()) >= len(FOREIGN) + 1
+        assert app.server.get_clients() == {} and not app.probe.tab_ids()
+        assert sum(app.probe.refused_requests().values()) >= len(FOREIGN) + 1
         # The page itself is not served under another name either.
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
         conn.request("GET", "/", headers={"Host": f"rebind.example:{port}"})
@@ -77,7 +77,7 @@ def test_the_consoles_websocket_refuses_other_origins_before_any_gui(tmp_path):
         # The console's own page is.
         own = ViserWire(app.url)
         try:
-            eventually(lambda: len(app.consoles) == 1)
+            eventually(lambda: len(app.probe.tab_ids()) == 1)
         finally:
             own.close()
 
@@ -104,7 +104,7 @@ def test_a_page_on_another_local_port_cannot_open_the_console(browser, tmp_path)
     port of this machine) tries to open the console's WebSocket in Chromium."""
     pytest.importorskip("playwright.sync_api")
     with running_console(tmp_path, "gamepad", web_port=free_port()) as app:
-        page_url = app.loop.snapshot().web_page
+        page_url = app.probe.snapshot().web_page
         page = browser.new_page()
         try:
             page.goto(f"{page_url}")
@@ -115,6 +115,6 @@ def test_a_page_on_another_local_port_cannot_open_the_console(browser, tmp_path)
             })""", f"ws://127.0.0.1:{app.options.port}/")
             assert result.startswith("closed"), result
             assert app.server.get_clients() == {}
-            assert any("Origin" in reason for reason in app.guard.refused_requests)
+            assert any("Origin" in reason for reason in app.probe.refused_requests())
         finally:
             page.close()

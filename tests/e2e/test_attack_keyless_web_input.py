@@ -61,14 +61,14 @@ def test_no_tab_in_control_means_no_page_drives_the_arm(tmp_path):
         holder = tab(app, TOKEN)
         assert signed_in(app, holder)
         eventually(lambda: seen(app))  # the holder's tab shows the arm
-        cid = app.lease.holder
-        key = app.consoles[cid].web_key
+        cid = app.probe.holder
+        key = app.probe.web_key(cid)
         send_pad(host, web_port, key)  # the holder's page: the arm starts following
         eventually(lambda: state(app) is State.RUNNING)
 
         # Released: nobody in control, and no page (not even the old holder's) drives it.
         assert holder.click("Release control")
-        eventually(lambda: app.lease.holder is None)
+        eventually(lambda: app.probe.holder is None)
         eventually(lambda: state(app) is State.PAUSED)
         settled = settled_counts(app)
         frames, refused = settled["frames"], settled["not_in_control"]
@@ -79,10 +79,12 @@ def test_no_tab_in_control_means_no_page_drives_the_arm(tmp_path):
 
         # Taken again, then the holder's tab closes: the same.
         assert holder.click("Take control")
-        eventually(lambda: app.lease.holder == cid)
+        eventually(lambda: app.probe.holder == cid)
         holder.close()
-        eventually(lambda: cid not in app.consoles)
-        refused = counts(app)["not_in_control"]
+        eventually(lambda: cid not in app.probe.tab_ids())
+        # The key withdrawn reaches the loop through its inbox, a tick after the tab went:
+        # settled (no count changing for 0.3 s), it has been applied.
+        refused = settled_counts(app)["not_in_control"]
         send_pad(host, web_port, key)
         send_pad(host, web_port, None)
         eventually(lambda: counts(app)["not_in_control"] > refused)
@@ -118,7 +120,7 @@ def test_guessing_the_pages_key_locks_the_address_out(tmp_path):
                          web_port=web_port) as app:
         holder = tab(app, TOKEN)
         assert signed_in(app, holder)
-        key = app.consoles[app.lease.holder].web_key
+        key = app.probe.web_key(app.probe.holder)
         origin = f"http://{host}:{web_port}"
         closed, locked = 0, 0
         t0 = time.monotonic()

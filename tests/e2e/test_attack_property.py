@@ -33,12 +33,12 @@ class Scene:
         assert signed_in(app, self.holder)
         self.watcher = self.fresh("watcher")
         self.stranger = self.fresh("stranger")
-        self.holder_id = app.lease.holder
-        self.keep_out = app.loop.snapshot().keep_out
+        self.holder_id = app.probe.holder
+        self.keep_out = app.probe.snapshot().keep_out
         self.files = self.listing()
-        self.q = app.loop.snapshot().tick.q.copy()
-        self.events = app.loop.snapshot().events
-        self.target = app.gizmo_target.translation.copy()
+        self.q = app.probe.snapshot().tick.q.copy()
+        self.events = app.probe.snapshot().events
+        self.target = app.probe.gizmo_target.translation.copy()
 
     def fresh(self, who: str) -> ViserWire:
         if who == "watcher":
@@ -115,13 +115,13 @@ def test_no_message_from_a_signed_out_or_watching_tab_changes_anything(scene, wh
         pass
     time.sleep(0.3)
     app = scene.app
-    snap = app.loop.snapshot()
+    snap = app.probe.snapshot()
     assert snap.tick.state is State.WAITING and np.array_equal(snap.tick.q, scene.q)
-    assert np.array_equal(app.gizmo_target.translation, scene.target)
+    assert np.array_equal(app.probe.gizmo_target.translation, scene.target)
     assert snap.params == Params()
-    assert app.loop.snapshot().keep_out == scene.keep_out
-    assert app.lease.holder == scene.holder_id
-    assert app.robot.name == "hdt_adroit" and app.input_spec == "gizmo"
+    assert app.probe.snapshot().keep_out == scene.keep_out
+    assert app.probe.holder == scene.holder_id
+    assert app.probe.session.robot.name == "hdt_adroit" and app.probe.session.input_spec == "gizmo"
     assert snap.events == scene.events  # nothing changed state, nothing waits to
     assert scene.listing() == scene.files
     assert app.server._share_tunnel is None

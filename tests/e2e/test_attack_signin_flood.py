@@ -68,9 +68,9 @@ def test_a_sign_in_flood_neither_guesses_nor_delays_the_e_stop(tmp_path):
         per_address = {a: f.count for a, f in app.sign_in.limits._by_address.items()}
         assert len(per_address) == 3 and max(per_address.values()) <= FREE_TRIES + 2, \
             per_address
-        assert app.sign_in.failures == sum(per_address.values())
-        assert app.guard.closed_connections >= 1
-        assert app.lease.holder is not None and len(app.consoles) == 1
+        assert app.probe.sign_in_failures == sum(per_address.values())
+        assert app.probe.closed_connections >= 1
+        assert app.probe.holder is not None and len(app.probe.tab_ids()) == 1
 
 
 def test_a_flood_of_right_tokens_builds_one_panel(tmp_path):
@@ -82,7 +82,7 @@ def test_a_flood_of_right_tokens_builds_one_panel(tmp_path):
             wire.send(vm.GuiUpdateMessage(button, {"value": True}))
         assert signed_in(app, wire)
         time.sleep(1.0)
-        assert len(app.consoles) == 1
+        assert len(app.probe.tab_ids()) == 1
         estops = [el for el in wire.gui.values()
                   if el["props"].get("label") == "EMERGENCY STOP (Esc)"]
         assert len(estops) == 1

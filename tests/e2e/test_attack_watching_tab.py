@@ -23,8 +23,8 @@ def test_a_watching_tab_changes_nothing_and_writes_nothing(tmp_path, monkeypatch
         assert signed_in(app, holder)
         watcher = tab(app)
         assert signed_in(app, watcher)
-        holder_id = app.lease.holder
-        keep_out = app.loop.snapshot().keep_out
+        holder_id = app.probe.holder
+        keep_out = app.probe.snapshot().keep_out
         before = files_under(tmp_path)
         for name in ("../../escaped", str(tmp_path / "absolute"), "plain"):
             assert watcher.set("Settings name", name)
@@ -40,10 +40,10 @@ def test_a_watching_tab_changes_nothing_and_writes_nothing(tmp_path, monkeypatch
             watcher.click(label)
         time.sleep(1.0)
         assert files_under(tmp_path) == before
-        assert app.loop.snapshot().params == Params()
-        assert app.loop.snapshot().keep_out == keep_out
-        assert state(app) is State.WAITING and app.lease.holder == holder_id
-        assert app.robot.name == "hdt_adroit"
+        assert app.probe.snapshot().params == Params()
+        assert app.probe.snapshot().keep_out == keep_out
+        assert state(app) is State.WAITING and app.probe.holder == holder_id
+        assert app.probe.session.robot.name == "hdt_adroit"
         assert any("Not in control" in t for t in watcher.texts())
         # The e-stop is the one control every signed-in tab has.
         assert watcher.click("EMERGENCY STOP (Esc)")

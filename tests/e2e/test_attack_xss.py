@@ -40,7 +40,7 @@ def test_a_keep_out_name_and_an_operator_name_stay_text(browser, tmp_path):
             holder.set("Name", payload)
             holder.set("Centre (m, base frame)", (0.5 + 0.3 * k, 0.9, -0.6))
             holder.click("Add box")
-            eventually(lambda k=k: len(app.loop.snapshot().keep_out) == 2 + k)
+            eventually(lambda k=k: len(app.probe.snapshot().keep_out) == 2 + k)
         page = browser.new_page(viewport=VIEW)
         try:
             page.goto(app.url)

@@ -201,7 +201,7 @@ def test_the_browser_shows_a_lost_link_in_red_and_clears_it(browser, tmp_path, h
         alert = page.locator(".console-alert")
 
         def state() -> State:
-            return app.loop.snapshot().tick.state
+            return app.probe.snapshot().tick.state
 
         wait_for(page, lambda: state() is State.WAITING, 20)
         page.get_by_text("Link: zenoh").first.wait_for(timeout=20_000)

@@ -159,16 +159,16 @@ def test_a_loop_that_cannot_start_says_why(tmp_path):
 
 def test_a_stalled_ui_costs_the_loop_no_tick_and_catches_up(tmp_path):
     with running_console(tmp_path, "gizmo") as app:
-        eventually(lambda: app.draw_count > 5)
-        before = app.loop.snapshot().tick.time_s
+        eventually(lambda: app.probe.draw_count > 5)
+        before = app.probe.snapshot().tick.time_s
         with app._lock:  # the UI thread waits; this one holds the interpreter
             end = time.perf_counter() + 0.3
             while time.perf_counter() < end:
                 pass
-            during = app.loop.snapshot().tick.time_s
+            during = app.probe.snapshot().tick.time_s
         assert during - before >= 0.25  # the loop ran on through the stall
-        newest = app.loop.snapshot().tick.time_s
-        eventually(lambda: app.drawn_tick_s >= newest, 2)  # and the UI drew the newest
+        newest = app.probe.snapshot().tick.time_s
+        eventually(lambda: app.probe.drawn_tick_s >= newest, 2)  # and the UI drew the newest
 
 
 def _visible(wire, label: str) -> bool:
@@ -181,35 +181,35 @@ def test_a_crashed_loop_is_shown_and_restarts_locked_from_where_the_arm_was(tmp_
         operator = tab(app)
         assert signed_in(app, operator)
         eventually(lambda: state(app) is State.RUNNING)
-        here = app.gizmo_target
+        here = app.probe.gizmo_target
         moved = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.04, 0.0]))
         app.move_gizmo(moved)
-        eventually(lambda: np.linalg.norm(app.loop.snapshot().tick.ee_pose.translation
+        eventually(lambda: np.linalg.norm(app.probe.snapshot().tick.ee_pose.translation
                                           - moved.translation) < 0.002, 20)
-        q_before = app.loop.snapshot().tick.q.copy()
-        old_pid = app.loop.pid
+        q_before = app.probe.snapshot().tick.q.copy()
+        old_pid = app.probe.loop_pid
         assert not _visible(operator, "Restart the control loop")
 
         os.kill(old_pid, signal.SIGKILL)
         killed = time.monotonic()
-        eventually(lambda: app.loop_down is not None, 5)
+        eventually(lambda: app.probe.loop_down is not None, 5)
         seen_after_s = time.monotonic() - killed
-        assert "exited" in app.loop_down
+        assert "exited" in app.probe.loop_down
         assert seen_after_s < 2.0  # the target is 0.5 s: the UI looks at 30 Hz
-        cid = app.lease.holder
-        eventually(lambda: "CONTROL LOOP DOWN" in app.consoles[cid].loop_banner.content)
+        cid = app.probe.holder
+        eventually(lambda: "CONTROL LOOP DOWN" in app.probe.tab(cid).loop_banner.content)
         eventually(lambda: _visible(operator, "Restart the control loop"))
 
         assert operator.click("Restart the control loop")
-        eventually(lambda: app.loop.pid != old_pid and app.loop_down is None, 60)
+        eventually(lambda: app.probe.loop_pid != old_pid and app.probe.loop_down is None, 60)
         assert signed_in(app, operator)
-        snap = app.loop.snapshot()
+        snap = app.probe.snapshot()
         assert any(e.cause == "loop_restarted" and e.after is State.LOCKED
                    for e in snap.events)
         # From the arm's last command, not from home; the hand on the sphere unlocks it.
         assert np.allclose(snap.tick.q[:6], q_before[:6], atol=0.02)
         eventually(lambda: state(app) is State.RUNNING, 10)
-        assert np.linalg.norm(app.loop.snapshot().tick.ee_pose.translation
+        assert np.linalg.norm(app.probe.snapshot().tick.ee_pose.translation
                               - moved.translation) < 0.003
 
 
@@ -255,10 +255,10 @@ def test_a_switch_that_cannot_start_says_so_and_goes_on_with_what_ran(tmp_path):
         with running_console(tmp_path, "gizmo", web_port=blocker.getsockname()[1]) as app:
             operator = tab(app)
             assert signed_in(app, operator)
-            old_pid = app.loop.pid
+            old_pid = app.probe.loop_pid
             app.switch("hdt_adroit", "webcam")
-            assert app.input_spec == "gizmo" and app.loop_down is None
-            assert app.loop.pid != old_pid  # a new loop, with what ran before
+            assert app.probe.session.input_spec == "gizmo" and app.probe.loop_down is None
+            assert app.probe.loop_pid != old_pid  # a new loop, with what ran before
             assert signed_in(app, operator)  # the tab's panel is back
             assert state(app) is State.WAITING
     finally:

@@ -22,11 +22,11 @@ def test_a_refused_tuning_value_does_not_stay_in_its_field(tmp_path):
         assert operator.set("Alpha", 5.0)  # past its range: refused
         eventually(lambda: operator.gui[uuid]["props"].get("value") == Params().alpha)
         assert any("Not applied" in t and "stays in force" in t for t in operator.texts())
-        assert app.loop.snapshot().params == Params()
+        assert app.probe.snapshot().params == Params()
         assert operator.set("Alpha", 0.5)  # a good one is taken, and shown
-        eventually(lambda: app.loop.snapshot().params
+        eventually(lambda: app.probe.snapshot().params
                    == dataclasses.replace(Params(), alpha=0.5))
-        panel = app.consoles[app.lease.holder].panel
+        panel = app.probe.tab(app.probe.holder).panel
         assert panel.controls["alpha"].value == 0.5
 
 
@@ -36,7 +36,7 @@ def test_only_the_pair_the_guard_answers_to_is_red_and_the_rest_are_listed(tmp_p
     with running_console(tmp_path, "gizmo", robot="ur5") as app:
         operator = tab(app)
         assert signed_in(app, operator)
-        clearance = app.loop.snapshot().tick.clearance
+        clearance = app.probe.snapshot().tick.clearance
         assert clearance is not None and len(clearance.close) >= 2
         eventually(lambda: app.scene.links_shown_too_close() == frozenset(clearance.pair))
         seen = set()
