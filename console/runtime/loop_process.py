@@ -60,6 +60,21 @@ INBOX_POLL_S = 0.05
 STOP_TIMEOUT_S = 10.0
 
 
+# What a loop process imports before it can build its loop (seconds on this project's
+# machines). Its processes come from a fork server that imported them once: a fresh
+# interpreter of its own, started from nothing of the UI's (as a spawned child would be),
+# that forks each loop already loaded, so a start, a switch or a restart skips the imports.
+LOOP_MODULES = ["console.runtime.loop_process", "console.runner",
+                "console.runtime.loop_preload"]
+
+
+def process_context() -> mp.context.ForkServerContext:
+    """The multiprocessing context loop processes are started from (the fork server)."""
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(LOOP_MODULES)
+    return ctx
+
+
 class LoopProcessError(RuntimeError):
     """The loop process could not start, or stopped by itself."""
 
@@ -208,7 +223,7 @@ class LoopProcess:
                  camera: CameraChannel | None = None) -> None:
         """``camera``: where each new camera frame is posted besides the snapshot (for the
         camera's relay process), or None."""
-        ctx = mp.get_context("spawn")  # a fresh interpreter: nothing of the UI's threads
+        ctx = process_context()
         self._buffer = ctx.RawArray("B", buffer_size())
         self._reader = SnapshotReader(self._buffer)
         inbox_in, self._inbox = ctx.Pipe(duplex=False)
