@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from console.links.zenoh_link import ZenohOptions
 from console.params import Params
@@ -105,6 +106,7 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
     assert fresh in ([False, True, False, True], [True, False, True]), link_events
 
 
+@pytest.mark.soak
 def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
     """120 s of control through 20 ms latency, 10 ms jitter and 2 % loss each way. The arm
     then stalls (stops publishing, still counts what comes) so every message is counted."""
