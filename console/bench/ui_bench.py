@@ -3,8 +3,9 @@ how long does a command take to reach the browser's scene?
 
 The console runs as a user runs it, in its own process (``python -m console``, demo
 operator driving the arm); Chromium connects through Playwright from this process. The
-console's UI thread stamps each drawn tick's loop time onto a hidden scene node
-(``/latency_probe``); for every update of that node the browser receives, latency =
+console's UI thread stamps the loop time of each drawn tick that moved the arm onto a
+hidden scene node (``/latency_probe``); for every update of that node the browser
+receives, latency =
 arrival time - that tick's time, both on the machine's monotonic clock. Arrivals come
 through Playwright's relay from the browser, so they are upper bounds. The loop's own
 tick log (written on exit) gives its rate and late ticks over the same window. First, a
@@ -15,14 +16,17 @@ by side against what the machine does to any program and to the console on its o
 The control loop runs in its own process (``console.runtime.loop_process``), so the
 browser's work in the UI process cannot hold it up. Two faults are injected: the UI
 process stopped (SIGSTOP) for 300 ms while the browser watches (late ticks over the
-stall, and how long until the browser is shown the newest tick again), and the loop
+stall, and how long until the browser is shown the newest tick again, read from the
+tab's own stamp of what it shows, as the arm may hold after the stall), and the loop
 process killed (how long until the browser is sent the red banner).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -82,6 +86,8 @@ def _late_in(data: dict, w0: float, w1: float) -> tuple[int, int]:
 
 
 def _probes(recorder: WsRecorder) -> list[tuple[float, float]]:
+    """The latency probe's updates: (arrival, the tick's loop time). Stamped when the arm
+    moved with that tick."""
     out = []
     for arrival, messages in recorder.take():
         for m in messages:
@@ -90,12 +96,30 @@ def _probes(recorder: WsRecorder) -> list[tuple[float, float]]:
     return out
 
 
-def _watch(page, recorder: WsRecorder, seconds: float) -> list[tuple[float, float]]:
+SHOWN = re.compile(r'data-console-shown="([0-9.]+)"')
+
+
+def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
+    """The stamp of what the tab is shown, redrawn with every draw whether or not the arm
+    moved: (arrival, the tick's time on the machine's monotonic clock)."""
+    out = []
+    for arrival, messages in recorder.take():
+        for m in messages:
+            content = (m.get("updates") or {}).get("content") \
+                if m.get("type") == "GuiUpdateMessage" else None
+            found = SHOWN.search(content) if isinstance(content, str) else None
+            if found is not None:
+                out.append((arrival, float(found.group(1))))
+    return out
+
+
+def _watch(page, recorder: WsRecorder, seconds: float,
+           read: Any = _probes) -> list[tuple[float, float]]:
     probes: list[tuple[float, float]] = []
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         page.wait_for_timeout(250)
-        probes += _probes(recorder)
+        probes += read(recorder)
     return probes
 
 
@@ -158,7 +182,8 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
                     time.sleep(stall_s)
                     os.kill(proc.pid, signal.SIGCONT)
                     resumed = time.perf_counter()
-                    after = _watch(page, recorder, 2.0)
+                    # (the arm may hold after the stall: the tab's stamp, not the probe)
+                    after = _watch(page, recorder, 2.0, _shown)
                     stall = {"stopped": stopped, "resumed": resumed, "after": after}
                 page.close()
             browser.close()
@@ -190,8 +215,8 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
     }
     if stall:
         n, late = _late_in(data, stall["stopped"] - t0, stall["resumed"] - t0 + 0.1)
-        # Caught up: the first probe after the stall showing a tick from after it.
-        fresh = [a for a, tick in stall["after"] if t0 + tick >= stall["resumed"]]
+        # Caught up: the first stamp after the stall showing a tick from after it.
+        fresh = [a for a, shown in stall["after"] if shown >= stall["resumed"]]
         result["ui_stall"] = {
             "stall_ms": round((stall["resumed"] - stall["stopped"]) * 1e3, 1),
             "ticks": n, "late_ticks": late,
@@ -246,16 +271,25 @@ def _crash_detection(robot: Robot, rate_hz: float, crashes: int) -> dict:
 
 
 def _loop_pid_now(ui_pid: int, old: int) -> int:
-    """The console's new loop process (its child other than the old one)."""
+    """The console's new loop process: a child of the console's fork server (the console's
+    child that runs ``multiprocessing.forkserver``), other than the old one."""
     for _ in range(100):
+        parents: dict[int, int] = {}
         for d in Path("/proc").iterdir():
-            if not d.name.isdigit() or int(d.name) == old:
+            if not d.name.isdigit():
                 continue
             try:
-                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
+                parents[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
                 continue
-            if int(fields[1]) == ui_pid and "spawn_main" in (d / "cmdline").read_text():
-                return int(d.name)
+        servers = set()
+        for pid, parent in parents.items():
+            if parent == ui_pid:
+                with contextlib.suppress(OSError):
+                    if "forkserver" in Path(f"/proc/{pid}/cmdline").read_text():
+                        servers.add(pid)
+        for pid, parent in parents.items():
+            if parent in servers and pid != old:
+                return pid
         time.sleep(0.1)
     raise RuntimeError("no new loop process")

@@ -133,7 +133,10 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     parent = os.getppid()
     # Before any thread starts (they inherit it): the control loop ahead of the browser.
     # Told to the UI, which says it with its own start line (stdout may be a --json's).
-    results_out.send(PriorityTaken(raise_priority(spec.options.loop_nice)))
+    try:
+        results_out.send(PriorityTaken(raise_priority(spec.options.loop_nice)))
+    except OSError:  # the UI went while this loop was starting (stopped, killed): nothing
+        return  # was built, nothing moved
     from console.runner import build_loop
 
     watch = None
@@ -155,7 +158,8 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
         # A bad input, robot or port says what is wrong itself; anything else names its kind.
         said = str(exc) if isinstance(exc, ValueError | OSError) and str(exc) \
             else f"{type(exc).__name__}: {exc}"
-        results_out.send(StartFailed(said))
+        with contextlib.suppress(OSError):  # (the UI gone meanwhile: nobody to tell)
+            results_out.send(StartFailed(said))
         return
     writer = SnapshotWriter(buffer)
     camera_writer = None if camera is None else SnapshotWriter(camera.slot, CAMERA_SLOT_BYTES)

@@ -314,7 +314,8 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     assert not edges.visible and not faces.visible and "vehicle" in app.scene._hulls
     page.get_by_role("button", name="Start (S)").click()
     wait_for(page, lambda: state(app) is State.RUNNING)
-    assert app.scene.label.text == "RUNNING"  # the state's name: its message is in the panel
+    # The state's name (its message is in the panel), at the next draw.
+    wait_for(page, lambda: app.scene.label.text == "RUNNING")
     here = app.probe.gizmo_target
     recorder.take()
     app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
