@@ -8,17 +8,25 @@ import logging
 import os
 import secrets
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from console.config import (
+    CONSOLE_PORT,
+    LOOP_RATE_HZ,
+    ConsoleConfig,
+    LinkConfig,
+    LoopConfig,
+    RunConfig,
+    TrialOptions,
+    WebConfig,
+)
 from console.inputs.leap_service import DEFAULT_URL as LEAP_URL
 from console.inputs.web_input import DEFAULT_PORT as WEB_PORT
 from console.links.zenoh_link import ZenohOptions, add_zenoh_arguments, zenoh_options_from
 from console.params import PRESETS, Params, load_params, params_from_dict
 from console.pipeline.trial import HOLD_S, TIME_LIMIT_S, Buoy, TrialSpec
 from console.robots.config import Robot, available_robots, load_robot
-from console.runner import RunOptions, TrialOptions
 from console.runtime.priority import LOOP_NICE, raise_priority
 from console.web.ports import CAMERA_PORT
 from console.web.tls import TlsError, TlsFiles, certificate_for
@@ -44,131 +52,156 @@ def _parse_set(items: list[str]) -> dict[str, str | float | bool]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """``python -m console [options]`` (the console) and its commands, each one parser;
+    the console's options (``console_options``) shared with ``trial``."""
+    console = console_options()
     p = argparse.ArgumentParser(
-        prog="python -m console",
+        prog="python -m console", parents=[console],
         description="Gesture teleoperation console: a hand over a tracker drives a "
                     "manipulator arm through filters, inverse kinematics and smoothing.",
-        epilog="The buoy trial: python -m console trial --help. A recording served as a "
-               "Leap service: python -m console leap-service --help. The simulated arm as "
-               "its own process: python -m console arm-sim --help. A recording played back "
-               "in the browser: python -m console replay FILE.mcap. Benchmarks: "
-               "python -m console bench {ik,pipeline,ui,camera,fidelity,estop,input} --help",
-    )
-    add_console_arguments(p)
+        epilog="Each command's own options: python -m console COMMAND --help.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND",
+                           title="commands (without one: the console)")
+    add_trial_parser(sub, console)
+    add_bench_parser(sub)
+    for name, says in PASSED_ON.items():  # (listed here; their own parsers read them)
+        sub.add_parser(name, help=says, add_help=False)
     return p
 
 
-def add_console_arguments(p: Any) -> None:
-    """The console's options, on a parser or on an argument group of one."""
-    p.add_argument("--robot", default="hdt_adroit",
-                   help="robot by name (default hdt_adroit; known: "
-                        f"{', '.join(available_robots())})")
-    p.add_argument("--urdf", type=Path,
-                   help="any other arm's URDF; settings come from a robot.toml beside it, "
-                        "from --robot-settings, or are inferred (root to last link)")
-    p.add_argument("--robot-settings", type=Path, metavar="TOML",
-                   help="a robot settings file (see robot_description/*/robot.toml)")
-    p.add_argument("--input", default="demo", metavar="SPEC",
-                   help="hand source: 'demo' (scripted operator, default), 'leap' (the Leap "
-                        "Motion service, see --leap-url), 'webcam' (hand tracking in a "
-                        "browser tab, MediaPipe), 'gamepad' (jog with a gamepad in a browser "
-                        "tab), 'xr' (hand tracking in a VR/AR headset's browser, WebXR; "
-                        "see --tls), 'gizmo' (drag the target in the browser) or "
-                        "'replay:FILE' (a "
-                        "Leap .json.gz recording or a console .mcap; replay:grab, replay:wave "
-                        "... the recordings that come with the console)")
-    p.add_argument("--web-port", type=int, default=WEB_PORT,
-                   help=f"port of the webcam and gamepad pages (default {WEB_PORT})")
-    p.add_argument("--camera-port", type=int, default=CAMERA_PORT,
-                   help="port of the camera's frames to the console's tabs, when a camera "
-                        f"may come (default {CAMERA_PORT})")
-    p.add_argument("--watch-port", type=int, default=WATCH_PORT,
-                   help="the control loop's watch socket (default %(default)s): each tab "
-                        "reports there what it shows (the arm holds while the tab in "
-                        "control shows nothing fresh) and may stop the arm there, whatever "
-                        "the UI process does")
-    p.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
-                   help=f"the Leap service's WebSocket (default {LEAP_URL}); "
-                        "`python -m console leap-service FILE` serves a recording there")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="replay speed factor (default 1: the recorded timing)")
-    p.add_argument("--headless", action="store_true",
-                   help="run without the browser UI, printing status to the terminal")
-    p.add_argument("--auto-start", action="store_true",
-                   help="start (as if S were pressed) once a right hand is seen")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="stop after S seconds (needed for endless inputs such as demo)")
-    p.add_argument("--record", type=Path, metavar="OUT.mcap",
-                   help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler); "
-                        "'auto': a time-stamped file in the --sessions folder")
-    p.add_argument("--link", choices=["sim", "zenoh"], default="sim",
-                   help="the arm: 'sim' (the simulated arm, in the console's control loop, "
-                        "default) or 'zenoh' (commands out on --command-key, measured states in on "
-                        "--state-key, ROS 2 CDR JointState; `python -m console arm-sim` "
-                        "or zenoh-bridge-ros2dds and a ROS 2 driver at the other end)")
-    p.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
-                   help="the embedded simulated arm: 'servo' (each joint a servo model; "
-                        "default) or 'mujoco' (physics: the arm pushed against a buoy or the "
-                        "vehicle stops short, contacts recorded)")
-    p.add_argument("--no-camera", action="store_true",
-                   help="with --sim mujoco: render no camera images")
-    add_zenoh_arguments(p, "connect")
-    p.add_argument("--rate", type=float, default=120.0, help="control loop rate, Hz (default 120)")
-    p.add_argument("--loop-nice", type=int, default=LOOP_NICE, metavar="N",
-                   help=f"the control loop's process runs at this nice value when allowed "
-                        f"(default {LOOP_NICE}: ahead of a browser drawing in software on the "
-                        "same cores; needs root or CAP_SYS_NICE, else it says so and runs on; "
-                        "0 to leave it)")
-    p.add_argument("--preset", choices=list(PRESETS), default="adaptive",
-                   help="the pipeline's preset: 'adaptive' (default: One Euro filter, "
-                        "jerk-limited output, follows the nearest pose out of reach) or "
-                        "'study' (exactly the study's filters and values)")
-    p.add_argument("--params", type=Path, metavar="JSON",
-                   help="load pipeline parameters from a settings file (instead of the "
-                        "preset)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override one pipeline parameter (repeatable), e.g. --set alpha=0.3; "
-                        f"names: {', '.join(Params().to_dict())}")
-    p.add_argument("--quiet", action="store_true", help="print state changes only")
-    p.add_argument("--host", default="127.0.0.1", help="browser console address (default "
-                   "127.0.0.1)")
-    p.add_argument("--token", metavar="TOKEN",
-                   help="access token (at least 12 characters) a browser tab must give "
-                        "before any control appears (a wrong one sees the scene only), and "
-                        "the key of the webcam and gamepad pages of a headless console; "
-                        "generated and printed when --host is not a loopback address and "
-                        "none is given")
-    p.add_argument("--allow-origin", action="append", default=[], metavar="HOST",
-                   help="another name this console is reached by (a DNS name of this "
-                        "machine, say): pages from http(s)://HOST:PORT may connect "
-                        "(repeatable; the address it listens on, and for a loopback address "
-                        "localhost, are always accepted)")
-    p.add_argument("--tls", action="store_true",
-                   help="serve the console and its web pages (webcam, gamepad, headset) "
-                        "over HTTPS: WebXR needs it from another machine. A self-signed "
-                        "certificate is made at first start in the --sessions folder's tls/ "
-                        "(its fingerprint printed), or give --tls-cert and --tls-key")
-    p.add_argument("--tls-cert", type=Path, metavar="PEM",
-                   help="with --tls: the certificate (chain) to serve")
-    p.add_argument("--tls-key", type=Path, metavar="PEM",
-                   help="with --tls: its private key")
-    p.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
-                   help="also serve the run live to Foxglove (Foxglove WebSocket protocol) on "
-                        "127.0.0.1:PORT (default 8765): the arm, /tf, joint commands and "
-                        "states, poses, state, events and the parameters (read-only)")
-    p.add_argument("--port", type=int, default=8080,
-                   help="browser console port (default 8080); a taken port is an error")
-    p.add_argument("--settings-name", default="console_settings", metavar="NAME",
-                   help="the name the panel's Save / Load settings use at first; settings "
-                        "are kept in the --sessions folder's settings/ (NAME.json)")
-    p.add_argument("--sessions", type=Path, default=Path("sessions"),
-                   help="the folder whose trials.json keeps buoy-trial results across runs "
-                        "(default ./sessions)")
-    p.add_argument("--report", type=Path, metavar="JSON",
-                   help="on exit, write the run's figures as JSON (headless: ticks and "
-                        "link message counts; with the browser: the loop's timing, for "
-                        "`bench ui`)")
+# The commands whose modules parse their own options (see each one's --help).
+PASSED_ON = {
+    "arm-sim": "the simulated arm as its own process at the far end of a Zenoh link",
+    "replay": "a recording played back in the browser: python -m console replay FILE.mcap",
+    "leap-service": "a Leap recording served as the Leap service's WebSocket",
+}
 
+
+def console_options() -> argparse.ArgumentParser:
+    """The console's options as a parent parser (no help of its own): the robot and its
+    input, the arm, the loop, the web servers and what a run keeps."""
+    p = argparse.ArgumentParser(add_help=False)
+    _add_console_arguments(p)
+    return p
+
+
+def _add_console_arguments(p: argparse.ArgumentParser) -> None:
+    robot = p.add_argument_group("the robot, its hand input and the pipeline")
+    robot.add_argument("--robot", default="hdt_adroit",
+                       help="robot by name (default hdt_adroit; known: "
+                            f"{', '.join(available_robots())})")
+    robot.add_argument("--urdf", type=Path,
+                       help="any other arm's URDF; settings come from a robot.toml beside it, "
+                            "from --robot-settings, or are inferred (root to last link)")
+    robot.add_argument("--robot-settings", type=Path, metavar="TOML",
+                       help="a robot settings file (see robot_description/*/robot.toml)")
+    robot.add_argument("--input", default="demo", metavar="SPEC",
+                       help="hand source: 'demo' (scripted operator, default), 'leap' (the Leap "
+                            "Motion service, see --leap-url), 'webcam' (hand tracking in a "
+                            "browser tab, MediaPipe), 'gamepad' (jog with a gamepad in a browser "
+                            "tab), 'xr' (hand tracking in a VR/AR headset's browser, WebXR; "
+                            "see --tls), 'gizmo' (drag the target in the browser) or "
+                            "'replay:FILE' (a "
+                            "Leap .json.gz recording or a console .mcap; replay:grab, replay:wave "
+                            "... the recordings that come with the console)")
+    robot.add_argument("--leap-url", default=LEAP_URL, metavar="URL",
+                       help=f"the Leap service's WebSocket (default {LEAP_URL}); "
+                            "`python -m console leap-service FILE` serves a recording there")
+    robot.add_argument("--speed", type=float, default=1.0,
+                       help="replay speed factor (default 1: the recorded timing)")
+    robot.add_argument("--preset", choices=list(PRESETS), default="adaptive",
+                       help="the pipeline's preset: 'adaptive' (default: One Euro filter, "
+                            "jerk-limited output, follows the nearest pose out of reach) or "
+                            "'study' (exactly the study's filters and values)")
+    robot.add_argument("--params", type=Path, metavar="JSON",
+                       help="load pipeline parameters from a settings file (instead of the "
+                            "preset)")
+    robot.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                       help="override one pipeline parameter (repeatable), e.g. --set alpha=0.3; "
+                            f"names: {', '.join(Params().to_dict())}")
+    loop = p.add_argument_group("the control loop")
+    loop.add_argument("--headless", action="store_true",
+                      help="run without the browser UI, printing status to the terminal")
+    loop.add_argument("--auto-start", action="store_true",
+                      help="start (as if S were pressed) once a right hand is seen")
+    loop.add_argument("--duration", type=float, metavar="S",
+                      help="stop after S seconds (needed for endless inputs such as demo)")
+    loop.add_argument("--rate", type=float, default=LOOP_RATE_HZ,
+                      help=f"control loop rate, Hz (default {LOOP_RATE_HZ:g})")
+    loop.add_argument("--loop-nice", type=int, default=LOOP_NICE, metavar="N",
+                      help=f"the control loop's process runs at this nice value when allowed "
+                           f"(default {LOOP_NICE}: ahead of a browser drawing in software on the "
+                           "same cores; needs root or CAP_SYS_NICE, else it says so and runs on; "
+                           "0 to leave it)")
+    loop.add_argument("--quiet", action="store_true", help="print state changes only")
+    link = p.add_argument_group("the arm")
+    link.add_argument("--link", choices=["sim", "zenoh"], default="sim",
+                      help="the arm: 'sim' (the simulated arm, in the console's control "
+                           "loop, default) or 'zenoh' (commands out on --command-key, measured "
+                           "states in on --state-key, ROS 2 CDR JointState; `python -m console "
+                           "arm-sim` or zenoh-bridge-ros2dds and a ROS 2 driver at the other "
+                           "end)")
+    link.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
+                      help="the embedded simulated arm: 'servo' (each joint a servo model; "
+                           "default) or 'mujoco' (physics: the arm pushed against a buoy or the "
+                           "vehicle stops short, contacts recorded)")
+    link.add_argument("--no-camera", action="store_true",
+                      help="with --sim mujoco: render no camera images")
+    add_zenoh_arguments(link, "connect")
+    web = p.add_argument_group("the web servers and who may reach them")
+    web.add_argument("--host", default="127.0.0.1", help="browser console address (default "
+                     "127.0.0.1)")
+    web.add_argument("--port", type=int, default=CONSOLE_PORT,
+                     help=f"browser console port (default {CONSOLE_PORT}); a taken port is "
+                          "an error")
+    web.add_argument("--web-port", type=int, default=WEB_PORT,
+                     help=f"port of the webcam and gamepad pages (default {WEB_PORT})")
+    web.add_argument("--camera-port", type=int, default=CAMERA_PORT,
+                     help="port of the camera's frames to the console's tabs, when a camera "
+                          f"may come (default {CAMERA_PORT})")
+    web.add_argument("--watch-port", type=int, default=WATCH_PORT,
+                     help="the control loop's watch socket (default %(default)s): each tab "
+                          "reports there what it shows (the arm holds while the tab in "
+                          "control shows nothing fresh) and may stop the arm there, whatever "
+                          "the UI process does")
+    web.add_argument("--token", metavar="TOKEN",
+                     help="access token (at least 12 characters) a browser tab must give "
+                          "before any control appears (a wrong one sees the scene only), and "
+                          "the key of the webcam and gamepad pages of a headless console; "
+                          "generated and printed when --host is not a loopback address and "
+                          "none is given")
+    web.add_argument("--allow-origin", action="append", default=[], metavar="HOST",
+                     help="another name this console is reached by (a DNS name of this "
+                          "machine, say): pages from http(s)://HOST:PORT may connect "
+                          "(repeatable; the address it listens on, and for a loopback address "
+                          "localhost, are always accepted)")
+    web.add_argument("--tls", action="store_true",
+                     help="serve the console and its web pages (webcam, gamepad, headset) "
+                          "over HTTPS: WebXR needs it from another machine. A self-signed "
+                          "certificate is made at first start in the --sessions folder's tls/ "
+                          "(its fingerprint printed), or give --tls-cert and --tls-key")
+    web.add_argument("--tls-cert", type=Path, metavar="PEM",
+                     help="with --tls: the certificate (chain) to serve")
+    web.add_argument("--tls-key", type=Path, metavar="PEM",
+                     help="with --tls: its private key")
+    web.add_argument("--foxglove", type=int, nargs="?", const=8765, metavar="PORT",
+                     help="also serve the run live to Foxglove (Foxglove WebSocket protocol) on "
+                          "127.0.0.1:PORT (default 8765): the arm, /tf, joint commands and "
+                          "states, poses, state, events and the parameters (read-only)")
+    run = p.add_argument_group("what a run keeps")
+    run.add_argument("--record", type=Path, metavar="OUT.mcap",
+                     help="record the run to MCAP (ROS 2 encoding: Foxglove, PlotJuggler); "
+                          "'auto': a time-stamped file in the --sessions folder")
+    run.add_argument("--settings-name", default="console_settings", metavar="NAME",
+                     help="the name the panel's Save / Load settings use at first; settings "
+                          "are kept in the --sessions folder's settings/ (NAME.json)")
+    run.add_argument("--sessions", type=Path, default=Path("sessions"),
+                     help="the folder whose trials.json keeps buoy-trial results across runs "
+                          "(default ./sessions)")
+    run.add_argument("--report", type=Path, metavar="JSON",
+                     help="on exit, write the run's figures as JSON (headless: ticks and "
+                          "link message counts; with the browser: the loop's timing, for "
+                          "`bench ui`)")
 
 def access_token(args: argparse.Namespace) -> str | None:
     """The token the command line gives, or one generated when the console listens on
@@ -222,17 +255,33 @@ def web_tls(args: argparse.Namespace) -> TlsFiles | None:
     return files
 
 
-def run_options(args: argparse.Namespace, web_key: str | None, zenoh: ZenohOptions | None,
-                **overrides: Any) -> RunOptions:
-    """The run the command line asks for (headless, or a trial's), written once."""
-    options = RunOptions(
-        input_spec=args.input, speed=args.speed, auto_start=args.auto_start,
-        duration_s=args.duration, record=record_path(args), rate_hz=args.rate,
-        quiet=args.quiet, zenoh=zenoh, report=args.report, leap_url=args.leap_url,
-        web_host=args.host, web_port=args.web_port, web_key=web_key,
-        allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove, sim=args.sim,
-        camera=not args.no_camera, web_tls=web_tls(args))
-    return replace(options, **overrides)
+def console_config(args: argparse.Namespace, *, browser: bool,
+                   trial: TrialOptions | None = None) -> ConsoleConfig:
+    """The one configuration the command line gives (``console.config``), read once: for
+    the browser console (``browser``) or a headless run. ValueError (a short token, TLS
+    files that cannot be used, ...) with the reason."""
+    token = access_token(args)
+    web = WebConfig(
+        host=args.host, port=args.port, web_port=args.web_port, camera_port=args.camera_port,
+        # Headless, nobody watches the arm, and a web page needs the run's own key.
+        watch_port=args.watch_port if browser else None, token=token,
+        page_key=None if browser else page_key(args), allow_origins=tuple(args.allow_origin),
+        tls=web_tls(args), foxglove_port=args.foxglove)
+    link = LinkConfig(zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera)
+    loop = LoopConfig(
+        input_spec=args.input, rate_hz=args.rate, loop_nice=args.loop_nice,
+        # In the browser the demo operator starts by itself (the arm still waits for a tab
+        # in control); a headless trial starts the arm itself, once the hand is seen.
+        auto_start=(args.input == "demo" or args.auto_start) if browser
+        else args.auto_start and trial is None,
+        leap_url=args.leap_url, speed=args.speed,
+        duration_s=args.duration if trial is None else None)
+    quiet = args.quiet or (trial is not None and getattr(args, "json", False))
+    headless_trial = trial is not None and not browser  # (it reports in its result)
+    run = RunConfig(record=record_path(args), report=None if headless_trial else args.report,
+                    sessions=args.sessions, settings_name=args.settings_name,
+                    trial=trial if browser else None, quiet=quiet)
+    return ConsoleConfig(web, link, loop, run)
 
 
 def _point(text: str) -> tuple[float, float, float]:
@@ -243,10 +292,10 @@ def _point(text: str) -> tuple[float, float, float]:
     return (x, y, z)
 
 
-def build_trial_parser() -> argparse.ArgumentParser:
-    """The trial's own options first, then the console's (all of them apply)."""
-    p = argparse.ArgumentParser(
-        prog="python -m console trial",
+def add_trial_parser(sub: Any, console: argparse.ArgumentParser) -> None:
+    """``trial``: its own options first, then the console's (all of them apply)."""
+    p = sub.add_parser(
+        "trial", parents=[console], help="the study's buoy trial, timed and kept",
         description="The study's buoy trial: touch the left buoy, stay in contact 10 s, "
                     "touch the right buoy; over 5 min 30 s fails. Headless, it starts the "
                     "arm and the trial by itself and stops when the trial ends; in the "
@@ -264,9 +313,6 @@ def build_trial_parser() -> argparse.ArgumentParser:
                    help=f"a trial not done by then fails (default {TIME_LIMIT_S:g})")
     p.add_argument("--json", action="store_true",
                    help="print only the result, as one JSON object")
-    add_console_arguments(p.add_argument_group(
-        "console options (as for python -m console)"))
-    return p
 
 
 def trial_spec(robot_trial: TrialSpec | None, args: argparse.Namespace) -> TrialSpec:
@@ -283,36 +329,25 @@ def trial_spec(robot_trial: TrialSpec | None, args: argparse.Namespace) -> Trial
                      hold_s=args.hold, time_limit_s=args.time_limit)
 
 
-def run_trial_command(argv: list[str]) -> int:
-    args = build_trial_parser().parse_args(argv)
+def run_trial_command(args: argparse.Namespace) -> int:
     try:
         params, robot = _params_and_robot(args)
-        spec = trial_spec(robot.settings.trial, args)
-        web_key = page_key(args)
-        zenoh = zenoh_options(args)
+        trial = TrialOptions(trial_spec(robot.settings.trial, args), operator=args.operator,
+                             sessions=None if args.no_save else args.sessions)
+        if args.headless and args.input == "gizmo":
+            raise ValueError("the gizmo input needs the browser console (drop --headless)")
+        config = console_config(args, browser=not args.headless, trial=trial)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    trial = TrialOptions(spec, operator=args.operator,
-                         sessions=None if args.no_save else args.sessions)
     if not args.headless:
-        return _serve(args, params, robot, trial)
-    if args.input == "gizmo":
-        print("error: the gizmo input needs the browser console (drop --headless)",
-              file=sys.stderr)
-        return 2
+        return _serve(config, params, robot)
     from console.runner import run_trial_headless
 
-    try:
-        options = run_options(args, web_key, zenoh, quiet=args.quiet or args.json,
-                              auto_start=False, duration_s=None, report=None)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     out = open(os.devnull, "w") if args.json else sys.stdout  # noqa: SIM115
-    print(raise_priority(args.loop_nice), file=out, flush=True)
+    print(raise_priority(config.loop.loop_nice), file=out, flush=True)
     try:
-        code, result = run_trial_headless(robot, params, options, trial, out=out)
+        code, result = run_trial_headless(robot, params, config, trial, out=out)
     except (ValueError, RuntimeError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -336,32 +371,22 @@ def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
     return params, robot
 
 
-def _serve(args: argparse.Namespace, params: Params, robot: Robot,
-           trial: TrialOptions | None = None) -> int:
-    from console.ui.app import UiOptions
+def _serve(config: ConsoleConfig, params: Params, robot: Robot) -> int:
     from console.ui.serve import serve
     from console.web.ports import PortTaken
 
     try:
-        return serve(robot, params, args.input, UiOptions(
-            host=args.host, port=args.port, rate_hz=args.rate,
-            auto_start=args.input == "demo" or args.auto_start,
-            settings_name=args.settings_name, record=record_path(args),
-            zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera,
-            sessions=args.sessions, trial=trial, leap_url=args.leap_url,
-            web_port=args.web_port, camera_port=args.camera_port, token=access_token(args),
-            allow_origins=tuple(args.allow_origin), foxglove_port=args.foxglove,
-            web_tls=web_tls(args), loop_nice=args.loop_nice, watch_port=args.watch_port),
-            report=args.report)
+        return serve(robot, params, config)
     except (PortTaken, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
 
-def build_bench_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m console bench",
-                                description="Benchmarks of the real control path.")
-    sub = p.add_subparsers(dest="bench", required=True)
+def add_bench_parser(commands: Any) -> None:
+    """``bench``: each benchmark a command of its own."""
+    p = commands.add_parser("bench", help="benchmarks of the real control path",
+                            description="Benchmarks of the real control path.")
+    sub = p.add_subparsers(dest="bench", required=True, metavar="BENCH")
     ik = sub.add_parser("ik", help="IK vs TRAC-IK on the same random reachable targets")
     ik.add_argument("--robot", default="hdt_adroit")
     ik.add_argument("--n", type=int, default=1000, help="number of targets (default 1000)")
@@ -419,7 +444,6 @@ def build_bench_parser() -> argparse.ArgumentParser:
     es.add_argument("--sockets", type=int, default=8,
                     help="flooding sockets, each from its own loopback address")
     es.add_argument("--json", action="store_true", help="print one JSON object")
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -439,50 +463,48 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str]) -> int:
-    if argv and argv[0] == "bench":
+    if argv[:1] and argv[0] in PASSED_ON:  # the rest is theirs to read
+        return _passed_on(argv[0], argv[1:])
+    args = build_parser().parse_args(argv)
+    if args.command == "bench":
         from console.bench.cli import run_bench
 
-        return run_bench(build_bench_parser().parse_args(argv[1:]))
-    if argv and argv[0] == "trial":
-        return run_trial_command(argv[1:])
-    if argv and argv[0] == "arm-sim":
-        from console.links.arm_sim import main as arm_sim
-
-        return arm_sim(argv[1:])
-    if argv[:1] == ["replay"]:
-        from console.ui.replay_viewer import main as replay_viewer
-
-        return replay_viewer(argv[1:])
-    if argv and argv[0] == "leap-service":
-        from console.inputs.leap_server import main as leap_service
-
-        return leap_service(argv[1:])
-    args = build_parser().parse_args(argv)
+        return run_bench(args)
+    if args.command == "trial":
+        return run_trial_command(args)
     try:
         params, robot = _params_and_robot(args)
+        if args.headless and args.input == "gizmo":
+            raise ValueError("the gizmo input needs the browser console (drop --headless)")
+        config = console_config(args, browser=not args.headless)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if not args.headless:
-        return _serve(args, params, robot)
-    if args.input == "gizmo":
-        print("error: the gizmo input needs the browser console (drop --headless)",
-              file=sys.stderr)
-        return 2
+        return _serve(config, params, robot)
     from console.runner import run_headless
 
-    try:
-        options = run_options(args, page_key(args), zenoh_options(args))
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     if args.input == "demo" and args.duration is None:
         print("note: the demo operator never ends; stop with Ctrl-C or give --duration",
               file=sys.stderr)
     # Headless, this process is the control loop's: raised before its threads start.
-    print(raise_priority(args.loop_nice), flush=True)
+    print(raise_priority(config.loop.loop_nice), flush=True)
     try:
-        return run_headless(robot, params, options)
+        return run_headless(robot, params, config)
     except (ValueError, RuntimeError, OSError) as exc:  # (a web page's port taken, say)
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _passed_on(command: str, argv: list[str]) -> int:
+    if command == "arm-sim":
+        from console.links.arm_sim import main as arm_sim
+
+        return arm_sim(argv)
+    if command == "replay":
+        from console.ui.replay_viewer import main as replay_viewer
+
+        return replay_viewer(argv)
+    from console.inputs.leap_server import main as leap_service
+
+    return leap_service(argv)

@@ -14,11 +14,11 @@ import json
 import sys
 import time
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
+from console.config import ConsoleConfig, TrialOptions
 from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
 from console.inputs.gizmo import GizmoOperator
@@ -40,7 +40,7 @@ from console.recording.trial_results import TrialRecord, TrialResults
 from console.robots.config import Robot, RobotSettings, build_robot
 from console.runtime.inbox import GizmoTarget
 from console.runtime.loop import ControlLoop, Snapshot
-from console.runtime.priority import LOOP_NICE, freeze_startup_heap
+from console.runtime.priority import freeze_startup_heap
 from console.runtime.signals import raise_if_stop_requested
 from console.runtime.trials import TrialKeeper, operator_name
 from console.runtime.watch import Watch
@@ -52,39 +52,6 @@ if TYPE_CHECKING:
 
 # After a finite input ends, keep ticking this long so the hold (hand lost) is recorded.
 DRAIN_S = 0.5
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    input_spec: str = "demo"
-    speed: float = 1.0
-    auto_start: bool = False
-    duration_s: float | None = None
-    record: Path | None = None
-    rate_hz: float = 120.0
-    status_every_s: float = 5.0
-    quiet: bool = False
-    leap_url: str = LEAP_URL
-    web_host: str = "127.0.0.1"
-    web_port: int = WEB_PORT
-    # The key a webcam or gamepad page must carry (a headless console's own page key, not
-    # its token); None: on loopback any page of the console's own origin drives the arm.
-    web_key: str | None = None
-    web_open: bool = False  # no key needed (a loopback console without a token)
-    web_tls: TlsFiles | None = None  # serve the web pages over HTTPS with these
-    allow_origins: tuple[str, ...] = ()  # more names the web pages are reached by
-    zenoh: ZenohOptions | None = None  # the arm over Zenoh; None: the embedded simulated arm
-    sim: str = "servo"  # the embedded arm: "servo" (the servo model) or "mujoco" (physics)
-    camera: bool = True  # with MuJoCo: render the vehicle's camera
-    report: Path | None = None  # on exit, the run's counts as JSON
-    # The loop's process runs at this nice value when allowed (console.runtime.priority).
-    loop_nice: int = LOOP_NICE
-    foxglove_port: int | None = None  # serve the run to Foxglove on loopback here
-    # The browser console's loop: its watch socket's port (the tabs report what they show
-    # and may stop the arm there; the arm holds while nobody sees it), and the console's
-    # own port, whose pages alone may use it. None: nothing watches (headless).
-    watch_port: int | None = None
-    console_port: int = 8080
 
 
 def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> ScriptedOperator:
@@ -154,7 +121,7 @@ class LoopSpec:
 
     robot: RobotSettings
     params: Params
-    options: RunOptions
+    config: ConsoleConfig
     trial: TrialSpec | None = None  # the demo operator aims at these buoys
     keep_out: tuple[KeepOutBox, ...] | None = None  # None: the robot's own
     resume: ResumePoint | None = None  # go on from an earlier loop's arm
@@ -164,20 +131,20 @@ class LoopSpec:
 def loop_source(robot: Robot, spec: LoopSpec, out: TextIO | None = None) -> InputSource:
     """The input a loop spec names: the gizmo, the demo (at the trial's buoys when there
     is a trial), or whatever ``make_source`` makes of it."""
-    o = spec.options
-    if o.input_spec == "gizmo":
+    loop, web = spec.config.loop, spec.config.web
+    if loop.input_spec == "gizmo":
         gizmo = GizmoOperator(robot.initial_pose, robot.settings.axis_map,
                               spec.params.scale_m_per_mm)
         if spec.gizmo_target is not None:
             gizmo.set_target(spec.gizmo_target.pose())
         return gizmo
     demo = demo_for_trial(robot, spec.trial, spec.params.scale_m_per_mm) \
-        if o.input_spec == "demo" and spec.trial is not None else None
-    source = make_source(o.input_spec, o.speed, demo, o.leap_url, o.web_host, o.web_port,
-                         web_key=o.web_key, web_open=o.web_open,
-                         allow_origins=o.allow_origins, web_tls=o.web_tls)
+        if loop.input_spec == "demo" and spec.trial is not None else None
+    source = make_source(loop.input_spec, loop.speed, demo, loop.leap_url, web.host,
+                         web.web_port, web_key=web.page_key, web_open=web.pages_open,
+                         allow_origins=web.allow_origins, web_tls=web.tls)
     if out is not None and isinstance(source, BrowserHandSource):
-        key = f"?key={o.web_key}" if o.web_key else ""
+        key = f"?key={web.page_key}" if web.page_key else ""
         print(f"{source.kind} page: {source.page_url}{key}", file=out, flush=True)
     return source
 
@@ -189,33 +156,34 @@ def build_loop(spec: LoopSpec, robot: Robot | None = None,
     robot = robot if robot is not None else build_robot(spec.robot)
     source = loop_source(robot, spec, out)
     try:
-        return make_loop(robot, spec.params, spec.options, source, keep_out=spec.keep_out,
+        return make_loop(robot, spec.params, spec.config, source, keep_out=spec.keep_out,
                          resume=spec.resume, watch=watch)
     except BaseException:
         source.close()
         raise
 
 
-def make_loop(robot: Robot, params: Params, options: RunOptions, source: InputSource | None,
+def make_loop(robot: Robot, params: Params, config: ConsoleConfig, source: InputSource | None,
               *, keep_out: tuple[KeepOutBox, ...] | None = None,
               resume: ResumePoint | None = None, watch: Watch | None = None) -> ControlLoop:
+    loop, link_config, record = config.loop, config.link, config.run.record
     controller = Controller(robot, params)
-    controller.states.set_input(input_kind(options.input_spec))
+    controller.states.set_input(input_kind(loop.input_spec))
     if keep_out is not None:
         controller.set_keep_out(keep_out)
     if resume is not None:
         controller.resume(resume)  # before the link: the simulated arm starts there
-    link = make_link(controller, options.zenoh, options.sim, options.camera)
+    link = make_link(controller, link_config.zenoh, link_config.sim, link_config.camera)
     recorder = None
-    if options.record is not None:
-        options.record.parent.mkdir(parents=True, exist_ok=True)
-        recorder = McapRecorder(options.record, robot.kinematics.base_frame, metadata={
-            "robot": robot.name, "input": options.input_spec, "rate_hz": str(options.rate_hz),
-            "link": "zenoh" if options.zenoh else f"sim ({options.sim})",
+    if record is not None:
+        record.parent.mkdir(parents=True, exist_ok=True)
+        recorder = McapRecorder(record, robot.kinematics.base_frame, metadata={
+            "robot": robot.name, "input": loop.input_spec, "rate_hz": str(loop.rate_hz),
+            "link": "zenoh" if link_config.zenoh else f"sim ({link_config.sim})",
             "params": json.dumps(params.to_dict()),
         })
-    return ControlLoop(controller, source, link, rate_hz=options.rate_hz, recorder=recorder,
-                       auto_start=options.auto_start, watch=watch)
+    return ControlLoop(controller, source, link, rate_hz=loop.rate_hz, recorder=recorder,
+                       auto_start=loop.auto_start, watch=watch)
 
 
 class StatusPrinter:
@@ -247,14 +215,15 @@ class StatusPrinter:
                   f"{sum(s.rejections.values())}", file=self.out, flush=True)
 
 
-def headless_loop(robot: Robot, params: Params, options: RunOptions, out: TextIO,
+def headless_loop(robot: Robot, params: Params, config: ConsoleConfig, out: TextIO,
                   trial: TrialSpec | None = None) -> ControlLoop:
     """The loop of a console without a browser UI (no tab to be in control): a web page
-    needs the access token as its key, except on loopback without one."""
-    options = replace(options, web_open=options.web_key is None
-                      and is_loopback(options.web_host))
-    loop = build_loop(LoopSpec(robot.settings, params, options, trial=trial), robot, out)
-    loop.on_tick = StatusPrinter(out, options.status_every_s, options.quiet)
+    needs the run's page key, except on loopback without one."""
+    web = config.web
+    config = replace(config, web=replace(
+        web, pages_open=web.page_key is None and is_loopback(web.host)))
+    loop = build_loop(LoopSpec(robot.settings, params, config, trial=trial), robot, out)
+    loop.on_tick = StatusPrinter(out, config.run.status_every_s, config.run.quiet)
     return loop
 
 
@@ -262,21 +231,22 @@ def _finished(loop: ControlLoop) -> bool:
     return loop.source is not None and loop.source.finished
 
 
-def run_headless(robot: Robot, params: Params, options: RunOptions,
+def run_headless(robot: Robot, params: Params, config: ConsoleConfig,
                  out: TextIO = sys.stdout) -> int:
     from console.foxglove_live import FoxgloveLive, live_frame
     from console.web.ports import ensure_port_free
 
-    if options.foxglove_port is not None:
-        ensure_port_free("127.0.0.1", options.foxglove_port)
-    loop = headless_loop(robot, params, options, out)
-    print(f"robot {robot.name}, input {options.input_spec}, loop {options.rate_hz:g} Hz, "
-          f"link {loop.link.describe()}"
-          + (f", recording to {options.record}" if options.record else ""), file=out, flush=True)
+    web, run = config.web, config.run
+    if web.foxglove_port is not None:
+        ensure_port_free("127.0.0.1", web.foxglove_port)
+    loop = headless_loop(robot, params, config, out)
+    print(f"robot {robot.name}, input {config.loop.input_spec}, loop "
+          f"{config.loop.rate_hz:g} Hz, link {loop.link.describe()}"
+          + (f", recording to {run.record}" if run.record else ""), file=out, flush=True)
     foxglove = None
-    if options.foxglove_port is not None:
+    if web.foxglove_port is not None:
         foxglove = FoxgloveLive(robot, lambda: live_frame(loop.snapshot()),
-                                options.foxglove_port, allow_origins=options.allow_origins)
+                                web.foxglove_port, allow_origins=web.allow_origins)
         print(f"foxglove at {foxglove.url}", file=out, flush=True)
     freeze_startup_heap()
     loop.start()
@@ -286,7 +256,7 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
             time.sleep(0.02)
             raise_if_stop_requested()  # a signal whose interrupt was swallowed on its way
             elapsed = loop.elapsed_s()
-            if options.duration_s is not None and elapsed >= options.duration_s:
+            if config.loop.duration_s is not None and elapsed >= config.loop.duration_s:
                 break
             if _finished(loop):
                 ended_at = elapsed if ended_at is None else ended_at
@@ -301,8 +271,8 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
     if loop.error is not None:
         print(f"error: the control loop stopped: {loop.error!r}", file=sys.stderr)
         return 1
-    if options.report is not None:
-        options.report.write_text(json.dumps(report.as_dict()))
+    if run.report is not None:
+        run.report.write_text(json.dumps(report.as_dict()))
     snap = loop.snapshot()
     if snap is not None:
         rejected = ", ".join(f"{k} {v}" for k, v in sorted(report.rejected_frames.items())) \
@@ -312,13 +282,6 @@ def run_headless(robot: Robot, params: Params, options: RunOptions,
               f"final state {snap.tick.state.value}, rejected frames: {rejected}",
               file=out, flush=True)
     return 0
-
-
-@dataclass(frozen=True)
-class TrialOptions:
-    spec: TrialSpec
-    operator: str = "anonymous"
-    sessions: Path | None = Path("sessions")  # None: do not keep the result
 
 
 def _abort_and_wait(loop: ControlLoop, started: bool, timeout_s: float = 1.0) -> None:
@@ -334,12 +297,14 @@ def _abort_and_wait(loop: ControlLoop, started: bool, timeout_s: float = 1.0) ->
         time.sleep(0.01)
 
 
-def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial: TrialOptions,
-                       out: TextIO = sys.stdout) -> tuple[int, dict[str, Any]]:
+def run_trial_headless(robot: Robot, params: Params, config: ConsoleConfig,
+                       trial: TrialOptions, out: TextIO = sys.stdout
+                       ) -> tuple[int, dict[str, Any]]:
     """Run one buoy trial without a browser: start the arm when the hand is seen, start
     the trial when the arm runs, stop when the trial ends. Returns (exit code, result)."""
-    loop = headless_loop(robot, params, replace(options, auto_start=True), out, trial.spec)
-    keeper = TrialKeeper(loop, robot.name, options.input_spec,
+    loop = headless_loop(robot, params, replace(
+        config, loop=replace(config.loop, auto_start=True)), out, trial.spec)
+    keeper = TrialKeeper(loop, robot.name, config.loop.input_spec,
                          TrialResults(trial.sessions) if trial.sessions is not None else None,
                          auto_start=trial.spec, operator=operator_name(trial.operator))
     freeze_startup_heap()
@@ -377,7 +342,7 @@ def run_trial_headless(robot: Robot, params: Params, options: RunOptions, trial:
                    "reason": reason}
     result = {"outcome": record.outcome, "left_buoy_s": record.left_buoy_s,
               "right_buoy_s": record.right_buoy_s, "total_s": record.total_s,
-              "reason": record.reason, "robot": robot.name, "input": options.input_spec,
+              "reason": record.reason, "robot": robot.name, "input": config.loop.input_spec,
               "preset": record.preset}
     if trial.sessions is not None:
         result["id"] = record.id

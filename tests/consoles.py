@@ -3,16 +3,19 @@ what a real tab sends, without the cost of a browser where none is needed."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from console.bench.viser_wire import ViserWire
+from console.config import ConsoleConfig, LinkConfig, LoopConfig, RunConfig, WebConfig
 from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 
 TOKEN = "correct-horse-battery"
@@ -26,15 +29,30 @@ def eventually(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
         time.sleep(0.02)
 
 
+_SECTIONS = {"web": WebConfig, "link": LinkConfig, "loop": LoopConfig, "run": RunConfig}
+
+
+def config(**fields: Any) -> ConsoleConfig:
+    """A console's configuration from its fields by name, each put in its part
+    (``console.config``: the names are unique across the parts)."""
+    parts: dict[str, dict[str, Any]] = {name: {} for name in _SECTIONS}
+    for name, value in fields.items():
+        part = next((p for p, kind in _SECTIONS.items()
+                     if name in {f.name for f in dataclasses.fields(kind)}), None)
+        if part is None:
+            raise TypeError(f"no configuration field {name!r}")
+        parts[part][name] = value
+    return ConsoleConfig(**{p: _SECTIONS[p](**kw) for p, kw in parts.items()})
+
+
 @contextmanager
 def running_console(tmp: Path, input_spec: str = "gizmo", robot: str = "hdt_adroit",
                     **options) -> Iterator[ConsoleApp]:
     options.setdefault("port", free_port(options.get("host", "127.0.0.1")))
-    options.setdefault("auto_start", False)
     options.setdefault("camera_port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("watch_port", free_port(options.get("host", "127.0.0.1")))
     options.setdefault("sessions", tmp / "sessions")
-    app = ConsoleApp(load_robot(robot), Params(), input_spec, UiOptions(**options))
+    app = ConsoleApp(load_robot(robot), Params(), config(input_spec=input_spec, **options))
     try:
         eventually(lambda: app.probe.snapshot() is not None)
         yield app

@@ -8,6 +8,7 @@ from console.pipeline.leap import parse_frame
 from console.pipeline.mapping import AxisMap, Baseline, hand_offset, target_pose
 from console.robots import load_robot
 from console.ui.tuning import all_controls_cover_params
+from tests.consoles import config
 
 
 @pytest.mark.parametrize("robot_name", ["hdt_adroit", "panda"])
@@ -70,10 +71,11 @@ def test_with_the_gizmo_resting_on_the_tool_a_new_scale_moves_nothing(hdt):
     from console.params import Params
     from console.pipeline.controller import Command
     from console.pipeline.states import State
-    from console.runner import LoopSpec, RunOptions, build_loop
+    from console.runner import LoopSpec, build_loop
     from console.runtime import inbox
 
-    loop = build_loop(LoopSpec(hdt.settings, Params(), RunOptions(input_spec="gizmo")), hdt)
+    loop = build_loop(LoopSpec(hdt.settings, Params(), config(
+        input_spec="gizmo")), hdt)
     dt = 1 / 120
     t = 0.0
 

@@ -13,12 +13,13 @@ from hypothesis import strategies as st
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import Command
-from console.runner import RunOptions, make_loop
+from console.runner import make_loop
 from console.runtime import inbox
+from tests.consoles import config
 
 
 def _loop(hdt):
-    return make_loop(hdt, Params(), RunOptions(input_spec="gizmo"), None)
+    return make_loop(hdt, Params(), config(input_spec="gizmo"), None)
 
 
 def test_every_kind_of_good_message_is_taken(hdt):

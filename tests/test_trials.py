@@ -7,15 +7,16 @@ import pytest
 
 from console.params import PRESETS
 from console.recording.trial_results import TrialResults
-from console.runner import LoopSpec, RunOptions, build_loop
+from console.runner import LoopSpec, build_loop
 from console.runtime.trials import TrialKeeper, operator_name
+from tests.consoles import config
 
 
 @pytest.mark.slow
 def test_the_trial_starts_once_the_arm_runs_and_is_kept_once(hdt, tmp_path):
     spec = hdt.settings.trial
     loop = build_loop(LoopSpec(hdt.settings, PRESETS["study"],
-                               RunOptions(input_spec="demo", auto_start=True), trial=spec), hdt)
+                               config(input_spec="demo", auto_start=True), trial=spec), hdt)
     results = TrialResults(tmp_path)
     keeper = TrialKeeper(loop, hdt.name, "demo", results, auto_start=spec,
                          operator=operator_name("  Ada  "))
@@ -51,7 +52,7 @@ def run_trial_started_at(hdt, start_s: float) -> tuple[float, float, float]:
     from console.runtime import inbox
 
     loop = build_loop(LoopSpec(hdt.settings, PRESETS["study"],
-                               RunOptions(input_spec="demo", auto_start=True)), hdt)
+                               config(input_spec="demo", auto_start=True)), hdt)
     dt = 1 / 120
     try:
         i = 0

@@ -39,10 +39,11 @@ from typing import Any
 import numpy as np
 
 from console.bench.viser_wire import ViserWire
+from console.config import ConsoleConfig, LoopConfig, RunConfig, WebConfig
 from console.params import Params
 from console.pipeline.states import State
 from console.robots.config import Robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port, spare_port_args
 
 
@@ -218,9 +219,9 @@ def _run_frozen(robot: Robot, presses: int) -> dict[str, Any]:
 def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
     token = secrets.token_urlsafe(12)
     with tempfile.TemporaryDirectory() as tmp:
-        app = ConsoleApp(robot, Params(), "gizmo", UiOptions(
-            port=free_port(), auto_start=False, token=token, sessions=Path(tmp),
-            watch_port=free_port()))
+        app = ConsoleApp(robot, Params(), ConsoleConfig(
+            WebConfig(port=free_port(), watch_port=free_port(), token=token),
+            loop=LoopConfig(input_spec="gizmo"), run=RunConfig(sessions=Path(tmp))))
         try:
             operator = ViserWire(app.url)
             operator.set("Access token", token)

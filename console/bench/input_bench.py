@@ -29,11 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from console.config import ConsoleConfig, LoopConfig
 from console.inputs.leap_service import LeapServiceSource
 from console.inputs.replay import load_leap_recording, recording_path
 from console.params import Params
 from console.robots.config import Robot
-from console.runner import RunOptions, make_loop
+from console.runner import make_loop
 from console.runtime.priority import freeze_startup_heap
 from console.web.ports import free_port
 
@@ -98,8 +99,8 @@ def _window(robot: Robot, kind: str, seconds: float) -> dict[str, Any]:
         if not ready.wait(60):
             raise RuntimeError(f"the {kind} service did not start")
         source = LeapServiceSource(f"ws://127.0.0.1:{port}/v6.json")
-        loop = make_loop(robot, Params(), RunOptions(input_spec="leap", auto_start=True),
-                         source)
+        loop = make_loop(robot, Params(), ConsoleConfig(
+            loop=LoopConfig(input_spec="leap", auto_start=True)), source)
         freeze_startup_heap()  # as the headless console and the loop process do
         loop.start()
         time.sleep(1.0)  # connected, settled

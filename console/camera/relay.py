@@ -33,7 +33,7 @@ import threading
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from console.camera.channel import (
     CAMERA_SLOT_BYTES,
@@ -49,8 +49,9 @@ from console.camera.server import (
 )
 from console.runtime.snapshot_channel import SnapshotReader
 from console.web.origin import OriginPolicy
-from console.web.ports import CAMERA_PORT
-from console.web.tls import TlsFiles
+
+if TYPE_CHECKING:
+    from console.config import WebConfig
 
 WAKE_S = 0.5  # with nothing to do, how often it looks whether its UI is still there
 START_TIMEOUT_S = 60.0  # a cold machine: imports, the robot's model
@@ -113,16 +114,7 @@ class Stopped:
 RelayReply = Ready | Failed | Stopped
 
 
-@dataclass(frozen=True)
-class RelayConfig:
-    host: str = "127.0.0.1"
-    port: int = CAMERA_PORT
-    console_port: int = 8080
-    allow_origins: tuple[str, ...] = ()
-    tls: TlsFiles | None = None
-
-
-def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Connection,
+def _relay_main(config: WebConfig, slot: Any, ready: Connection, commands: Connection,
                 replies: Connection) -> None:
     """The relay process: wait for ``serve``, then feed the socket each new frame."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the UI decides when to stop
@@ -166,8 +158,8 @@ def _relay_main(config: RelayConfig, slot: Any, ready: Connection, commands: Con
                 break
             if isinstance(message, Serve):
                 try:
-                    socket = CameraSocket(config.host, config.port, None,
-                                          console_port=config.console_port,
+                    socket = CameraSocket(config.host, config.camera_port, None,
+                                          console_port=config.port,
                                           allow_origins=config.allow_origins,
                                           tls=config.tls)
                 except CameraSocketError as exc:
@@ -209,14 +201,17 @@ class CameraRelay:
     """The UI's handle on the camera's relay process (the ``CameraSocket`` side the UI
     uses: ``stream_for``, ``drop``; a tab's "arm over it" goes through its stream)."""
 
-    def __init__(self, config: RelayConfig) -> None:
+    def __init__(self, config: WebConfig) -> None:
+        """``config``: its host, camera port (served), console port (whose pages may embed
+        its frames), other origins and TLS."""
         self.config = config
         ctx = mp.get_context("spawn")
         # Made before any loop process, which is given it whole at its start.
         self.slot = ctx.RawArray("B", camera_slot_size())
         ready_in, ready_out = ctx.Pipe(duplex=False)
         self.channel = CameraChannel(self.slot, ready_out)
-        self._policy = OriginPolicy.for_server(config.host, config.port, config.allow_origins)
+        self._policy = OriginPolicy.for_server(config.host, config.camera_port,
+                                               config.allow_origins)
         self._scheme = "https" if config.tls is not None else "http"
         commands_in, self._commands = ctx.Pipe(duplex=False)
         self._replies, replies_out = ctx.Pipe(duplex=False)
@@ -268,7 +263,7 @@ class CameraRelay:
     def stream_for(self, page_host: str | None = None) -> TabCamera:
         """A new key for one tab (which reached the console by ``page_host``)."""
         stream = new_stream(page_url_base(self._policy, self._scheme, self.config.host,
-                                          self.config.port, page_host))
+                                          self.config.camera_port, page_host))
         stream.changed = self._changed
         self._send(OpenTab(stream.key, stream.url, stream.show_arm))
         return stream

@@ -108,7 +108,8 @@ class ZenohOptions:
         return "; ".join(p for p in parts if p) or "no endpoints"
 
 
-def add_zenoh_arguments(p: argparse.ArgumentParser, default_role: Role) -> None:
+def add_zenoh_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup,
+                        default_role: Role) -> None:
     """The session's options, the same for the console and the arm-sim. ``default_role``
     ("connect" for the console, "listen" for the arm) is what ``DEFAULT_ENDPOINT`` is
     used for when no endpoint is given."""

@@ -95,11 +95,11 @@ def _start_watch(spec: Any, loop: Any) -> Any:
     they show, and may stop the arm; OSError when it cannot be served."""
     from console.web.watch_socket import WatchSocket
 
-    o = spec.options
+    web = spec.config.web
     return WatchSocket(loop.watch, lambda: loop.post(inbox.SendCommand(Command.ESTOP)),
-                       lambda: loop_view(loop.snapshot()), o.web_host, o.watch_port,
-                       console_port=o.console_port, allow_origins=o.allow_origins,
-                       tls=o.web_tls)
+                       lambda: loop_view(loop.snapshot()), web.host, web.watch_port,
+                       console_port=web.port, allow_origins=web.allow_origins,
+                       tls=web.tls)
 
 
 # The loop process's results, up a pipe of their own (snapshots go by shared memory).
@@ -134,13 +134,13 @@ def _child_main(spec: Any, inbox_in: Connection, results_out: Connection, buffer
     # Before any thread starts (they inherit it): the control loop ahead of the browser.
     # Told to the UI, which says it with its own start line (stdout may be a --json's).
     try:
-        results_out.send(PriorityTaken(raise_priority(spec.options.loop_nice)))
+        results_out.send(PriorityTaken(raise_priority(spec.config.loop.loop_nice)))
     except OSError:  # the UI went while this loop was starting (stopped, killed): nothing
         return  # was built, nothing moved
     from console.runner import build_loop
 
     watch = None
-    if spec.options.watch_port is not None:
+    if spec.config.web.watch_port is not None:
         watch = Watch(UiBeat(ui_beat).last if ui_beat is not None else None)
     watch_socket = None
     try:

@@ -32,7 +32,8 @@ from typing import Any
 import pinocchio as pin
 import viser
 
-from console.camera.relay import CameraRelay, RelayConfig
+from console.camera.relay import CameraRelay
+from console.config import ConsoleConfig
 from console.foxglove_live import FoxgloveLive, LiveFrame, live_frame
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
@@ -43,7 +44,6 @@ from console.runtime import inbox
 from console.runtime.control_lease import ControlLease
 from console.ui.drawer import Drawer
 from console.ui.gizmo_drive import put
-from console.ui.options import UiOptions
 from console.ui.probe import ConsoleProbe
 from console.ui.scene import ConsoleScene, light_scene
 from console.ui.session import ConsoleSession, LoopStarter
@@ -53,84 +53,83 @@ from console.ui.tab_registry import TabRegistry, TabSettings
 from console.web import viser_guard
 from console.web.ports import ensure_port_free
 
-__all__ = ["ConsoleApp", "ConsoleProbe", "UiOptions"]  # what the console offers its users
+__all__ = ["ConsoleApp", "ConsoleProbe"]  # what the console offers its users
 
 
 class ConsoleApp:
-    def __init__(self, robot: Robot, params: Params, input_spec: str, options: UiOptions) -> None:
-        if options.web_tls is not None:
-            options.web_tls.context()  # files that do not load: said before anything starts
-        ensure_port_free(options.host, options.port)
-        if options.foxglove_port is not None:
-            ensure_port_free("127.0.0.1", options.foxglove_port)
-        self.options = options
+    def __init__(self, robot: Robot, params: Params, config: ConsoleConfig) -> None:
+        """The console for ``robot``, driven by ``config.loop.input_spec``: ValueError,
+        RuntimeError or PortTaken (with the reason) when it cannot start; nothing it
+        started is left running then."""
+        web, run = config.web, config.run
+        if web.watch_port is None:
+            raise ValueError("the browser console needs its loop's watch port "
+                             "(config.web.watch_port)")
+        if web.tls is not None:
+            web.tls.context()  # files that do not load: said before anything starts
+        ensure_port_free(web.host, web.port)
+        if web.foxglove_port is not None:
+            ensure_port_free("127.0.0.1", web.foxglove_port)
+        self.config = config
         self._lock = threading.RLock()
-        self.results = TrialResults(options.sessions)
+        self.results = TrialResults(run.sessions)
         # The camera's socket, in a process of its own (console.camera.relay): started
         # now, so that it loads while the loop does; it serves once the loop runs.
         self.camera_socket: CameraRelay | None = None
         self.foxglove: FoxgloveLive | None = None  # the run served to Foxglove, if asked
         # Whatever fails on the way, what was started before it is stopped (last first).
         with contextlib.ExitStack() as started:
-            if self._camera_may_come():
-                self.camera_socket = CameraRelay(RelayConfig(
-                    options.host, options.camera_port, options.port, options.allow_origins,
-                    options.web_tls))
+            if config.link.camera_may_come():
+                self.camera_socket = CameraRelay(web)
                 started.callback(self.camera_socket.close)
             # The loop first: an input that cannot start is one error, before any server.
-            starter = LoopStarter(options, self.camera_socket, options.record,
-                                  options.trial.spec if options.trial else None)
-            loop = starter.start(robot, input_spec, params)
+            starter = LoopStarter(config, self.camera_socket, run.record,
+                                  run.trial.spec if run.trial else None)
+            loop = starter.start(robot, config.loop.input_spec, params)
             started.callback(loop.stop)
             self.guard = viser_guard.protect(
-                options.host, options.port, options.allow_origins,
-                options.web_tls.context() if options.web_tls is not None else None)
+                web.host, web.port, web.allow_origins,
+                web.tls.context() if web.tls is not None else None)
             started.callback(viser_guard.release, self.guard)
-            self.server = viser.ViserServer(host=options.host, port=options.port,
+            self.server = viser.ViserServer(host=web.host, port=web.port,
                                             label="Gesture teleoperation console")
             started.callback(self.server.stop)
-            if self.server.get_port() != options.port:
+            if self.server.get_port() != web.port:
                 raise RuntimeError(f"viser took port {self.server.get_port()} instead of "
-                                   f"{options.port}")
-            scheme = "https" if options.web_tls is not None else "http"
-            self.url = f"{scheme}://{options.host}:{options.port}"
+                                   f"{web.port}")
+            scheme = "https" if web.tls is not None else "http"
+            self.url = f"{scheme}://{web.host}:{web.port}"
             # The console never publishes itself (the guard refuses the request as well).
             self.server.gui.configure_theme(show_share_button=False)
             self.server.scene.set_up_direction("+z")
             light_scene(self.server)
             self.tabs = TabRegistry(
-                TabSettings(options.sessions, options.settings_name, options.auto_start,
-                            options.host, options.watch_port, options.allow_origins,
-                            options.web_tls is not None),
-                ControlLease(options.takeover_after_s), self.guard, self.camera_socket,
+                TabSettings(run.sessions, run.settings_name, config.loop.auto_start,
+                            web.host, web.watch_port, web.allow_origins, web.tls is not None),
+                ControlLease(web.takeover_after_s), self.guard, self.camera_socket,
                 self.results, self, self.restart_loop, self._lock)
-            self.sign_in = SignIn(options.token, self.guard.address_of, self.tabs.signed_in,
+            self.sign_in = SignIn(web.token, self.guard.address_of, self.tabs.signed_in,
                                   self._lock)
             if self.camera_socket is not None:
-                ensure_port_free(options.host, options.camera_port, "--camera-port")
+                ensure_port_free(web.host, web.camera_port, "--camera-port")
                 self.camera_socket.serve()
             self.supervisor = Supervisor(starter, params, self.server, self.tabs,
-                                         self.camera_socket, self.results, options.trial)
-            self.supervisor.build(robot, input_spec, loop)
-            if options.foxglove_port is not None:
+                                         self.camera_socket, self.results, run.trial)
+            self.supervisor.build(robot, config.loop.input_spec, loop)
+            if web.foxglove_port is not None:
                 self.foxglove = self.supervisor.foxglove = FoxgloveLive(
-                    robot, self._foxglove_frame, options.foxglove_port,
-                    allow_origins=options.allow_origins)
+                    robot, self._foxglove_frame, web.foxglove_port,
+                    allow_origins=web.allow_origins)
             started.pop_all()  # all running: close() stops them from here on
         self.probe = ConsoleProbe(self)
         self.guard.attach(self.server, self)
         self.server.on_client_connect(self.sign_in.connected)
         self.server.on_client_disconnect(self._client_disconnected)
+        link = config.link
         self.drawer = Drawer(self.supervisor, self.tabs, self.camera_socket, self._lock,
-                             options.ui_rate_hz,
-                             show_link_status=bool(options.zenoh) or options.sim != "servo")
+                             web.ui_rate_hz,
+                             show_link_status=bool(link.zenoh) or link.sim != "servo")
         self.drawer.start()
-
-    def _camera_may_come(self) -> bool:
-        """A camera's frames may come: MuJoCo's, or a camera's on the Zenoh link."""
-        if self.options.zenoh is not None:
-            return bool(self.options.zenoh.camera_key)
-        return self.options.sim == "mujoco" and self.options.camera
 
     @property
     def session(self) -> ConsoleSession:

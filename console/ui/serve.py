@@ -8,10 +8,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from console.config import ConsoleConfig
 from console.params import Params
 from console.robots.config import Robot
 from console.runtime.signals import raise_if_stop_requested
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 
 
 def write_report(app: ConsoleApp, path: Path) -> None:
@@ -28,18 +29,20 @@ def write_report(app: ConsoleApp, path: Path) -> None:
     path.write_text(json.dumps(data))
 
 
-def serve(robot: Robot, params: Params, input_spec: str, options: UiOptions,
-          report: Path | None = None) -> int:
-    app = ConsoleApp(robot, params, input_spec, options)
-    print(f"console at {app.url} (robot {robot.name}, input {input_spec}, control loop "
+def serve(robot: Robot, params: Params, config: ConsoleConfig) -> int:
+    """The console until Ctrl-C; then the run's report (``config.run.report``)."""
+    app = ConsoleApp(robot, params, config)
+    token, record, report = config.web.token, config.run.record, config.run.report
+    print(f"console at {app.url} (robot {robot.name}, input {config.loop.input_spec}, "
+          "control loop "
           f"process {app.session.loop.pid}); Ctrl-C stops", flush=True)
     if app.session.loop.priority:
         print(app.session.loop.priority, flush=True)
-    if options.token is not None:
-        print(f"access token: {options.token} (a tab must give it before it can control)",
+    if token is not None:
+        print(f"access token: {token} (a tab must give it before it can control)",
               flush=True)
-    if options.record is not None:
-        print(f"recording to {options.record}", flush=True)
+    if record is not None:
+        print(f"recording to {record}", flush=True)
     if app.foxglove is not None:
         print(f"foxglove at {app.foxglove.url} (loopback only; Foxglove: Open connection, "
               "Foxglove WebSocket)", flush=True)

@@ -1,25 +1,25 @@
 """One robot and one input, as the console runs them: the ``ConsoleSession`` value, and the
-``LoopStarter`` that starts each session's loop process with the console's options."""
+``LoopStarter`` that starts each session's loop process with the console's configuration."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import pinocchio as pin
 
 from console.camera.relay import CameraRelay
+from console.config import ConsoleConfig
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.pipeline.controller import ResumePoint
 from console.pipeline.trial import TrialSpec
 from console.robots.config import Robot
-from console.runner import LoopSpec, RunOptions
+from console.runner import LoopSpec
 from console.runtime import inbox
 from console.runtime.loop_process import LoopProcess
 from console.runtime.trials import TrialKeeper
 from console.ui.gizmo_drive import GizmoDrive
-from console.ui.options import UiOptions
 from console.ui.scene import ConsoleScene
 
 
@@ -47,9 +47,9 @@ class ConsoleSession:
 
 @dataclass
 class LoopStarter:
-    """Starts a loop process for a robot and an input, with the console's options."""
+    """Starts a loop process for a robot and an input, with the console's configuration."""
 
-    options: UiOptions
+    config: ConsoleConfig
     camera: CameraRelay | None
     record: Path | None  # the first loop's recording (it covers that robot and input only)
     trial_override: TrialSpec | None  # the command line's trial, until the first session
@@ -60,15 +60,12 @@ class LoopStarter:
               gizmo_target: pin.SE3 | None = None) -> LoopProcess:
         """LoopProcessError (with the reason) when it cannot start. A web page drives the
         arm only with the key of the tab in control (none yet)."""
-        o = self.options
+        c = self.config
         trial = self.trial_override or robot.settings.trial
-        run = RunOptions(input_spec=input_spec, auto_start=o.auto_start, rate_hz=o.rate_hz,
-                         record=self.record, zenoh=o.zenoh, sim=o.sim, camera=o.camera,
-                         loop_nice=o.loop_nice, leap_url=o.leap_url, web_host=o.host,
-                         web_port=o.web_port, allow_origins=o.allow_origins,
-                         web_tls=o.web_tls, watch_port=o.watch_port, console_port=o.port)
+        config = replace(c, loop=replace(c.loop, input_spec=input_spec),
+                         run=replace(c.run, record=self.record))
         loop = LoopProcess(LoopSpec(
-            robot.settings, params, run,
+            robot.settings, params, config,
             trial=trial if input_spec == "demo" else None, keep_out=keep_out, resume=resume,
             gizmo_target=inbox.GizmoTarget.of(gizmo_target.rotation, gizmo_target.translation)
             if input_spec == "gizmo" and gizmo_target is not None else None),

@@ -15,12 +15,12 @@ import pinocchio as pin
 import viser
 
 from console.camera.relay import CameraRelay
+from console.config import TrialOptions
 from console.foxglove_live import FoxgloveLive
 from console.params import Params
 from console.pipeline.collision import KeepOutBox
 from console.recording.trial_results import TrialResults
 from console.robots.config import Robot, load_robot
-from console.runner import TrialOptions
 from console.runtime.loop import LoopReport, Snapshot
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.trials import TrialKeeper, operator_name

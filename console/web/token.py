@@ -1,7 +1,7 @@
 """The access token: who may control the console (or watch a replay) from the network.
 
 One rule for every place a token comes in (the console's ``--token``, the replay
-viewer's, a ``UiOptions`` built in code): at least ``MIN_TOKEN_CHARS`` characters, since
+viewer's, a ``WebConfig`` built in code): at least ``MIN_TOKEN_CHARS`` characters, since
 an empty or short token is guessed; off loopback without one, one is generated.
 """
 

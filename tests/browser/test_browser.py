@@ -19,16 +19,17 @@ import pytest
 from PIL import Image
 
 from console.bench.browser import WsRecorder
+from console.config import TrialOptions
 from console.params import PRESETS, Params
 from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.recording.trial_results import QUESTIONS, TrialResults
 from console.robots import load_robot
-from console.runner import TrialOptions
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.ui.tuning import RANGES, group_of
 from console.web.ports import PortTaken, ensure_port_free, free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_for, wait_seen
+from tests.consoles import config
 
 pytest.importorskip("playwright.sync_api")
 PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
@@ -36,9 +37,9 @@ PANEL_LEFT_PX = 1050  # the control panel covers the right of the page
 
 @pytest.fixture
 def console(browser, tmp_path) -> Iterator[tuple[ConsoleApp, object, WsRecorder]]:
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=free_port(), watch_port=free_port(), auto_start=False,
-                               sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="gizmo", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     page.goto(app.url)
@@ -133,7 +134,7 @@ def test_settings_save_reset_and_load_from_the_panel(console):
     page.keyboard.press("ArrowRight")
     wait_for(page, lambda: math.isclose(app.probe.snapshot().params.velocity_limit_rad_s, 0.55))
     page.get_by_role("button", name="Save settings").click()
-    path = app.options.sessions / "settings" / f"{app.options.settings_name}.json"
+    path = app.config.run.sessions / "settings" / f"{app.config.run.settings_name}.json"
     wait_for(page, path.exists)
     assert '"velocity_limit_rad_s": 0.55' in path.read_text()
     page.get_by_role("button", name="Reset to defaults").click()
@@ -239,14 +240,14 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
 
 def test_a_taken_port_is_an_error_not_a_drift():
     port = free_port()
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=port, watch_port=free_port(), auto_start=False))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="gizmo", port=port, watch_port=free_port(), auto_start=False))
     try:
         with pytest.raises(PortTaken, match=str(port)):
             ensure_port_free("127.0.0.1", port)
         with pytest.raises(PortTaken):
-            ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo", UiOptions(port=port,
-                                                                              watch_port=free_port()))
+            ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+                input_spec="gizmo", port=port, watch_port=free_port()))
     finally:
         app.close()
 
@@ -254,8 +255,8 @@ def test_a_taken_port_is_an_error_not_a_drift():
 def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
     # Not started: the arm stays where it is whatever the demo hand does (a page slow to
     # load on a busy machine would otherwise meet the hand's first sweep, and a ghost).
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "demo",
-                     UiOptions(port=free_port(), watch_port=free_port(), auto_start=False))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="demo", port=free_port(), watch_port=free_port(), auto_start=False))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     try:
@@ -341,10 +342,9 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
     saved with it, and the CSV downloads. (A 2 s hold keeps the test short.)"""
     robot = load_robot("hdt_adroit")
     spec = replace(robot.settings.trial, hold_s=2.0)
-    app = ConsoleApp(robot, SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path,
-                               trial=TrialOptions(spec, operator="ann")))
+    app = ConsoleApp(robot, SOFTWARE_VIEW, config(input_spec="gizmo", port=free_port(),
+        watch_port=free_port(), auto_start=False, sessions=tmp_path,
+        trial=TrialOptions(spec, operator="ann")))
     page = browser.new_page(viewport=VIEW)
     try:
         page.goto(app.url)
@@ -402,9 +402,9 @@ def test_the_trial_tables_fit_the_panel_and_the_comparison_plot_is_labelled(brow
                                 outcome="completed", left_buoy_s=5.0, right_buoy_s=total - 15,
                                 total_s=total, elapsed_s=total,
                                 questionnaire=dict.fromkeys(QUESTIONS, 4)))
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="gizmo", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     try:
         page.goto(app.url)

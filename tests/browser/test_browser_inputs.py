@@ -22,8 +22,9 @@ from console.pipeline.fingers import finger_angles
 from console.pipeline.hand import HandFrame
 from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
-from console.runner import RunOptions, make_loop
+from console.runner import make_loop
 from console.web.ports import free_port
+from tests.consoles import config
 
 # A right hand, palm down, fingers away from the operator (Leap axes, mm from the palm):
 # the wrist behind the palm, knuckles in a row, each finger straight or curled.
@@ -276,7 +277,7 @@ def test_the_webcam_page_loads_the_hand_model_offline_and_streams(browser):
 def test_a_gamepad_in_the_page_jogs_the_arm(browser, hdt):
     port = free_port()
     source = BrowserHandSource("gamepad", port=port, open_access=True)  # as headless
-    loop = make_loop(hdt, Params(), RunOptions(input_spec="gamepad", auto_start=True), source)
+    loop = make_loop(hdt, Params(), config(input_spec="gamepad", auto_start=True), source)
     page = browser.new_page()
     # Headless Chromium has no gamepad: the page meets a scripted one, LB held, the stick
     # a third of the way right from 1 s to 2 s (about 30 mm of palm: 0.15 m of tool).

@@ -12,9 +12,10 @@ from PIL import Image
 
 from console.bench.browser import WsRecorder
 from console.robots import load_robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for
+from tests.consoles import config
 
 pytest.importorskip("playwright.sync_api")
 
@@ -44,10 +45,9 @@ def picture(page) -> np.ndarray:
 
 
 def test_the_camera_image_follows_the_arm_in_the_panel(browser, tmp_path):
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "demo",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               web_port=free_port(), auto_start=True,
-                               camera_port=free_port(), sessions=tmp_path, sim="mujoco"))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="demo", port=free_port(), watch_port=free_port(), web_port=free_port(),
+        auto_start=True, camera_port=free_port(), sessions=tmp_path, sim="mujoco"))
     page = browser.new_page(viewport=VIEW)
     recorder = WsRecorder(page)
     try:

@@ -17,11 +17,11 @@ from console.bench.viser_wire import ViserWire
 from console.pipeline.states import State
 from console.robots import load_robot
 from console.runtime.control_lease import ControlLease
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, drag_gizmo, wait_seen
 from tests.browser_tabs import wait_for as wait_until
-from tests.consoles import counts
+from tests.consoles import config, counts
 
 pytest.importorskip("playwright.sync_api")
 
@@ -68,9 +68,9 @@ def make_console(tmp_path) -> Iterator[Callable[..., ConsoleApp]]:
     apps: list[ConsoleApp] = []
 
     def make(input_spec: str = "gizmo", **kw) -> ConsoleApp:
-        app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, input_spec,
-                         UiOptions(port=free_port(), watch_port=free_port(),
-                                   auto_start=False, sessions=tmp_path, **kw))
+        app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+            input_spec=input_spec, port=free_port(), watch_port=free_port(), auto_start=False,
+            sessions=tmp_path, **kw))
         apps.append(app)
         return app
 
@@ -175,15 +175,19 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         wait_for(a, lambda: a.get_by_text("you can take over in").count() > 0)
         assert take.is_disabled() and app.probe.holder == cid_b  # it would be refused
         assert a.get_by_text("another tab is in control").count() == 0  # one story told
-        counts = set()
-
-        def counted_down() -> bool:  # the note counts down, then Take becomes usable
-            note = a.get_by_text("The operator in control has left")
-            if note.count():
-                counts.add(note.inner_text())
-            return take.is_enabled()
-
-        wait_for(a, counted_down, 10)
+        # The note counts down, then Take becomes usable: every text it shows is kept by
+        # the page itself (polling from here misses a second's text on a busy machine).
+        a.evaluate("""() => {
+            window.takeoverNotes = new Set();
+            const note = () => (document.body.innerText.match(
+                /The operator in control has left[^\\n]*/g) || []).forEach(
+                (text) => window.takeoverNotes.add(text));
+            note();
+            new MutationObserver(note).observe(document.body,
+                {subtree: true, childList: true, characterData: true});
+        }""")
+        wait_for(a, take.is_enabled, 10)
+        counts = set(a.evaluate("() => [...window.takeoverNotes]"))
         assert len([c for c in counts if "take over in" in c]) >= 2, counts
         assert a.get_by_text("take control to drive the arm").count() > 0
         take.click()
@@ -228,7 +232,7 @@ def test_only_the_page_of_the_tab_in_control_drives_the_arm(browser, make_consol
     app = make_console("gamepad", web_port=free_port())
     ctx_a, a, cid_a = open_tab(browser, app)
     ctx_b, b, cid_b = open_tab(browser, app)
-    port = app.options.web_port
+    port = app.config.web.web_port
     key_a, key_b = app.probe.web_key(cid_a), app.probe.web_key(cid_b)
     assert key_a != key_b
     wait_for(a, lambda: a.get_by_text(f"key={key_a}").count() > 0)
@@ -316,7 +320,7 @@ def test_the_web_page_says_whether_it_drives_and_why_not(browser, make_console):
     wait_for(b, lambda: "Driving the arm" in pairing_b.inner_text())
     wait_for(a, lambda: "Not driving" in pairing_a.inner_text())
     keyless = ctx_b.new_page()
-    keyless.goto(f"http://127.0.0.1:{app.options.web_port}/gamepad.html")
+    keyless.goto(f"http://127.0.0.1:{app.config.web.web_port}/gamepad.html")
     wait_for(b, lambda: "this page has no key" in keyless.locator("#pairing").inner_text())
     # The panel's input line never offers the keyless address.
     assert app.probe.snapshot().input_status.startswith("gamepad page connected")

@@ -9,9 +9,10 @@ import pytest
 
 from console.params import Params
 from console.robots import load_robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
+from tests.consoles import config
 
 pytest.importorskip("playwright.sync_api")
 
@@ -30,10 +31,9 @@ def test_a_switch_that_cannot_start_is_said_and_the_page_lives_on(browser, tmp_p
     blocker = socket.socket()
     blocker.bind(("127.0.0.1", 0))
     blocker.listen()
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path,
-                               web_port=blocker.getsockname()[1]))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="gizmo", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path, web_port=blocker.getsockname()[1]))
     page = open_console(browser, app)
     try:
         page.get_by_role("combobox", name="Input").click()
@@ -56,9 +56,9 @@ def test_a_switch_that_cannot_start_is_said_and_the_page_lives_on(browser, tmp_p
 
 def test_a_refused_value_typed_into_a_field_goes_back_to_what_is_in_force(browser,
                                                                           tmp_path):
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "gizmo",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="gizmo", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path))
     page = open_console(browser, app)
     try:
         page.get_by_text("Output smoothing", exact=True).click()

@@ -14,9 +14,10 @@ import pytest
 from console.params import Params
 from console.pipeline.states import State
 from console.robots import load_robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port, spare_port_args
 from tests.browser_tabs import VIEW, wait_for
+from tests.consoles import config
 from tests.processes import Proc
 
 pytest.importorskip("playwright.sync_api")
@@ -54,8 +55,9 @@ def _renderers() -> list[int]:
 
 
 def test_a_frozen_tab_holds_the_arm_and_escape_in_a_text_field_stops_it(browser, tmp_path):
-    app = ConsoleApp(load_robot("hdt_adroit"), Params(), "demo", UiOptions(
-        port=free_port(), watch_port=free_port(), auto_start=True, sessions=tmp_path))
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), config(
+        input_spec="demo", port=free_port(), watch_port=free_port(), auto_start=True,
+        sessions=tmp_path))
     page = browser.new_page(viewport=VIEW)
     try:
         page.goto(app.url)

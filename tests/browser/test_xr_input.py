@@ -12,9 +12,10 @@ from console.inputs.web_input import WEB_ASSETS
 from console.inputs.xr_hands import to_leap_mm
 from console.pipeline.states import State
 from console.robots import load_robot
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 from tests.browser_tabs import SOFTWARE_VIEW, VIEW, wait_for, wait_seen
+from tests.consoles import config
 
 pytest.importorskip("playwright.sync_api")
 IWER = WEB_ASSETS / "node_modules" / "iwer" / "build" / "iwer.min.js"
@@ -37,10 +38,9 @@ def headset(browser, tmp_path):
     from that tab's link in an emulated Quest 3, in VR."""
     if not IWER.is_file():
         pytest.fail(f"{IWER} is missing: make setup installs it (web_assets/package.json)")
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "xr",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path,
-                               web_port=free_port()))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="xr", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path, web_port=free_port()))
     context = browser.new_context(viewport=VIEW)
     tab = context.new_page()
     try:
@@ -173,10 +173,9 @@ def test_with_tls_the_console_tab_itself_is_served_over_https(browser, tmp_path)
     from console.web.tls import make_self_signed
 
     files = make_self_signed(tmp_path / "tls", ("127.0.0.1",))
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, "xr",
-                     UiOptions(port=free_port(), watch_port=free_port(),
-                               auto_start=False, sessions=tmp_path,
-                               web_port=free_port(), web_tls=files))
+    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+        input_spec="xr", port=free_port(), watch_port=free_port(), auto_start=False,
+        sessions=tmp_path, web_port=free_port(), tls=files))
     context = browser.new_context(ignore_https_errors=True, viewport=VIEW)
     try:
         assert app.url.startswith("https://")

@@ -58,7 +58,7 @@ def refused_handshake(url: str, origin: str | None, host: str | None = None) -> 
 
 def test_the_consoles_websocket_refuses_other_origins_before_any_gui(tmp_path):
     with running_console(tmp_path) as app:
-        port = app.options.port
+        port = app.config.web.port
         other = free_port()
         url = f"ws://127.0.0.1:{port}/"
         for origin in FOREIGN:
@@ -112,7 +112,7 @@ def test_a_page_on_another_local_port_cannot_open_the_console(browser, tmp_path)
                 const ws = new WebSocket(url);
                 ws.onopen = () => done("open");
                 ws.onclose = e => done("closed " + e.code);
-            })""", f"ws://127.0.0.1:{app.options.port}/")
+            })""", f"ws://127.0.0.1:{app.config.web.port}/")
             assert result.startswith("closed"), result
             assert app.server.get_clients() == {}
             assert any("Origin" in reason for reason in app.probe.refused_requests())

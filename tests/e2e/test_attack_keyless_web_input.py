@@ -151,7 +151,7 @@ def test_every_page_the_console_serves_sends_no_referrer(tmp_path):
     web_port = free_port()
     with running_console(tmp_path, "gamepad", web_port=web_port, sim="mujoco") as app:
         pages = [app.url + "/", f"http://127.0.0.1:{web_port}/gamepad.html",
-                 f"http://127.0.0.1:{app.options.camera_port}/camera.html"]
+                 f"http://127.0.0.1:{app.config.web.camera_port}/camera.html"]
         for url in pages:
             with urllib.request.urlopen(url, timeout=10) as response:
                 assert response.headers["Referrer-Policy"] == "no-referrer", url

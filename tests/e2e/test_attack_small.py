@@ -14,9 +14,9 @@ from console.inputs.web_input import BrowserHandSource
 from console.params import Params
 from console.robots import load_robot
 from console.robots.paths import REPO_ROOT
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
-from tests.consoles import eventually
+from tests.consoles import config, eventually
 
 
 @pytest.mark.parametrize("token", ["", "short", "eleven-char"])
@@ -27,8 +27,8 @@ def test_a_short_token_is_refused(token):
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 2 and "at least 12 characters" in out.stderr, out.stderr
     with pytest.raises(ValueError, match="at least 12"):
-        ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                   UiOptions(port=free_port(), watch_port=free_port(), token=token))
+        ConsoleApp(load_robot("hdt_adroit"), Params(), config(
+            input_spec="gizmo", port=free_port(), watch_port=free_port(), token=token))
 
 
 def test_garbage_on_the_web_port_is_counted_and_the_socket_lives():

@@ -55,7 +55,7 @@ def test_settings_files_stay_in_the_sessions_folder(tmp_path, monkeypatch):
     with running_console(tmp_path) as app:
         holder = tab(app)
         assert signed_in(app, holder)
-        folder = app.options.sessions / "settings"
+        folder = app.config.run.sessions / "settings"
         for name in ("../escaped", "/tmp/absolute", "a/b", ".hidden", "x" * 80, ""):
             holder.set("Settings name", name)
             holder.click("Save settings")

@@ -92,10 +92,10 @@ def test_each_camera_frame_goes_to_the_tabs_without_waiting_for_the_next_draw(tm
             eventually(lambda: iframe_url() is not None, 30)
             url = iframe_url()
             origin = url.split("/camera.html")[0]
-            assert origin == f"http://127.0.0.1:{app.options.camera_port}"
+            assert origin == f"http://127.0.0.1:{app.config.web.camera_port}"
             key = url.split("key=")[1]
             seen: set[int] = set()
-            with connect(f"ws://127.0.0.1:{app.options.camera_port}/frames?key={key}",
+            with connect(f"ws://127.0.0.1:{app.config.web.camera_port}/frames?key={key}",
                          origin=origin) as ws:
                 end = time.monotonic() + 3.0
                 while time.monotonic() < end:

@@ -13,11 +13,13 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from console.camera.channel import CAMERA_SLOT_BYTES, CameraPost
 from console.camera.overlay import camera_overlay
-from console.camera.relay import CameraRelay, RelayConfig
+from console.camera.relay import CameraRelay
 from console.camera.server import CameraSocketError
+from console.config import WebConfig
 from console.robots.config import load_robot
 from console.runtime.snapshot_channel import SnapshotWriter
 from console.web.ports import free_port
+from tests.consoles import config
 from tests.test_camera_server import frame, receive, tick
 
 pytestmark = pytest.mark.process
@@ -30,7 +32,7 @@ def hdt():
 
 @pytest.fixture
 def relay():
-    r = CameraRelay(RelayConfig("127.0.0.1", free_port(), console_port=8080))
+    r = CameraRelay(WebConfig(camera_port=free_port()))
     r.serve()
     yield r
     r.close()
@@ -41,7 +43,7 @@ def page(r: CameraRelay, key: str, tries_s: float = 5.0):
     moment to be told of a new key, as a tab's worker retries)."""
     from websockets.sync.client import connect
 
-    port = r.config.port
+    port = r.config.camera_port
     deadline = time.monotonic() + tries_s
     while True:
         try:
@@ -57,7 +59,7 @@ def test_a_posted_frame_reaches_the_tab_with_the_told_robots_arm_over_it(relay, 
     relay.set_robot(hdt.settings)
     writer = SnapshotWriter(relay.slot, CAMERA_SLOT_BYTES)
     stream = relay.stream_for()
-    assert stream.url == f"http://127.0.0.1:{relay.config.port}/camera.html?key={stream.key}"
+    assert stream.url == f"http://127.0.0.1:{relay.config.camera_port}/camera.html?key={stream.key}"
     expected = camera_overlay(hdt).shapes(tick(hdt), 320, 240)
     with page(relay, stream.key) as ws:
         # The robot is built in the relay while frames go: once it is, the arm is drawn.
@@ -103,7 +105,7 @@ def test_a_taken_port_is_said_and_nothing_is_left_running():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        r = CameraRelay(RelayConfig("127.0.0.1", taken.getsockname()[1]))
+        r = CameraRelay(WebConfig(camera_port=taken.getsockname()[1]))
         with pytest.raises(CameraSocketError, match="cannot serve the camera"):
             r.serve()
         r.close()
@@ -124,7 +126,7 @@ def test_a_console_that_cannot_start_its_guard_leaves_no_loop_or_relay_running(t
     import multiprocessing as mp
 
     from console.params import Params
-    from console.ui.app import ConsoleApp, UiOptions
+    from console.ui.app import ConsoleApp
     from console.web.tls import TlsError, TlsFiles
 
     (tmp_path / "cert.pem").write_text("not a certificate")
@@ -132,10 +134,9 @@ def test_a_console_that_cannot_start_its_guard_leaves_no_loop_or_relay_running(t
     (tmp_path / "key.pem").chmod(0o600)  # private, as a key must be: it does not load
     before = {p.pid for p in mp.active_children()}
     with pytest.raises(TlsError, match="cannot use the certificate"):
-        ConsoleApp(load_robot("hdt_adroit"), Params(), "gizmo",
-                   UiOptions(port=free_port(), watch_port=free_port(),
-                             camera_port=free_port(), sim="mujoco",
-                             sessions=tmp_path / "sessions", auto_start=False,
-                             web_tls=TlsFiles(tmp_path / "cert.pem", tmp_path / "key.pem")))
+        ConsoleApp(load_robot("hdt_adroit"), Params(), config(
+            input_spec="gizmo", port=free_port(), watch_port=free_port(), camera_port=free_port(),
+            sim="mujoco", sessions=tmp_path / "sessions", auto_start=False,
+            tls=TlsFiles(tmp_path / "cert.pem", tmp_path / "key.pem")))
     left = [p for p in mp.active_children() if p.pid not in before and p.is_alive()]
     assert left == [], left

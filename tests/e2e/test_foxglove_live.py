@@ -16,8 +16,9 @@ from console.foxglove_live import TOPICS, asset_path, robot_asset_roots
 from console.params import Params
 from console.robots.config import load_robot
 from console.robots.paths import example_robot_data_dir
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
+from tests.consoles import config
 from tests.foxglove_client import FoxgloveClient
 from tests.processes import Proc
 
@@ -212,9 +213,9 @@ def test_served_on_loopback_only(headless_with_foxglove):
 
 def test_the_browser_console_serves_foxglove_and_follows_a_robot_switch(tmp_path):
     hdt, port = load_robot("hdt_adroit"), free_port()
-    app = ConsoleApp(hdt, Params(), "demo", UiOptions(
-        port=free_port(), web_port=free_port(), sessions=tmp_path, foxglove_port=port,
-        watch_port=free_port()))
+    app = ConsoleApp(hdt, Params(), config(
+        input_spec="demo", auto_start=True, port=free_port(), web_port=free_port(),
+        sessions=tmp_path, foxglove_port=port, watch_port=free_port()))
     client = FoxgloveClient.open(port)
     try:
         got = client.collect(["/joint_commands", "/robot_description"])

@@ -20,8 +20,9 @@ from console.params import Params
 from console.pipeline.leap import parse_frame
 from console.pipeline.states import State
 from console.robots.paths import REPO_ROOT
-from console.runner import RunOptions, make_loop
+from console.runner import make_loop
 from console.web.ports import free_port
+from tests.consoles import config
 
 RECORDING = "rollAndPitchCropped.json.gz"
 
@@ -121,7 +122,7 @@ def test_recorded_timing_is_kept(service):
 def test_the_gemini_bridge_subset_drives_the_pipeline(service, hdt):
     svc = service("--loop", "--bridge")
     source = LeapServiceSource(svc.url)
-    loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
+    loop = make_loop(hdt, Params(), config(input_spec="leap", auto_start=True), source)
     loop.start()
     try:
         wait_following(loop)
@@ -136,7 +137,7 @@ def test_the_service_going_away_holds_the_arm_and_its_return_locks_it(service, h
     port = free_port()
     svc = service("--loop", port=port)
     source = LeapServiceSource(svc.url)
-    loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
+    loop = make_loop(hdt, Params(), config(input_spec="leap", auto_start=True), source)
     loop.start()
     try:
         wait_following(loop)
@@ -269,7 +270,7 @@ def test_a_hostile_service_neither_stalls_the_loop_nor_ends_the_input(leap_dir, 
     good = [t.raw for t in load_leap_recording(leap_dir / RECORDING)[:150]]
     svc = HostileService(_hostile_frames(), good)
     source = LeapServiceSource(svc.url)
-    loop = make_loop(hdt, Params(), RunOptions(input_spec="leap", auto_start=True), source)
+    loop = make_loop(hdt, Params(), config(input_spec="leap", auto_start=True), source)
     loop.start()
     try:
         # Through every bad message, good frames keep coming: the arm follows them.

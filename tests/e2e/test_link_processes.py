@@ -22,9 +22,10 @@ from console.params import Params
 from console.pipeline.states import State
 from console.recording.recorded_run import RecordedRun, Track
 from console.robots.paths import REPO_ROOT
-from console.ui.app import ConsoleApp, UiOptions
+from console.ui.app import ConsoleApp
 from console.web.ports import free_port
 from tests.browser_tabs import VIEW, wait_for
+from tests.consoles import config
 from tests.processes import Proc
 
 LINK_TIMEOUT_S = 0.5
@@ -193,9 +194,8 @@ def test_arm_sim_help_and_bad_loss():
 def test_the_browser_shows_a_lost_link_in_red_and_clears_it(browser, tmp_path, hdt):
     port = free_port()
     sim = arm_sim(port)
-    app = ConsoleApp(hdt, Params(), "gizmo", UiOptions(
-        port=free_port(), auto_start=False, sessions=tmp_path, camera_port=free_port(),
-        watch_port=free_port(),
+    app = ConsoleApp(hdt, Params(), config(input_spec="gizmo", port=free_port(), auto_start=False,
+        sessions=tmp_path, camera_port=free_port(), watch_port=free_port(),
         zenoh=ZenohOptions(connect=(f"tcp/127.0.0.1:{port}",))))
     try:
         page = browser.new_page(viewport=VIEW)

@@ -21,7 +21,7 @@ from console.pipeline.controller import Command
 from console.pipeline.states import State
 from console.recording.recorded_run import RecordedRun
 from console.robots import load_robot
-from console.runner import LoopSpec, RunOptions
+from console.runner import LoopSpec
 from console.runtime import inbox
 from console.runtime.loop_process import LoopProcess, LoopProcessError
 from console.runtime.priority import LOOP_NICE
@@ -32,7 +32,7 @@ from console.runtime.snapshot_channel import (
     buffer_size,
 )
 from console.web.ports import free_port, spare_port_args
-from tests.consoles import eventually, running_console, signed_in, state, tab
+from tests.consoles import config, eventually, running_console, signed_in, state, tab
 from tests.processes import Proc
 
 pytestmark = pytest.mark.process
@@ -79,7 +79,8 @@ def test_a_snapshot_too_large_for_its_slot_is_refused():
 @pytest.fixture()
 def loop_process():
     robot = load_robot("hdt_adroit")
-    lp = LoopProcess(LoopSpec(robot.settings, Params(), RunOptions(input_spec="gizmo")))
+    lp = LoopProcess(LoopSpec(robot.settings, Params(), config(
+        input_spec="gizmo")))
     try:
         yield lp
     finally:
@@ -154,7 +155,8 @@ def test_the_gizmo_drives_the_arm_in_the_loop_process(loop_process):
 def test_a_loop_that_cannot_start_says_why(tmp_path):
     robot = load_robot("hdt_adroit")
     with pytest.raises(LoopProcessError, match="no such recording"):
-        LoopProcess(LoopSpec(robot.settings, Params(), RunOptions(input_spec="replay:nope")))
+        LoopProcess(LoopSpec(robot.settings, Params(), config(
+            input_spec="replay:nope")))
 
 
 def test_a_stalled_ui_costs_the_loop_no_tick_and_catches_up(tmp_path):
@@ -286,7 +288,7 @@ def test_each_new_camera_frame_is_posted_and_a_reader_that_stopped_costs_the_loo
     channel = CameraChannel(ctx.RawArray("B", camera_slot_size()), ready_out)
     robot = load_robot("hdt_adroit")
     lp = LoopProcess(LoopSpec(robot.settings, Params(),
-                              RunOptions(input_spec="demo", sim="mujoco", camera=True)),
+                              config(input_spec="demo", sim="mujoco", camera=True)),
                      camera=channel)
     try:
         reader = SnapshotReader(channel.slot, CAMERA_SLOT_BYTES)
