@@ -64,17 +64,16 @@ run: setup
 headless: setup
 	$(PY) -m console --headless --input demo --auto-start --duration 20
 
-# The unit, slow and socket tests on two workers, with the two-minute link soak (wall-clock
-# time, little CPU) beside them; then the process and browser tests one at a time (two at
-# once on a 2-core machine miss their timing: docs/decisions/0006).
+# Every test on two workers (pytest-xdist): the process and browser tests first, the
+# unit, slow and socket tests filling in beside them; the two-minute link soak
+# (wall-clock time, little CPU) beside it all (docs/decisions/0006).
 # CONSOLE_UNIT_GUARD: an unmarked test that opens a socket fails, named (docs/testing.md).
 UNIT := not browser and not process
 test: setup browser lint docs
 	@$(PY) -m pytest -q -p no:cacheprovider -m soak > .soak.log 2>&1 & soak=$$!; \
-	CONSOLE_UNIT_GUARD=1 $(PY) -m pytest -q -n 2 -m "$(UNIT)"; unit=$$?; \
+	CONSOLE_UNIT_GUARD=1 $(PY) -m pytest -q -n 2 -m "not soak"; tested=$$?; \
 	wait $$soak; soaked=$$?; echo "--- the link soak:"; tail -n 30 .soak.log; \
-	test $$unit -eq 0 -a $$soaked -eq 0
-	$(PY) -m pytest -q -m "(browser or process) and not soak"
+	test $$tested -eq 0 -a $$soaked -eq 0
 
 # The quick inner loop (about a minute): unit and property tests, no sockets or processes,
 # the properties on a tenth of their draws.

@@ -113,6 +113,21 @@ def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
     return out
 
 
+def _until_moving(page, recorder: WsRecorder, timeout_s: float = START_TIMEOUT_S,
+                  settle_s: float = 1.0) -> None:
+    """Until the tab shows the arm moving (its first probe update: the page is loaded,
+    in control and seen, and the demo runs), then ``settle_s`` more; what came is
+    dropped. A busy machine takes longer to get there, not a shorter window."""
+    end = time.perf_counter() + timeout_s
+    while time.perf_counter() < end:
+        page.wait_for_timeout(250)
+        if _probes(recorder):
+            page.wait_for_timeout(settle_s * 1e3)
+            recorder.take()
+            return
+    raise RuntimeError(f"the browser's tab showed no moving arm within {timeout_s:g} s")
+
+
 def _watch(page, recorder: WsRecorder, seconds: float,
            read: Any = _probes) -> list[tuple[float, float]]:
     probes: list[tuple[float, float]] = []
@@ -171,8 +186,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
                 recorder = WsRecorder(page)
                 page.goto(f"http://127.0.0.1:{port}")
-                page.wait_for_timeout(4000)  # connect, load the scene, settle
-                recorder.take()
+                _until_moving(page, recorder)  # connected, the scene in, the arm moving
                 t = time.perf_counter()
                 probes += _watch(page, recorder, seconds)
                 windows.append(("browser", t, time.perf_counter()))
