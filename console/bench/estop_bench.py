@@ -216,6 +216,20 @@ def _run_frozen(robot: Robot, presses: int) -> dict[str, Any]:
                 console.kill()
 
 
+FLOOD_UNDER_WAY_TRIES = 1000
+FLOOD_START_TIMEOUT_S = 60.0
+
+
+def _until_flooding(counts: Any, flooder: Any) -> None:
+    """Until the flooding process has sent its first thousand tries (a spawned process
+    takes seconds to start on a busy machine); RuntimeError if it never gets there."""
+    deadline = time.perf_counter() + FLOOD_START_TIMEOUT_S
+    while counts[0] < FLOOD_UNDER_WAY_TRIES:
+        if not flooder.is_alive() or time.perf_counter() > deadline:
+            raise RuntimeError(f"the flood did not get under way ({counts[0]} tries sent)")
+        time.sleep(0.05)
+
+
 def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
     token = secrets.token_urlsafe(12)
     with tempfile.TemporaryDirectory() as tmp:
@@ -239,7 +253,8 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
                     flooder = mp.get_context("spawn").Process(
                         target=_flood, args=(app.url, seconds, sockets, counts), daemon=True)
                     flooder.start()
-                    time.sleep(3.0)  # the flood under way
+                    started = time.perf_counter()
+                    _until_flooding(counts, flooder)
                 field_s = _sign_in_field_s(app)
                 latencies = []
                 for _ in range(presses):
@@ -249,11 +264,12 @@ def _run(robot: Robot, presses: int, sockets: int) -> dict[str, Any]:
                 phase_result: dict[str, Any] = {"estop": _figures(latencies),
                                                 "sign_in_field_ms": round(field_s * 1e3, 1)}
                 if flooder is not None:
+                    flooded_s = time.perf_counter() - started
                     flooder.terminate()
                     flooder.join(5)
                     phase_result.update({
                         "tries_sent": int(counts[0]),
-                        "tries_per_s": round(counts[0] / seconds, 1),
+                        "tries_per_s": round(counts[0] / flooded_s, 1),
                         "connections_refused": int(counts[1]),
                         "tries_judged": app.probe.sign_in_failures - failures_before,
                         "tries_locked_out": app.probe.sign_in_tries_refused,

@@ -44,6 +44,7 @@ from console.web.ports import free_port, spare_port_args
 
 PROBE = "/latency_probe"
 START_TIMEOUT_S = 60.0
+BENCH_VIEW_TIMEOUT_S = 5.0
 
 
 def machine_stalls(seconds: float, threshold_s: float) -> dict[str, float]:
@@ -62,9 +63,13 @@ def machine_stalls(seconds: float, threshold_s: float) -> dict[str, float]:
 def _start_console(robot: Robot, port: int, rate_hz: float, report: Path,
                    extra: list[str] | None = None) -> tuple[subprocess.Popen, int]:
     """The console process, and its control loop's process id."""
+    # The tab counts as unseen only after 5 s (as in the browser tests): this machine
+    # draws it in software, a busy one shows state up to about a second old, and a held
+    # arm gives the probe nothing to time.
     cmd = [sys.executable, "-m", "console", "--robot", robot.name, "--input", "demo",
            "--port", str(port), "--rate", str(rate_hz), "--report", str(report),
-           *spare_port_args(), *(extra or [])]
+           "--set", f"view_timeout_s={BENCH_VIEW_TIMEOUT_S:g}", *spare_port_args(),
+           *(extra or [])]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + START_TIMEOUT_S
     assert proc.stdout is not None
@@ -206,7 +211,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
     data = _read_report(report)
     os.unlink(report)
     if not probes:
-        raise RuntimeError("the browser received no scene updates")
+        raise RuntimeError("the browser received no scene updates in which the arm moved")
     t0 = data["t0_perf"]
     per_run = []
     for phase, a, b in windows:
