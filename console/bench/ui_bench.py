@@ -2,11 +2,12 @@
 how long does a command take to reach the browser's scene?
 
 The console runs as a user runs it, in its own process (``python -m console``, demo
-operator driving the arm); Chromium connects through Playwright from this process. The
-console's UI thread stamps the loop time of each drawn tick that moved the arm onto a
-hidden scene node (``/latency_probe``); for every update of that node the browser
-receives, latency =
-arrival time - that tick's time, both on the machine's monotonic clock. Arrivals come
+operator driving the arm); Chromium connects through Playwright from this process. With
+every draw the console's UI thread sends each tab its stamp of what it shows (the drawn
+tick's time, last in the draw, after the scene's and the panel's updates; the tab's watch
+reads it); for every stamp the browser receives, latency = arrival time - that tick's
+time, both on the machine's monotonic clock. (No scene node of its own: any scene update
+makes a tab draw its 3D view again.) Arrivals come
 through Playwright's relay from the browser, so they are upper bounds. The loop's own
 tick log (written on exit) gives its rate and late ticks over the same window. First, a
 bare Python loop reads the clock for a few seconds to count the machine's own stalls, and
@@ -16,8 +17,7 @@ by side against what the machine does to any program and to the console on its o
 The control loop runs in its own process (``console.runtime.loop_process``), so the
 browser's work in the UI process cannot hold it up. Two faults are injected: the UI
 process stopped (SIGSTOP) for 300 ms while the browser watches (late ticks over the
-stall, and how long until the browser is shown the newest tick again, read from the
-tab's own stamp of what it shows, as the arm may hold after the stall), and the loop
+stall, and how long until the browser is shown the newest tick again), and the loop
 process killed (how long until the browser is sent the red banner).
 """
 
@@ -42,7 +42,6 @@ from console.robots.config import Robot
 from console.runtime.loop import LATE_FRACTION
 from console.web.ports import free_port, spare_port_args
 
-PROBE = "/latency_probe"
 START_TIMEOUT_S = 60.0
 BENCH_VIEW_TIMEOUT_S = 5.0
 
@@ -64,8 +63,8 @@ def _start_console(robot: Robot, port: int, rate_hz: float, report: Path,
                    extra: list[str] | None = None) -> tuple[subprocess.Popen, int]:
     """The console process, and its control loop's process id."""
     # The tab counts as unseen only after 5 s (as in the browser tests): this machine
-    # draws it in software, a busy one shows state up to about a second old, and a held
-    # arm gives the probe nothing to time.
+    # draws it in software, a busy one shows state up to about a second old, and the arm
+    # would hold: the windows would time a still scene.
     cmd = [sys.executable, "-m", "console", "--robot", robot.name, "--input", "demo",
            "--port", str(port), "--rate", str(rate_hz), "--report", str(report),
            "--set", f"view_timeout_s={BENCH_VIEW_TIMEOUT_S:g}", *spare_port_args(),
@@ -90,17 +89,6 @@ def _late_in(data: dict, w0: float, w1: float) -> tuple[int, int]:
             int(np.count_nonzero((late >= w0) & (late <= w1))))
 
 
-def _probes(recorder: WsRecorder) -> list[tuple[float, float]]:
-    """The latency probe's updates: (arrival, the tick's loop time). Stamped when the arm
-    moved with that tick."""
-    out = []
-    for arrival, messages in recorder.take():
-        for m in messages:
-            if m.get("type") == "SetPositionMessage" and m.get("name") == PROBE:
-                out.append((arrival, float(m["position"][0])))
-    return out
-
-
 SHOWN = re.compile(r'data-console-shown="([0-9.]+)"')
 
 
@@ -118,29 +106,28 @@ def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
     return out
 
 
-def _until_moving(page, recorder: WsRecorder, timeout_s: float = START_TIMEOUT_S,
-                  settle_s: float = 1.0) -> None:
-    """Until the tab shows the arm moving (its first probe update: the page is loaded,
-    in control and seen, and the demo runs), then ``settle_s`` more; what came is
-    dropped. A busy machine takes longer to get there, not a shorter window."""
+def _until_shown(page, recorder: WsRecorder, timeout_s: float = START_TIMEOUT_S,
+                 settle_s: float = 1.0) -> None:
+    """Until the tab is shown the console's draws (its first stamp: the page is loaded and
+    connected), then ``settle_s`` more; what came is dropped. A busy machine takes longer
+    to get there, not a shorter window."""
     end = time.perf_counter() + timeout_s
     while time.perf_counter() < end:
         page.wait_for_timeout(250)
-        if _probes(recorder):
+        if _shown(recorder):
             page.wait_for_timeout(settle_s * 1e3)
             recorder.take()
             return
-    raise RuntimeError(f"the browser's tab showed no moving arm within {timeout_s:g} s")
+    raise RuntimeError(f"the browser's tab was shown no draw within {timeout_s:g} s")
 
 
-def _watch(page, recorder: WsRecorder, seconds: float,
-           read: Any = _probes) -> list[tuple[float, float]]:
-    probes: list[tuple[float, float]] = []
+def _watch(page, recorder: WsRecorder, seconds: float) -> list[tuple[float, float]]:
+    draws: list[tuple[float, float]] = []
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         page.wait_for_timeout(250)
-        probes += read(recorder)
-    return probes
+        draws += _shown(recorder)
+    return draws
 
 
 def _read_report(path: Path) -> dict:
@@ -178,8 +165,8 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
     report = Path(tempfile.mkdtemp()) / "report.json"
     proc, _loop_pid = _start_console(robot, port, rate_hz, report)
     windows: list[tuple[str, float, float]] = []  # (phase, perf start, perf end)
-    probes: list[tuple[float, float]] = []  # (arrival perf time, tick loop time)
-    stall: dict[str, Any] = {}  # stopped, resumed (perf times); after: the probes
+    draws: list[tuple[float, float]] = []  # (arrival, the drawn tick's time), perf clock
+    stall: dict[str, Any] = {}  # stopped, resumed (perf times); after: the draws
     try:
         time.sleep(2.0)  # the console settles (robot loaded, loop and UI thread running)
         with sync_playwright() as pw:
@@ -191,9 +178,9 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
                 recorder = WsRecorder(page)
                 page.goto(f"http://127.0.0.1:{port}")
-                _until_moving(page, recorder)  # connected, the scene in, the arm moving
+                _until_shown(page, recorder)  # connected, the scene in, draws arriving
                 t = time.perf_counter()
-                probes += _watch(page, recorder, seconds)
+                draws += _watch(page, recorder, seconds)
                 windows.append(("browser", t, time.perf_counter()))
                 if len(windows) == 2 * runs:  # the last run: the UI process stalls
                     os.kill(proc.pid, signal.SIGSTOP)
@@ -201,8 +188,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
                     time.sleep(stall_s)
                     os.kill(proc.pid, signal.SIGCONT)
                     resumed = time.perf_counter()
-                    # (the arm may hold after the stall: the tab's stamp, not the probe)
-                    after = _watch(page, recorder, 2.0, _shown)
+                    after = _watch(page, recorder, 2.0)
                     stall = {"stopped": stopped, "resumed": resumed, "after": after}
                 page.close()
             browser.close()
@@ -210,8 +196,8 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
         _stop(proc)
     data = _read_report(report)
     os.unlink(report)
-    if not probes:
-        raise RuntimeError("the browser received no scene updates in which the arm moved")
+    if not draws:
+        raise RuntimeError("the browser received no draws")
     t0 = data["t0_perf"]
     per_run = []
     for phase, a, b in windows:
@@ -219,7 +205,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
         per_run.append({"phase": phase, "seconds": round(b - a, 2), "ticks": n,
                         "loop_hz": round(n / (b - a), 2),
                         "late_tick_fraction": round(late / n, 5) if n else None})
-    lat = np.array([arrival - (t0 + t) for arrival, t in probes]) * 1e3
+    lat = np.array([arrival - shown for arrival, shown in draws]) * 1e3
     result: dict = {
         "robot": robot.name, "window_s": seconds, "runs": per_run,
         "late_tick_fraction_with_browser": [r["late_tick_fraction"] for r in per_run

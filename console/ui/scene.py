@@ -179,12 +179,6 @@ class ConsoleScene:
                                            colors=(255, 160, 40), point_size=0.008,
                                            point_shape="circle")
         self._trail: deque[np.ndarray] = deque(maxlen=TRAIL_POINTS)
-        # Carries the loop time of the tick drawn last whenever the arm moved with it, for
-        # the latency benchmark. Only then: any scene update makes every tab draw its 3D
-        # view again, and viser draws an unchanged scene about once a second. (Stamped on
-        # every draw, it kept an idle tab drawing at 30 Hz: on a machine without a GPU, 1.2
-        # of 2 cores in Chromium's GPU process, measured 2026-12-22.)
-        self.probe = scene.add_frame("/latency_probe", show_axes=False, visible=False)
         self._last_q: np.ndarray | None = None
         self.ghost.show_visual = False  # until the measured arm differs from the command
         self._ghost_shown = False
@@ -377,5 +371,3 @@ class ConsoleScene:
                 self._trail.append(ee.translation.copy())
                 self.trail.points = np.array(self._trail)
             self._draw_too_close(tick, too_close_m)
-            if moved:
-                self.probe.position = (tick.time_s, 0.0, 0.0)

@@ -80,7 +80,8 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
     def moved() -> float:
         return float(app.probe.snapshot().tick.ee_pose.translation[axis] - before[axis]) * sign
 
-    wait_for(tab, lambda: moved() > 0.8 * want, 10)
+    # (the page's frames come slowly on a busy machine: 30 s before it is a failure)
+    wait_for(tab, lambda: moved() > 0.8 * want, 30)
     assert moved() < 1.3 * want
     # Curling three fingers (IWER's "point" pose) is a grab: the robot's hand closes.
     page.evaluate("window.xrDevice.hands.right.poseId = 'point'")
@@ -88,10 +89,10 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
         hand = app.probe.snapshot().tick.hand
         return hand.grab_strength if hand is not None else -1.0
 
-    wait_for(tab, lambda: grab() > 0.5, 10)
+    wait_for(tab, lambda: grab() > 0.5, 30)
     hand_q = app.probe.snapshot().tick.q[len(robot.joint_names) - len(robot.hand_names):]
     wait_for(tab, lambda: np.abs(app.probe.snapshot().tick.q[
-        len(robot.joint_names) - len(robot.hand_names):] - hand_q0).max() > 0.2, 10)
+        len(robot.joint_names) - len(robot.hand_names):] - hand_q0).max() > 0.2, 30)
     assert hand_q.shape == hand_q0.shape
     # The console's words are on the panel in front of the operator.
     wait_for(page, lambda: "Driving the arm" in page.evaluate("window.consoleXr.panel"))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import re
 import time
 
@@ -14,6 +15,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
 from console.pipeline.states import State
+from console.web.limits import FREE_TRIES, LOCKOUT_INIT_S
 from console.web.ports import free_port
 from tests.consoles import (
     TOKEN,
@@ -138,8 +140,13 @@ def test_guessing_the_pages_key_locks_the_address_out(tmp_path):
             except InvalidStatus as exc:
                 assert exc.response.status_code == 429
                 locked += 1
-        assert time.monotonic() - t0 < 60
-        assert closed == 3 and locked == 197
+        elapsed = time.monotonic() - t0
+        assert elapsed < 60
+        # Three free tries, then one more each time a lockout (2 s, doubling) ran out while
+        # the guesses went on: none on a quick machine, one or two on a busy one.
+        expired = math.floor(math.log2(elapsed / LOCKOUT_INIT_S + 1))
+        assert FREE_TRIES <= closed <= FREE_TRIES + expired and closed + locked == 200, \
+            (closed, locked, elapsed)
         with pytest.raises(InvalidStatus):  # locked out: the right key is not judged
             connect(f"ws://{host}:{web_port}/hand?key={key}", origin=origin, open_timeout=5)
         assert state(app) is State.WAITING and counts(app)["frames"] == 0

@@ -42,9 +42,9 @@ def test_ui_bench_runs_a_real_browser_against_a_real_console_process():
                           text=True, timeout=400)
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    # The probe's updates reached the browser: one per draw in which the arm moved (the
-    # demo's arm waits for the tab, and comes back locked after a stall).
-    assert out["scene_updates"] > 10
+    # The draws reached the browser: one stamp per draw, 30 a second (two 3 s windows:
+    # about 180; at least a third of them on a busy machine).
+    assert out["scene_updates"] > 60
     assert 0 < out["scene_latency_ms_median"] <= out["scene_latency_ms_p90"]
     # Without and with the browser, side by side, twice.
     assert [r["phase"] for r in out["runs"]] == ["alone", "browser"] * 2

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -59,7 +60,7 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
         tmp_path, hdt):
     port = free_port()
     sim = arm_sim(port)
-    run = console(port, tmp_path, 24.0)
+    run = console(port, tmp_path, 300.0)  # stopped by SIGINT once it has resumed
     try:
         started = run.wait_for("-> running", 30)
         # The demo hand holds at the left buoy from 7 s to 17 s: kill the arm there.
@@ -68,6 +69,11 @@ def test_arm_killed_and_restarted_lost_within_the_timeout_resumes_through_the_lo
         run.wait_for("-> link_lost", 5)
         time.sleep(1.0)
         sim = arm_sim(port)  # a fresh arm, back at its initial pose
+        # Back through the lock (a fresh arm-sim takes seconds to start on a busy machine;
+        # the demo hand then has to come to the sphere), and a moment of running after it.
+        run.wait_for("locked -> running", 120)
+        time.sleep(1.0)
+        run.p.send_signal(signal.SIGINT)
         assert run.finish(60) == 0, "\n".join(run.lines)
     finally:
         sim.kill()

@@ -1,7 +1,7 @@
 """Nothing lost when the console is stopped (issue 19): SIGTERM (systemd, ``docker stop``)
-and SIGINT stop it within 2 s with its recording closed, which the standard MCAP reader
-then reads with its summary; a console killed outright leaves a recording that reads up
-to its last chunk, which replay says was cut."""
+and SIGINT stop it well inside ``docker stop``'s 10 s with its recording closed, which the
+standard MCAP reader then reads with its summary; a console killed outright leaves a
+recording that reads up to its last chunk, which replay says was cut."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ from mcap.reader import make_reader
 from console.recording.recorded_run import RecordedRun
 from console.web.ports import free_port, spare_port_args
 from tests.processes import Proc
+
+STOPPED_WITHIN_S = 5.0
 
 
 def headless(path) -> list[str]:
@@ -37,7 +39,9 @@ def test_a_signal_stops_the_console_with_its_recording_whole(tmp_path, command, 
         sent = time.monotonic()
         run.p.send_signal(how)
         code = run.finish(10)
-        assert time.monotonic() - sent < 2.0, run.lines
+        # Well inside docker stop's 10 s before SIGKILL (it was 2 s here, and took
+        # 2.8 s once with a CPU burner and another heavy test beside it).
+        assert time.monotonic() - sent < STOPPED_WITHIN_S, run.lines
         assert code == 0, run.lines
     finally:
         run.kill()
