@@ -20,13 +20,15 @@ SOFTWARE_VIEW = Params(view_timeout_s=5.0)
 GIZMO_SCALE = 0.25  # the scene's transform-controls scale
 
 
-def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0) -> None:
-    """Poll predicate while the page keeps running (Playwright's own wait pumps events)."""
+def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 5.0,
+             said: Callable[[], str] | None = None) -> None:
+    """Poll predicate while the page keeps running (Playwright's own wait pumps events);
+    ``said``: what the failure should tell besides."""
     for _ in range(int(timeout_s / 0.05)):
         if predicate():
             return
         page.wait_for_timeout(50)
-    assert predicate(), "condition not met in time"
+    assert predicate(), "condition not met in time" + (f": {said()}" if said else "")
 
 
 def wait_seen(page, app: ConsoleApp, timeout_s: float = 30.0) -> None:

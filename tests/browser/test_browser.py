@@ -332,7 +332,13 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     # Back down: the hold ends and the red goes.
     app.move_gizmo(here)
     wait_for(page, lambda: not app.probe.snapshot().tick.collision_held, 10)
-    wait_for(page, lambda: not app.scene.links_shown_too_close(), 30)
+    # (It failed once with a CPU burner beside make test: what was left, said.)
+    def left() -> str:
+        tick = app.probe.snapshot().tick
+        return (f"{app.scene.links_shown_too_close()} still red; {tick.state}: "
+                f"{tick.message!r}, tool at {tick.ee_pose.translation}")
+
+    wait_for(page, lambda: not app.scene.links_shown_too_close(), 30, left)
     wait_for(page, lambda: not edges.visible, 10)
 
 
