@@ -218,7 +218,6 @@ def page_key(args: argparse.Namespace) -> str | None:
     then sit in the page's address (and the browser's history)."""
     from console.web.origin import is_loopback
 
-    access_token(args)  # (a short --token is still an error)
     if args.token is None and is_loopback(args.host):
         return None
     return secrets.token_urlsafe(16)
@@ -260,7 +259,7 @@ def console_config(args: argparse.Namespace, *, browser: bool,
     """The one configuration the command line gives (``console.config``), read once: for
     the browser console (``browser``) or a headless run. ValueError (a short token, TLS
     files that cannot be used, ...) with the reason."""
-    token = access_token(args)
+    token = access_token(args)  # (a short --token is an error here, headless too)
     web = WebConfig(
         host=args.host, port=args.port, web_port=args.web_port, camera_port=args.camera_port,
         # Headless, nobody watches the arm, and a web page needs the run's own key.

@@ -26,7 +26,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -40,6 +39,7 @@ import numpy as np
 from console.bench.browser import WsRecorder, launch
 from console.robots.config import Robot
 from console.runtime.loop import LATE_FRACTION
+from console.ui.tabs import shown_time
 from console.web.ports import free_port, spare_port_args
 
 START_TIMEOUT_S = 60.0
@@ -89,9 +89,6 @@ def _late_in(data: dict, w0: float, w1: float) -> tuple[int, int]:
             int(np.count_nonzero((late >= w0) & (late <= w1))))
 
 
-SHOWN = re.compile(r'data-console-shown="([0-9.]+)"')
-
-
 def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
     """The stamp of what the tab is shown, redrawn with every draw whether or not the arm
     moved: (arrival, the tick's time on the machine's monotonic clock)."""
@@ -100,9 +97,9 @@ def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
         for m in messages:
             content = (m.get("updates") or {}).get("content") \
                 if m.get("type") == "GuiUpdateMessage" else None
-            found = SHOWN.search(content) if isinstance(content, str) else None
-            if found is not None:
-                out.append((arrival, float(found.group(1))))
+            shown = shown_time(content) if isinstance(content, str) else None
+            if shown is not None:
+                out.append((arrival, shown))
     return out
 
 

@@ -30,6 +30,7 @@ from websockets.sync.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 from console.bench.browser import decode_frame
+from console.ui.tabs import shown_time
 
 
 def encode(message: vm.Message) -> bytes:
@@ -37,7 +38,6 @@ def encode(message: vm.Message) -> bytes:
 
 
 WATCH_CONFIG = re.compile(r"const CONFIG = (\{.*?\});")
-SHOWN = re.compile(r'data-console-shown="([0-9.eE+-]+)"')
 WATCH_EVERY_S = 0.1
 
 
@@ -255,9 +255,9 @@ class ViserWire:
         """The stamp of the snapshot this tab was last sent (``data-console-shown``)."""
         with self._lock:
             for el in self.gui.values():
-                found = SHOWN.search(str(el["props"].get("content", "")))
-                if found is not None:
-                    return float(found.group(1))
+                shown = shown_time(str(el["props"].get("content", "")))
+                if shown is not None:
+                    return shown
         return None
 
     def click(self, label: str) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -134,6 +135,16 @@ def shown_stamp(snap: Snapshot) -> str:
     machine's monotonic clock (so a tab still showing an earlier loop's tick reports an
     old time, never a fresh one)."""
     return f'<span data-console-shown="{snap.t0_perf + snap.tick.time_s:.4f}"></span>'
+
+
+SHOWN_STAMP = re.compile(r'data-console-shown="([0-9.eE+-]+)"')
+
+
+def shown_time(content: str) -> float | None:
+    """The tick time in a ``shown_stamp`` (as ``web_assets/watch.js`` reads it from the
+    page); None when the content carries none."""
+    found = SHOWN_STAMP.search(content)
+    return float(found.group(1)) if found is not None else None
 
 
 def watch_script(url: str, key: str) -> str:
