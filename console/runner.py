@@ -64,6 +64,16 @@ def demo_for_trial(robot: Robot, trial: TrialSpec, scale_m_per_mm: float) -> Scr
                                 scale_m_per_mm))
 
 
+# The inputs a loop is built from by name (``loop_source``): besides these, ``replay:FILE``.
+LIVE_INPUTS = ("gizmo", "demo", "leap", "webcam", "gamepad", "xr")
+
+
+def input_names() -> list[str]:
+    """Every input the console offers by name: the live ones, then each recording that
+    comes with the console as ``replay:NAME``."""
+    return [*LIVE_INPUTS, *(f"replay:{name}" for name in bundled_recordings())]
+
+
 def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
                 leap_url: str = LEAP_URL, web_host: str = "127.0.0.1",
                 web_port: int = WEB_PORT, web_key: str | None = None,

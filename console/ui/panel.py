@@ -23,11 +23,11 @@ import viser.uplot as uplot
 
 from console.camera.overlay import CameraOverlay
 from console.camera.server import TabCamera
-from console.inputs.replay import bundled_recordings
 from console.params import PRESETS, Params, load_params, preset_name, save_params
 from console.pipeline.collision import KEEP_OUT_PREFIX, KeepOutBox
 from console.pipeline.controller import Command
 from console.pipeline.states import HOMES, PAUSES, RESETS, STARTS, State, input_kind
+from console.runner import input_names
 from console.runtime.loop import Snapshot
 from console.ui.actions import ConsoleActions
 from console.ui.alerts import STATE_TITLES, alert_html, set_content
@@ -56,8 +56,7 @@ def settings_file(folder: Path, name: str) -> Path:
 
 
 def input_choices(current: str) -> list[str]:
-    choices = ["gizmo", "demo", "leap", "webcam", "gamepad", "xr"]
-    choices += [f"replay:{name}" for name in bundled_recordings()]
+    choices = input_names()
     if current not in choices:
         choices.append(current)
     return choices
