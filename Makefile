@@ -13,17 +13,20 @@ setup: $(STAMP) $(VENDOR) $(IK_COMPILED) gl
 
 # Every package at the version in requirements.lock (what CI got), then the project itself;
 # again only when the lock or the project's dependency list changes. `make lock` renews it.
+# pip installs uv at the lock's version, and uv the rest: 11 s against pip's 70 s from a
+# fresh clone here (docs/decisions/0005).
+UV := $(VENV)/bin/uv
 $(STAMP): pyproject.toml requirements.lock
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.lock
-	$(PY) -m pip install --quiet --no-deps -e .
+	$(PY) -m pip install --quiet "$$(grep -m1 '^uv==' requirements.lock)"
+	$(UV) pip install --python $(PY) --quiet -r requirements.lock
+	$(UV) pip install --python $(PY) --quiet --no-deps -e .
 	touch $(STAMP)
 
 # The lock, resolved again from pyproject.toml (newest versions allowed; then make test).
 lock: $(STAMP)
-	$(PY) -m uv pip compile pyproject.toml --extra test --extra docs --python-version 3.11 \
+	$(UV) pip compile pyproject.toml --extra test --extra docs --python-version 3.11 \
 		--python-platform x86_64-manylinux_2_28 --upgrade --quiet -o requirements.lock
 
 # The IK's compiled descent (numba), built into its cache beside the source now, so that

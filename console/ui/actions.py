@@ -1,8 +1,8 @@
 """What a tab's panels may ask of the console: one typed interface, not callbacks.
 
-``ConsoleApp`` implements it; a panel holds it with a ``may_act`` check of its own tab
-(only the tab in control acts; the emergency stop is for any signed-in tab). Every
-request goes to the control loop's inbox, where it is checked again.
+``LoopActions`` (``ui.loop_actions``) implements it; a panel holds it with a ``may_act``
+check of its own tab (only the tab in control acts; the emergency stop is for any
+signed-in tab). Every request goes to the control loop's inbox, where it is checked again.
 """
 
 from __future__ import annotations

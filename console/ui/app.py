@@ -12,9 +12,10 @@ pipeline at its own rate; the parts here are
 - the ``Drawer`` (``ui.drawer``): the UI thread, which reads the newest snapshot at 30 Hz
   and draws it, so neither drawing nor viser's work can delay a tick.
 
-Operator actions (``ConsoleActions``), tuning (a whole new ``Params``), keep-out volumes and
-the gizmo's pose go into the loop's inbox; everything a tab shows comes out in the
-snapshot. Tests and benches read the console through ``ConsoleProbe``.
+Operator actions (``ConsoleActions``, as ``ui.loop_actions.LoopActions``), tuning (a
+whole new ``Params``), keep-out volumes and the gizmo's pose go into the loop's inbox;
+everything a tab shows comes out in the snapshot. Tests and benches read the console
+through ``ConsoleProbe``.
 
 Who may do what: viser's server is guarded (``console.web.viser_guard``: the console's own
 origins only, messages rate-limited, no share tunnel), and ``allow`` is its gate: a tab
@@ -29,21 +30,17 @@ import contextlib
 import threading
 from typing import Any
 
-import pinocchio as pin
 import viser
 
 from console.camera.relay import CameraRelay
 from console.config import ConsoleConfig
 from console.foxglove_live import FoxgloveLive, LiveFrame, live_frame
 from console.params import Params
-from console.pipeline.collision import KeepOutBox
-from console.pipeline.controller import Command
 from console.recording.trial_results import TrialResults
 from console.robots.config import Robot
-from console.runtime import inbox
 from console.runtime.control_lease import ControlLease
 from console.ui.drawer import Drawer
-from console.ui.gizmo_drive import put
+from console.ui.loop_actions import LoopActions
 from console.ui.probe import ConsoleProbe
 from console.ui.scene import ConsoleScene, light_scene
 from console.ui.session import ConsoleSession, LoopStarter
@@ -73,6 +70,7 @@ class ConsoleApp:
         self.config = config
         self._lock = threading.RLock()
         self.results = TrialResults(run.sessions)
+        self.actions = LoopActions(self._lock)  # what the panels ask, into the loop's inbox
         # The camera's socket, in a process of its own (console.camera.relay): started
         # now, so that it loads while the loop does; it serves once the loop runs.
         self.camera_socket: CameraRelay | None = None
@@ -107,7 +105,7 @@ class ConsoleApp:
                 TabSettings(run.sessions, run.settings_name, config.loop.auto_start,
                             web.host, web.watch_port, web.allow_origins, web.tls is not None),
                 ControlLease(web.takeover_after_s), self.guard, self.camera_socket,
-                self.results, self, self.restart_loop, self._lock)
+                self.results, self.actions, self.actions.restart_loop, self._lock)
             self.sign_in = SignIn(web.token, self.guard.address_of, self.tabs.signed_in,
                                   self._lock)
             if self.camera_socket is not None:
@@ -115,6 +113,7 @@ class ConsoleApp:
                 self.camera_socket.serve()
             self.supervisor = Supervisor(starter, params, self.server, self.tabs,
                                          self.camera_socket, self.results, run.trial)
+            self.actions.bind(self.supervisor)
             self.supervisor.build(robot, config.loop.input_spec, loop)
             if web.foxglove_port is not None:
                 self.foxglove = self.supervisor.foxglove = FoxgloveLive(
@@ -158,62 +157,6 @@ class ConsoleApp:
     def release_control(self, cid: int) -> None:
         with self._lock:
             self.tabs.release_control(cid)
-
-    # ConsoleActions: what the panels ask (viser's threads) -------------------------------
-
-    @property
-    def params(self) -> Params:
-        return self.supervisor.params
-
-    @property
-    def keep_out(self) -> tuple[KeepOutBox, ...]:
-        return self.supervisor.keep_out
-
-    def command(self, cmd: Command) -> None:
-        self.session.loop.post(inbox.SendCommand(cmd))
-
-    def emergency_stop(self) -> None:
-        """From any signed-in tab, on viser's event loop: straight into the loop's inbox."""
-        self.session.loop.post(inbox.SendCommand(Command.ESTOP))
-
-    def set_params(self, params: Params) -> None:
-        if self.session.loop.post(inbox.SetParams(params)) is None:
-            self.supervisor.params = params
-
-    def set_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
-        """Replace the keep-out volumes: to the control loop, then on screen."""
-        with self._lock:
-            volumes = tuple(volumes)
-            if self.session.loop.post(inbox.SetKeepOut(volumes)) is not None:
-                return
-            self.supervisor.keep_out = volumes
-            self.scene.show_keep_out(volumes)
-            for console in self.tabs:
-                console.panel.show_keep_out(volumes)
-
-    def switch(self, robot_name: str, input_spec: str) -> None:
-        with self._lock:
-            self.supervisor.switch(robot_name, input_spec)
-
-    def restart_loop(self, cid: int | None = None) -> None:
-        with self._lock:
-            self.supervisor.restart(cid)
-
-    def start_trial(self, operator: str) -> None:
-        session = self.session
-        if session.trial_spec is not None:
-            session.trials.start(session.trial_spec, operator)
-
-    def abort_trial(self) -> None:
-        self.session.loop.post(inbox.AbortTrial())
-
-    def move_gizmo(self, pose: pin.SE3) -> None:
-        """Put the target gizmo somewhere, as if the operator had dragged it there."""
-        session = self.session
-        if session.gizmo is not None:
-            session.gizmo.move(pose)
-        else:
-            put(session.scene.gizmo, pose)
 
     # Foxglove and closing ------------------------------------------------------------
 

@@ -156,6 +156,13 @@ class Supervisor:
         self._rebuild(last.robot, last.input_spec, loop, last.gizmo_target)
         log.warning("control loop restarted (%d)", self.loop_restarts)
 
+    def show_keep_out(self, volumes: tuple[KeepOutBox, ...]) -> None:
+        """Volumes the loop took: in force, in the scene and in every tab's panel."""
+        self.keep_out = volumes
+        self.session.scene.show_keep_out(volumes)
+        for console in self._tabs:
+            console.panel.show_keep_out(volumes)
+
     def _failed(self, reason: str) -> None:
         self.loop_down = reason
         log.error("%s", reason)

@@ -224,7 +224,7 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
     here = app.probe.gizmo_target
     # While paused the operator's "hand" wanders off: on resume the arm stays locked.
     away = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.15, 0.05]))
-    app.move_gizmo(away)
+    app.actions.move_gizmo(away)
     page.get_by_role("button", name="Pause / Resume (space)").click()
     wait_for(page, lambda: state(app) is State.LOCKED)
     wait_for(page, lambda: app.scene.lock_sphere.visible)
@@ -232,7 +232,7 @@ def test_the_lock_sphere_shows_while_locked_and_hides_after_unlocking(console):
     wait_for(page, lambda: _greens(page) > before + 300, 10)
     page.wait_for_timeout(300)
     locked = _greens(page)
-    app.move_gizmo(here)  # back over the sphere
+    app.actions.move_gizmo(here)  # back over the sphere
     wait_for(page, lambda: state(app) is State.RUNNING)
     wait_for(page, lambda: not app.scene.lock_sphere.visible)
     wait_for(page, lambda: _greens(page) < locked - 300, 10)
@@ -266,7 +266,7 @@ def test_the_measured_arm_shows_as_a_ghost_while_it_lags_the_command(browser):
         assert not app.scene._ghost_shown  # the arm is still: no ghost
         wait_seen(page, app)  # (S is refused until the tab shows the arm)
         recorder.take()
-        app.command(Command.START)
+        app.actions.command(Command.START)
         # The demo hand sweeps between the buoys (holding at each for up to 10 s); the
         # simulated servos trail the command while it moves.
         wait_for(page, lambda: app.scene._ghost_shown, 30)
@@ -319,7 +319,7 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     wait_for(page, lambda: app.scene.label.text == "RUNNING")
     here = app.probe.gizmo_target
     recorder.take()
-    app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
+    app.actions.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0.0, 0.0, 0.75])))
     wait_for(page, lambda: app.probe.snapshot().tick.collision_held, 30)
     wait_for(page, lambda: len(app.scene.links_shown_too_close()) > 0, 5)
     wait_for(page, lambda: page.get_by_text("Holding:").count() > 0, 5)
@@ -330,7 +330,7 @@ def test_driving_the_arm_into_the_vehicle_holds_it_and_shows_the_parts_in_red(co
     assert any(m.get("name") == "/base/keep_out/vehicle" and "color" in str(m) for m in msgs)
     assert edges.visible and faces.visible
     # Back down: the hold ends and the red goes.
-    app.move_gizmo(here)
+    app.actions.move_gizmo(here)
     wait_for(page, lambda: not app.probe.snapshot().tick.collision_held, 10)
     # (It failed once with a CPU burner beside make test: what was left, said.)
     def left() -> str:
@@ -363,11 +363,11 @@ def test_a_trial_from_the_panel_is_timed_kept_rated_and_exported(browser, tmp_pa
         page.get_by_text("Buoy trial").click()
         wait_for(page, lambda: page.get_by_text("to left buoy").count() > 0, 5)
         here = app.probe.gizmo_target
-        app.move_gizmo(pin.SE3(here.rotation, np.array(spec.left.centre_m)))
+        app.actions.move_gizmo(pin.SE3(here.rotation, np.array(spec.left.centre_m)))
         wait_for(page, lambda: page.get_by_text("Holding the left buoy").count() > 0, 20)
         assert "left" in app.scene.buoys_touched()
         wait_for(page, lambda: app.probe.snapshot().trial.phase.value == "to right buoy", 10)
-        app.move_gizmo(pin.SE3(here.rotation, np.array(spec.right.centre_m)))
+        app.actions.move_gizmo(pin.SE3(here.rotation, np.array(spec.right.centre_m)))
         wait_for(page, lambda: len(app.results.records) == 1, 30)
         kept = app.results.records[0]
         assert kept.outcome == "completed" and kept.operator == "ann" and kept.input == "gizmo"

@@ -152,7 +152,7 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         wait_for(a, lambda: app.probe.holder is None)
         wait_for(a, lambda: state(app) is State.PAUSED)
         here = app.probe.gizmo_target
-        app.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
+        app.actions.move_gizmo(pin.SE3(here.rotation, here.translation + np.array([0, 0.1, 0])))
         b.get_by_role("button", name="Take control").click()
         wait_for(b, lambda: app.probe.holder == cid_b)
         # Everyone is told (a notification that closes itself after 6 s: look at once).
@@ -160,7 +160,7 @@ def test_control_passes_on_release_and_after_a_closed_tab_times_out_and_locks(br
         wait_for(b, lambda: state(app) is State.LOCKED)
         b.wait_for_timeout(500)
         assert state(app) is State.LOCKED
-        app.move_gizmo(here)
+        app.actions.move_gizmo(here)
         wait_for(b, lambda: state(app) is State.RUNNING)
         # B's panel acts (Pause is what acts while running; Start only while waiting).
         pause = "Pause / Resume (space)"

@@ -75,7 +75,7 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
                              p.set(p.x + 0.02, p.y, p.z); }""")
     axis = robot.settings.axis_map.position_from.index("x")
     sign = robot.settings.axis_map.position_sign[axis]
-    want = 20.0 * app.params.scale_m_per_mm  # metres of tool per mm of hand
+    want = 20.0 * app.actions.params.scale_m_per_mm  # metres of tool per mm of hand
 
     def moved() -> float:
         return float(app.probe.snapshot().tick.ee_pose.translation[axis] - before[axis]) * sign

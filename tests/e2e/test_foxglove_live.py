@@ -221,7 +221,7 @@ def test_the_browser_console_serves_foxglove_and_follows_a_robot_switch(tmp_path
         got = client.collect(["/joint_commands", "/robot_description"])
         assert tuple(client.decode("/joint_commands", got["/joint_commands"][-1]).name) == \
             hdt.joint_names
-        app.switch("panda", "demo")
+        app.actions.switch("panda", "demo")
         panda = load_robot("panda")
         deadline = time.monotonic() + 30
         seen_urdf = seen_names = False

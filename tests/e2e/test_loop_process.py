@@ -185,7 +185,7 @@ def test_a_crashed_loop_is_shown_and_restarts_locked_from_where_the_arm_was(tmp_
         eventually(lambda: state(app) is State.RUNNING)
         here = app.probe.gizmo_target
         moved = pin.SE3(here.rotation, here.translation + np.array([0.0, 0.04, 0.0]))
-        app.move_gizmo(moved)
+        app.actions.move_gizmo(moved)
         eventually(lambda: np.linalg.norm(app.probe.snapshot().tick.ee_pose.translation
                                           - moved.translation) < 0.002, 20)
         q_before = app.probe.snapshot().tick.q.copy()
@@ -258,7 +258,7 @@ def test_a_switch_that_cannot_start_says_so_and_goes_on_with_what_ran(tmp_path):
             operator = tab(app)
             assert signed_in(app, operator)
             old_pid = app.probe.loop_pid
-            app.switch("hdt_adroit", "webcam")
+            app.actions.switch("hdt_adroit", "webcam")
             assert app.probe.session.input_spec == "gizmo" and app.probe.loop_down is None
             assert app.probe.loop_pid != old_pid  # a new loop, with what ran before
             assert signed_in(app, operator)  # the tab's panel is back
