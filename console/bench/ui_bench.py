@@ -104,14 +104,15 @@ def _shown(recorder: WsRecorder) -> list[tuple[float, float]]:
 
 
 def _until_shown(page, recorder: WsRecorder, timeout_s: float = START_TIMEOUT_S,
-                 settle_s: float = 1.0) -> None:
-    """Until the tab is shown the console's draws (its first stamp: the page is loaded and
-    connected), then ``settle_s`` more; what came is dropped. A busy machine takes longer
-    to get there, not a shorter window."""
+                 settle_s: float = 1.0, since: float = -np.inf) -> None:
+    """Until the tab is shown the console's draws (its first stamp, of a tick from
+    ``since`` on: the page is loaded and connected, or a new loop runs), then ``settle_s``
+    more; what came is dropped. A busy machine takes longer to get there, not a shorter
+    window."""
     end = time.perf_counter() + timeout_s
     while time.perf_counter() < end:
         page.wait_for_timeout(250)
-        if _shown(recorder):
+        if any(shown >= since for _arrival, shown in _shown(recorder)):
             page.wait_for_timeout(settle_s * 1e3)
             recorder.take()
             return
@@ -157,7 +158,7 @@ def run_ui_bench(robot: Robot, seconds: float = 20.0, rate_hz: float = 120.0, ru
 
 
     period = 1.0 / rate_hz
-    baseline = machine_stalls(5.0, LATE_FRACTION * period)
+    baseline = machine_stalls(min(5.0, seconds), LATE_FRACTION * period)
     port = free_port()
     report = Path(tempfile.mkdtemp()) / "report.json"
     proc, _loop_pid = _start_console(robot, port, rate_hz, report)
@@ -245,7 +246,7 @@ def _crash_detection(robot: Robot, rate_hz: float, crashes: int) -> dict:
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             recorder = WsRecorder(page)
             page.goto(f"http://127.0.0.1:{port}")
-            page.wait_for_timeout(4000)
+            _until_shown(page, recorder)
             for _ in range(crashes):
                 recorder.take()
                 killed = time.perf_counter()
@@ -262,9 +263,10 @@ def _crash_detection(robot: Robot, rate_hz: float, crashes: int) -> dict:
                 if banner is None:
                     raise RuntimeError("the browser was not told the loop was down")
                 seen_ms.append(round((banner - killed) * 1e3, 1))
+                restarted = time.perf_counter()
                 page.get_by_role("button", name="Restart the control loop").first.click()
-                page.wait_for_timeout(6000)  # a new loop process, back in the scene
                 loop_pid = _loop_pid_now(proc.pid, loop_pid)
+                _until_shown(page, recorder, settle_s=0.0, since=restarted)  # the new loop's
             browser.close()
     finally:
         _stop(proc)
