@@ -1,5 +1,5 @@
 """A Zenoh router as its own process, for the tests: the topology of a vehicle network
-(the router on the vehicle, the console and the arm's driver both its clients), which is
+(the router on the vehicle, the console and the arm's driver both connecting to it), which is
 also what ``ros2 run rmw_zenoh_cpp rmw_zenohd`` runs. Usage: ``python zenoh_router.py
 ENDPOINT``; prints "router ready" and runs until killed."""
 

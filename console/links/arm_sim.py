@@ -35,9 +35,10 @@ from console.links.ros2_wire import TopicWire
 from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
+    PatientSession,
     ZenohOptions,
     add_zenoh_arguments,
-    open_session,
+    connection_said,
     zenoh_options_from,
 )
 
@@ -107,37 +108,50 @@ class ArmSimProcess:
         self._stop = threading.Event()
         self._t0 = time.monotonic()
         self.options = options
-        self._session = open_session(options)
-        try:
-            self._wire = TopicWire(
-                self._session, options.ros2, publish=options.state_key,
-                subscribe=options.command_key, on_payload=self._on_command,
-                on_refused=self._on_refused, node="arm_sim", domain_id=options.ros_domain)
-        except (ValueError, zenoh.ZError):
-            self._session.close()
-            raise
         # The vehicle's camera, rendered from the physics, on its own key (MuJoCo only).
-        self._camera_wire: TopicWire | None = None
         self._camera: MujocoCamera | None = None
-        if camera and isinstance(self.model, MujocoArm) and self.model.camera is not None \
-                and options.camera_key:
-            self._camera_wire = TopicWire(
-                self._session, options.ros2, publish=options.camera_key, subscribe=None,
-                node="arm_sim", domain_id=options.ros_domain, typename=COMPRESSED_IMAGE,
-                entity_ids=(3, 4))
+        self._with_camera = bool(camera and isinstance(self.model, MujocoArm)
+                                 and self.model.camera is not None and options.camera_key)
+        # Declared once the session opens: now, or when the console (or router) comes.
+        self._wire: TopicWire | None = None
+        self._camera_wire: TopicWire | None = None
+        self._patient = PatientSession(options, self._declare)
+        if self._with_camera:
+            assert isinstance(self.model, MujocoArm)
             self._camera = MujocoCamera(self.model, CameraStream(self._publish_image))
+
+    def _declare(self, session: zenoh.Session) -> None:
+        options = self.options
+        wire = TopicWire(
+            session, options.ros2, publish=options.state_key,
+            subscribe=options.command_key, on_payload=self._on_command,
+            on_refused=self._on_refused, node="arm_sim", domain_id=options.ros_domain)
+        try:
+            if self._with_camera:
+                self._camera_wire = TopicWire(
+                    session, options.ros2, publish=options.camera_key, subscribe=None,
+                    node="arm_sim", domain_id=options.ros_domain, typename=COMPRESSED_IMAGE,
+                    entity_ids=(3, 4))
+        except BaseException:
+            wire.close()
+            raise
+        self._wire = wire
 
     @property
     def command_key(self) -> str:
-        return self._wire.subscribe_key
+        """The key the commands come on (the topic's name until the session opens)."""
+        return self._wire.subscribe_key if self._wire is not None else self.options.command_key
 
     @property
     def state_key(self) -> str:
-        return self._wire.publish_key
+        return self._wire.publish_key if self._wire is not None else self.options.state_key
 
     @property
     def camera_key(self) -> str:
-        return self._camera_wire.publish_key if self._camera_wire is not None else ""
+        if not self._with_camera:
+            return ""
+        wire = self._camera_wire
+        return wire.publish_key if wire is not None else self.options.camera_key
 
     def elapsed_s(self) -> float:
         return time.monotonic() - self._t0
@@ -205,23 +219,36 @@ class ArmSimProcess:
             # Put only while a subscriber (a console) matches: Zenoh would route nothing
             # otherwise, and a put just before the match is seen here can still be
             # delivered, which would make "published" and "received" differ by a state.
-            heard = self._wire.matching
+            wire = self._wire
+            heard = wire is not None and wire.matching
             if heard:
+                assert wire is not None
                 for payload in due:
-                    self._wire.put(payload)
+                    wire.put(payload)
             self.counts["states_published" if heard else "states_unheard"] += len(due)
 
     def run(self, duration_s: float | None = None, stats: Path | None = None) -> None:
         next_t = time.monotonic()
         next_stats = next_t
+        reached: bool | None = None  # whether anyone is connected, as last said
+        ever_reached = failed_said = False
         while not self._stop.is_set():
             if duration_s is not None and self.elapsed_s() >= duration_s:
                 break
             self.step()
             now = time.monotonic()
-            if stats is not None and now >= next_stats:
+            if now >= next_stats:
                 next_stats = now + STATS_EVERY_S
-                self.write_stats(stats)
+                if stats is not None:
+                    self.write_stats(stats)
+                if self._patient.failed and not failed_said:
+                    print(f"arm-sim: error: {self._patient.failed}", flush=True)
+                    failed_said = True
+                if self.options.connect and reached != (
+                        now_reached := self._patient.reaches_anyone()):
+                    said = connection_said(self.options, now_reached, ever_reached)
+                    print(f"arm-sim: {said}", flush=True)
+                    reached, ever_reached = now_reached, ever_reached or now_reached
             next_t += self.period_s
             if next_t < now - self.period_s:
                 next_t = now  # after a stall of our own: skip the missed slots
@@ -244,11 +271,16 @@ class ArmSimProcess:
         try:
             if self._camera is not None:
                 self._camera.close()
+        finally:
+            self._patient.close(self._undeclare)
+
+    def _undeclare(self) -> None:
+        try:
             if self._camera_wire is not None:
                 self._camera_wire.close()
-            self._wire.close()
         finally:
-            self._session.close()
+            if self._wire is not None:
+                self._wire.close()
 
 
 def main(argv: list[str]) -> int:

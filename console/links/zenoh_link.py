@@ -13,7 +13,11 @@ domain ``--ros-domain``.
 
 Nothing listens that the options do not name: a console that only connects is a Zenoh
 client (a peer would also listen on every interface, where any process could connect and
-publish joint states). ``--zenoh-config FILE`` takes a Zenoh configuration file for what
+publish joint states; one that listens nowhere gets nothing routed to it by a router).
+Either end may start first: a client's session cannot open while nobody listens at its
+endpoints, so ``PatientSession`` opens it again and again until someone does, and Zenoh
+itself reconnects a session that was open once, after the far end or a router restarts.
+``--zenoh-config FILE`` takes a Zenoh configuration file for what
 a real vehicle network needs (TLS, user and password, access control); the endpoint
 options given on the command line replace the file's, and scouting stays off unless
 ``--zenoh-scouting``.
@@ -22,10 +26,13 @@ options given on the command line replace the file's, and scouting stays off unl
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import json
+import re
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -52,6 +59,40 @@ STATE_KEY = "joint_states"
 RETRY_INIT_MS = 250
 RETRY_MAX_MS = 1000
 Role = Literal["connect", "listen"]  # which end uses DEFAULT_ENDPOINT when none is given
+
+
+# Endpoints with a network address (host:port); Zenoh's others (unixsock-stream, serial,
+# vsock, ...) are passed on as they are, and Zenoh says what it makes of them.
+ADDRESSED = ("tcp", "udp", "tls", "quic", "ws")
+HOST_NAME = re.compile(r"(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+                       r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """``endpoint`` if it is a Zenoh endpoint this console can reach or listen on:
+    ``PROTOCOL/HOST:PORT`` (an IP address, ``[IPv6]`` or a host name; metadata after
+    ``?`` and configuration after ``#`` kept). ValueError with the reason otherwise: a
+    peer retries an endpoint it cannot reach for ever, so a typo is caught here."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or not proto or not rest:
+        raise ValueError(f"a Zenoh endpoint is PROTOCOL/ADDRESS (tcp/192.168.2.1:7447), "
+                         f"not {endpoint!r}")
+    if proto not in ADDRESSED:
+        return endpoint
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    host, colon, port = address.rpartition(":")
+    if not colon or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"the Zenoh endpoint {endpoint!r} needs a port (0-65535) after "
+                         "its host: HOST:PORT")
+    bracketed = host.startswith("[") and host.endswith("]")
+    try:
+        ipaddress.ip_address(host[1:-1] if bracketed else host)
+    except ValueError:
+        numeric = all(c.isdigit() or c == "." for c in host)
+        if bracketed or numeric or not HOST_NAME.fullmatch(host):
+            raise ValueError(f"the Zenoh endpoint {endpoint!r} names no host: {host!r} is "
+                             "not an IP address or a host name") from None
+    return endpoint
 
 
 def _load_config(path: Path | None) -> zenoh.Config:
@@ -118,7 +159,8 @@ def add_zenoh_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup,
                         + (")" if default_role != "listen" else
                            f"; default {DEFAULT_ENDPOINT} unless --zenoh-connect is given)"))
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh: connect to a peer or router here (repeatable"
+                   help="Zenoh: connect to a peer or router here, tried again until it "
+                        "answers (repeatable"
                         + (")" if default_role != "connect" else
                            f"; default {DEFAULT_ENDPOINT} when no endpoint is given)"))
     p.add_argument("--zenoh-scouting", action="store_true",
@@ -149,14 +191,17 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
     """The options ``add_zenoh_arguments`` parsed. With no endpoint at all the console
     connects to ``DEFAULT_ENDPOINT`` (unless it scouts); the arm listens there unless it
     connects somewhere itself."""
-    listen = tuple(args.zenoh_listen or ())
-    connect = tuple(args.zenoh_connect or ())
+    listen = tuple(check_endpoint(e) for e in args.zenoh_listen or ())
+    connect = tuple(check_endpoint(e) for e in args.zenoh_connect or ())
     config_file = args.zenoh_config
     if config_file is not None:  # its endpoints count as given
         cfg = _load_config(config_file)
         has_listen = isinstance(_config_value(cfg, "listen/endpoints"), list) and bool(
             _config_value(cfg, "listen/endpoints"))
         has_connect = bool(_config_value(cfg, "connect/endpoints"))
+        for endpoint in _config_value(cfg, "connect/endpoints") or ():
+            if isinstance(endpoint, str):  # (not the per-mode form, {"peer": [...]})
+                check_endpoint(endpoint)
     else:
         has_listen = has_connect = False
     given = listen or connect or has_listen or has_connect
@@ -172,13 +217,119 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
                         camera_key=args.camera_key)
 
 
+class NobodyThere(RuntimeError):
+    """A client's session could not open: nobody listens at its connect endpoints yet."""
+
+
 def open_session(options: ZenohOptions) -> zenoh.Session:
+    """The session, open; NobodyThere when a client finds nobody at its endpoints yet,
+    RuntimeError with Zenoh's reason for anything else."""
     try:
         return zenoh.open(options.config())
     except zenoh.ZError as exc:
         reason = str(exc).split(" at /", 1)[0]  # not the Rust source path it was raised at
-        raise RuntimeError(f"cannot open the Zenoh session ({options.describe()}): "
-                           f"{reason}") from exc
+        error = NobodyThere if reason.startswith("Unable to connect to any of") \
+            else RuntimeError
+        raise error(f"cannot open the Zenoh session ({options.describe()}): "
+                    f"{reason}") from exc
+
+
+class PatientSession:
+    """A Zenoh session open now or, while nobody listens at its connect endpoints, as
+    soon as someone does: opened again on a thread of its own (after ``RETRY_INIT_MS``,
+    backing off to ``RETRY_MAX_MS``) until it opens or is closed.
+
+    ``declare(session)`` declares what the session carries (its publishers and
+    subscribers), once, under the lock that ``close`` takes: what it raises in the
+    constructor is raised; on the thread it is kept in ``failed`` and the session closed.
+    Any other reason the session cannot open is raised at once (RuntimeError)."""
+
+    def __init__(self, options: ZenohOptions,
+                 declare: Callable[[zenoh.Session], None]) -> None:
+        self.options = options
+        self._declare = declare
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+        self.session: zenoh.Session | None = None
+        self.failed = ""  # why a session opened late could not be used
+        self._thread: threading.Thread | None = None
+        try:
+            session = open_session(options)
+        except NobodyThere:
+            self._thread = threading.Thread(target=self._keep_trying, daemon=True,
+                                            name="zenoh-connect")
+            self._thread.start()
+            return
+        try:
+            declare(session)
+        except BaseException:
+            session.close()
+            raise
+        self.session = session
+
+    def _keep_trying(self) -> None:
+        wait_s = RETRY_INIT_MS / 1e3
+        while not self._closed.wait(wait_s):
+            wait_s = min(2 * wait_s, RETRY_MAX_MS / 1e3)
+            try:
+                session = open_session(self.options)
+            except NobodyThere:
+                continue
+            except RuntimeError as exc:
+                self.failed = str(exc)
+                return
+            with self._lock:
+                if self._closed.is_set():
+                    session.close()
+                    return
+                try:
+                    self._declare(session)
+                except (ValueError, zenoh.ZError) as exc:
+                    session.close()
+                    self.failed = f"the Zenoh link: {exc}"
+                    return
+                self.session = session
+            return
+
+    def reaches_anyone(self) -> bool:
+        session = self.session
+        return session is not None and reaches_anyone(session)
+
+    def close(self, undeclare: Callable[[], None]) -> None:
+        """Stop trying; ``undeclare`` what was declared (if the session opened), then close
+        the session."""
+        with self._lock:
+            self._closed.set()
+            session, self.session = self.session, None
+            try:
+                if session is not None:
+                    undeclare()
+            finally:
+                if session is not None:
+                    session.close()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+
+
+def reaches_anyone(session: zenoh.Session) -> bool:
+    """A router or a peer is connected to ``session`` (the arm's end may still be missing
+    behind a router)."""
+    try:
+        info = session.info
+        return bool(list(info.routers_zid()) or list(info.peers_zid()))
+    except zenoh.ZError:  # closed under us
+        return False
+
+
+def connection_said(options: ZenohOptions, reached: bool, reached_before: bool) -> str:
+    """What a program says of its session's connection, now ``reached`` or not, having
+    ``reached_before`` or not."""
+    where = ", ".join(options.connect) or "its listen endpoints"
+    if reached:
+        return "connected again" if reached_before else "connected"
+    if reached_before:
+        return f"connection lost; retrying {where}"
+    return f"connecting to {where}, nobody there yet (retrying)"
 
 
 class ZenohLink(LinkFeatures):
@@ -195,37 +346,50 @@ class ZenohLink(LinkFeatures):
         self.rejected: Counter[str] = Counter()
         self._last_refusal = ""
         self._closed = False
-        self._session = open_session(options)
+        self._ever_reached = False  # a router or peer was connected at some time
+        self.camera = CameraStream()
+        # Declared once the session opens: now, or when the arm's end comes.
+        self._wire: TopicWire | None = None
+        self._camera_wire: TopicWire | None = None
+        try:
+            self._patient = PatientSession(options, self._declare)
+        except (ValueError, zenoh.ZError) as exc:
+            raise ValueError(f"the Zenoh link: {exc}") from exc
+
+    def _declare(self, session: zenoh.Session) -> None:
+        options = self.options
         # Not express: on this 2-core machine, loaded, express messages were dropped when
         # the TX queue was busy (4 in 2300); batched, none were, and the loopback round
         # trip was no longer. A newer command follows in one tick anyway.
+        wire = TopicWire(
+            session, options.ros2, publish=options.command_key,
+            subscribe=options.state_key, on_payload=self._on_state,
+            on_refused=self._refused, node="gesture_console",
+            domain_id=options.ros_domain)
         try:
-            self._wire = TopicWire(
-                self._session, options.ros2, publish=options.command_key,
-                subscribe=options.state_key, on_payload=self._on_state,
-                on_refused=self._refused, node="gesture_console",
-                domain_id=options.ros_domain)
-            self.camera = CameraStream()
             self._camera_wire = TopicWire(
-                self._session, options.ros2, publish=None,
+                session, options.ros2, publish=None,
                 subscribe=options.camera_key or None, on_payload=self._on_image,
                 on_refused=self.camera.refuse, node="gesture_console",
                 domain_id=options.ros_domain, typename=COMPRESSED_IMAGE, entity_ids=(3, 4))
-        except (ValueError, zenoh.ZError) as exc:
-            self._session.close()
-            raise ValueError(f"the Zenoh link: {exc}") from exc
+        except BaseException:
+            wire.close()
+            raise
+        self._wire = wire
 
     @property
     def connected(self) -> bool:
         """Someone listens to the commands (the arm's driver, or the bridge on its behalf);
         until then nothing sent would reach an arm."""
-        return not self._closed and self._wire.matching
+        wire = self._wire
+        return not self._closed and wire is not None and wire.matching
 
     def send(self, command: JointState) -> None:
-        if self._closed:
+        wire = self._wire
+        if self._closed or wire is None:
             return
         try:
-            self._wire.put(encode_joint_state(command))
+            wire.put(encode_joint_state(command))
             self.sent += 1
         except zenoh.ZError:
             self.rejected["send_failed"] += 1
@@ -276,8 +440,18 @@ class ZenohLink(LinkFeatures):
             bad = sum(self.rejected.values())
             last_refusal = self._last_refusal
         said = f"zenoh ({self.options.describe()}): {self.state_count} states"
+        if self._patient.failed:
+            return f"zenoh: {self._patient.failed}"
+        if self.options.connect:
+            reached = self._patient.reaches_anyone()
+            if not reached:  # who it waits for, in place of the endpoints
+                said = (f"zenoh: {connection_said(self.options, False, self._ever_reached)}"
+                        f"; {self.state_count} states")
+            if reached:
+                self._ever_reached = True
         said += ", none yet" if age is None else f", last {age * 1e3:.0f} ms ago"
-        graph = self._wire.describe()
+        wire = self._wire
+        graph = wire.describe() if wire is not None else ""
         said += f"; {graph}" if graph else ""
         # The newest reason says why a link stays lost (another arm's joints, say).
         return said + (f", {bad} refused (last: {last_refusal})" if bad else "")
@@ -286,8 +460,12 @@ class ZenohLink(LinkFeatures):
         if self._closed:
             return
         self._closed = True
+        self._patient.close(self._undeclare)
+
+    def _undeclare(self) -> None:
         try:
-            self._camera_wire.close()
-            self._wire.close()
+            if self._camera_wire is not None:
+                self._camera_wire.close()
         finally:
-            self._session.close()
+            if self._wire is not None:
+                self._wire.close()

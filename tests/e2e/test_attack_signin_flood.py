@@ -52,10 +52,12 @@ def test_a_sign_in_flood_neither_guesses_nor_delays_the_e_stop(tmp_path):
                 latencies.append(_press_estop(app, operator))
                 _reset(app, operator)
                 time.sleep(0.1)
-            # Loosely (the flood shares this process; the bench's figures are ~5 ms): a
+            # Loosely (the flood shares this process; `bench estop` times the stop): a
             # flood that delayed the stop would delay most presses, while one press may
-            # meet a busy machine (0.74 s once, beside another heavy test).
-            assert statistics.median(latencies) < 0.25 and max(latencies) < 2.0, latencies
+            # meet a busy machine (0.74 s once beside another heavy test, 2.6 s once on
+            # three workers), so all but the slowest two are asked to be quick.
+            assert statistics.median(latencies) < 0.25, latencies
+            assert sorted(latencies)[-3] < 0.5, latencies
             # A new tab from the operator's address is served while the flood goes on.
             t0 = time.monotonic()
             newcomer = ViserWire(app.url)

@@ -183,12 +183,15 @@ def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
     assert growth_mib < 8.0, rss
 
 
-def test_bad_zenoh_endpoint_is_a_clear_error(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "console", "--headless", "--link", "zenoh",
-                          "--zenoh-listen", "tcp/999.1.2.3:1", "--duration", "1"],
+@pytest.mark.parametrize("program", [["--headless", "--duration", "1"], ["arm-sim"]])
+@pytest.mark.parametrize("role", ["--zenoh-listen", "--zenoh-connect"])
+def test_bad_zenoh_endpoint_is_a_clear_error(program, role):
+    # Refused before any session: a peer would retry an endpoint it cannot reach for ever.
+    out = subprocess.run([sys.executable, "-m", "console", *program, "--link", "zenoh",
+                          role, "tcp/999.1.2.3:1"],
                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
-    assert "cannot open the Zenoh session" in out.stderr
+    assert "'tcp/999.1.2.3:1' names no host" in out.stderr, out.stderr
 
 
 def test_arm_sim_help_and_bad_loss():

@@ -1,4 +1,4 @@
-"""rmw_zenoh through a Zenoh router process: the console and the arm-sim both its clients,
+"""rmw_zenoh through a Zenoh router process: the console and the arm-sim both connect to it,
 as on a vehicle network; and an independent implementation of rmw_zenoh's format
 (zenoh-ros2-sdk, offline) as the third-party peer at the arm's end."""
 
