@@ -13,14 +13,15 @@ setup: $(STAMP) $(VENDOR) $(IK_COMPILED) gl
 
 # Every package at the version in requirements.lock (what CI got), then the project itself;
 # again only when the lock or the project's dependency list changes. `make lock` renews it.
-# pip installs uv at the lock's version, and uv the rest: 11 s against pip's 70 s from a
-# fresh clone here (docs/decisions/0005).
+# pip installs uv at the lock's version, and uv the rest, compiled to bytecode as pip does
+# (where PYTHONDONTWRITEBYTECODE is set, as here, nothing else would): 20 s against pip's
+# 70 s from a fresh clone here (docs/decisions/0005).
 UV := $(VENV)/bin/uv
 $(STAMP): pyproject.toml requirements.lock
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11" >&2; exit 1; }
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet "$$(grep -m1 '^uv==' requirements.lock)"
-	$(UV) pip install --python $(PY) --quiet -r requirements.lock
+	$(UV) pip install --python $(PY) --quiet --compile-bytecode -r requirements.lock
 	$(UV) pip install --python $(PY) --quiet --no-deps -e .
 	touch $(STAMP)
 
