@@ -80,8 +80,14 @@ def test_the_emulated_hand_drives_the_arm_and_its_grab_closes_the_hand(headset):
     def moved() -> float:
         return float(app.probe.snapshot().tick.ee_pose.translation[axis] - before[axis]) * sign
 
+    def said() -> str:  # (it failed once in a whole run: what the console and page saw)
+        tick = app.probe.snapshot().tick
+        return (f"moved {moved() * 1e3:.1f} of {want * 1e3:.1f} mm; {tick.state}: "
+                f"{tick.message!r}; hand {tick.hand is not None}; page: "
+                f"{page.locator('#pairing').inner_text()!r}")
+
     # (the page's frames come slowly on a busy machine: 30 s before it is a failure)
-    wait_for(tab, lambda: moved() > 0.8 * want, 30)
+    wait_for(tab, lambda: moved() > 0.8 * want, 30, said)
     assert moved() < 1.3 * want
     # Curling three fingers (IWER's "point" pose) is a grab: the robot's hand closes.
     page.evaluate("window.xrDevice.hands.right.poseId = 'point'")
