@@ -59,8 +59,9 @@ def test_a_gone_holder_can_be_replaced_only_after_the_timeout():
 
 # Several tabs ----------------------------------------------------------------------------------
 
-def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
-    wait_until(page, predicate, timeout_s)  # several tabs: a longer default
+def wait_for(page, predicate: Callable[[], bool], timeout_s: float = 10.0,
+             said: Callable[[], str] | None = None) -> None:
+    wait_until(page, predicate, timeout_s, said)  # several tabs: a longer default
 
 
 @pytest.fixture
@@ -112,7 +113,11 @@ def test_a_second_tab_watches_and_cannot_drive(browser, make_console):
         script = ViserWire(app.url)
         try:
             assert script.click("Start (S)")
-            wait_for(b, lambda: any("Not in control" in t for t in script.texts()))
+            # (It failed once beside a CPU burner: what the script's tab showed, said.)
+            wait_for(b, lambda: any("Not in control" in t for t in script.texts()),
+                     said=lambda: f"{state(app)}; holder {app.probe.holder}, tabs "
+                     f"{sorted(app.probe.tab_ids())}; the script was shown "
+                     f"{[t[:60] for t in script.texts() if t.strip()]}")
             assert state(app) is State.WAITING
         finally:
             script.close()
