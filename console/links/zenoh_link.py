@@ -72,7 +72,7 @@ def check_endpoint(endpoint: str) -> str:
     """``endpoint`` if it is a Zenoh endpoint this console can reach or listen on:
     ``PROTOCOL/HOST:PORT`` (an IP address, ``[IPv6]`` or a host name; metadata after
     ``?`` and configuration after ``#`` kept). ValueError with the reason otherwise: a
-    peer retries an endpoint it cannot reach for ever, so a typo is caught here."""
+    session waiting for its far end (``PatientSession``) would retry a typo for ever."""
     proto, sep, rest = endpoint.partition("/")
     if not sep or not proto or not rest:
         raise ValueError(f"a Zenoh endpoint is PROTOCOL/ADDRESS (tcp/192.168.2.1:7447), "
