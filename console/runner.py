@@ -98,8 +98,7 @@ def make_source(spec: str, speed: float, demo: ScriptedOperator | None = None,
             raise ValueError(f"no such recording: {path} (the bundled ones: "
                              f"{', '.join(bundled_recordings())})")
         return ReplaySource.from_file(path, speed)
-    raise ValueError(f"unknown input {spec!r}: use demo, leap, webcam, gamepad, xr, gizmo "
-                     "or replay:FILE")
+    raise ValueError(f"unknown input {spec!r}: use {', '.join(LIVE_INPUTS)} or replay:FILE")
 
 
 def simulated_arm(controller: Controller) -> SimulatedArm:

@@ -60,3 +60,23 @@ class Proc:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
         raise AssertionError("no VmRSS")
+
+
+def zenoh_router(endpoint: str) -> subprocess.Popen:
+    """A Zenoh router process (``tests/zenoh_router.py``) listening at ``endpoint``,
+    returned once it says it is ready."""
+    p = subprocess.Popen([sys.executable, str(REPO_ROOT / "tests" / "zenoh_router.py"),
+                          endpoint], stdout=subprocess.PIPE, text=True)
+    assert p.stdout is not None and "router ready" in p.stdout.readline()
+    return p
+
+
+def stop_router(router: subprocess.Popen, *, kill: bool = False) -> None:
+    """The router stopped (SIGTERM, or SIGKILL as a crash), and its output closed."""
+    if kill:
+        router.kill()
+    else:
+        router.terminate()
+    router.wait(timeout=10)
+    if router.stdout is not None:
+        router.stdout.close()

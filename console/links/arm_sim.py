@@ -38,7 +38,6 @@ from console.links.zenoh_link import (
     PatientSession,
     ZenohOptions,
     add_zenoh_arguments,
-    connection_said,
     zenoh_options_from,
 )
 
@@ -231,7 +230,7 @@ class ArmSimProcess:
         next_t = time.monotonic()
         next_stats = next_t
         reached: bool | None = None  # whether anyone is connected, as last said
-        ever_reached = failed_said = False
+        failed_said = False
         while not self._stop.is_set():
             if duration_s is not None and self.elapsed_s() >= duration_s:
                 break
@@ -244,11 +243,11 @@ class ArmSimProcess:
                 if self._patient.failed and not failed_said:
                     print(f"arm-sim: error: {self._patient.failed}", flush=True)
                     failed_said = True
-                if self.options.connect and reached != (
-                        now_reached := self._patient.reaches_anyone()):
-                    said = connection_said(self.options, now_reached, ever_reached)
-                    print(f"arm-sim: {said}", flush=True)
-                    reached, ever_reached = now_reached, ever_reached or now_reached
+                if self.options.connect:
+                    now_reached, said = self._patient.connection()
+                    if now_reached != reached:
+                        print(f"arm-sim: {said}", flush=True)
+                        reached = now_reached
             next_t += self.period_s
             if next_t < now - self.period_s:
                 next_t = now  # after a stall of our own: skip the missed slots

@@ -252,6 +252,7 @@ class PatientSession:
         self._closed = threading.Event()
         self.session: zenoh.Session | None = None
         self.failed = ""  # why a session opened late could not be used
+        self._ever_reached = False  # as ``connection`` last saw it
         self._thread: threading.Thread | None = None
         try:
             session = open_session(options)
@@ -294,6 +295,14 @@ class PatientSession:
     def reaches_anyone(self) -> bool:
         session = self.session
         return session is not None and reaches_anyone(session)
+
+    def connection(self) -> tuple[bool, str]:
+        """Whether a router or peer is connected now, and what to say of it
+        (``connection_said``: waiting, lost, connected, connected again)."""
+        reached = self.reaches_anyone()
+        said = connection_said(self.options, reached, self._ever_reached)
+        self._ever_reached = self._ever_reached or reached
+        return reached, said
 
     def close(self, undeclare: Callable[[], None]) -> None:
         """Stop trying; ``undeclare`` what was declared (if the session opened), then close
@@ -346,7 +355,6 @@ class ZenohLink(LinkFeatures):
         self.rejected: Counter[str] = Counter()
         self._last_refusal = ""
         self._closed = False
-        self._ever_reached = False  # a router or peer was connected at some time
         self.camera = CameraStream()
         # Declared once the session opens: now, or when the arm's end comes.
         self._wire: TopicWire | None = None
@@ -443,12 +451,9 @@ class ZenohLink(LinkFeatures):
         if self._patient.failed:
             return f"zenoh: {self._patient.failed}"
         if self.options.connect:
-            reached = self._patient.reaches_anyone()
+            reached, waiting = self._patient.connection()
             if not reached:  # who it waits for, in place of the endpoints
-                said = (f"zenoh: {connection_said(self.options, False, self._ever_reached)}"
-                        f"; {self.state_count} states")
-            if reached:
-                self._ever_reached = True
+                said = f"zenoh: {waiting}; {self.state_count} states"
         said += ", none yet" if age is None else f", last {age * 1e3:.0f} ms ago"
         wire = self._wire
         graph = wire.describe() if wire is not None else ""

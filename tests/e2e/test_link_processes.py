@@ -186,7 +186,7 @@ def test_soak_two_minutes_at_120_hz_with_latency_jitter_and_loss(tmp_path):
 @pytest.mark.parametrize("program", [["--headless", "--duration", "1"], ["arm-sim"]])
 @pytest.mark.parametrize("role", ["--zenoh-listen", "--zenoh-connect"])
 def test_bad_zenoh_endpoint_is_a_clear_error(program, role):
-    # Refused before any session: a peer would retry an endpoint it cannot reach for ever.
+    # Refused before any session: one waiting for its far end would retry it for ever.
     out = subprocess.run([sys.executable, "-m", "console", *program, "--link", "zenoh",
                           role, "tcp/999.1.2.3:1"],
                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=60)

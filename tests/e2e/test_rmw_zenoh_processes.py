@@ -5,8 +5,6 @@ as on a vehicle network; and an independent implementation of rmw_zenoh's format
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,9 +15,8 @@ from console.links import rmw_zenoh as rz
 from console.links.base import JointState
 from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
 from console.recording.recorded_run import RecordedRun
-from console.robots.paths import REPO_ROOT
 from console.web.ports import free_port
-from tests.processes import Proc
+from tests.processes import Proc, stop_router, zenoh_router
 
 DOMAIN = "5"
 JS = "sensor_msgs/msg/JointState"
@@ -27,13 +24,10 @@ JS = "sensor_msgs/msg/JointState"
 
 @pytest.fixture
 def router():
-    port = free_port()
-    p = subprocess.Popen([sys.executable, str(REPO_ROOT / "tests" / "zenoh_router.py"),
-                          f"tcp/127.0.0.1:{port}"], stdout=subprocess.PIPE, text=True)
-    assert p.stdout is not None and "router ready" in p.stdout.readline()
-    yield f"tcp/127.0.0.1:{port}"
-    p.terminate()
-    p.wait(timeout=10)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    p = zenoh_router(endpoint)
+    yield endpoint
+    stop_router(p)
 
 
 def test_console_and_arm_through_a_router_hold_on_a_stalled_driver_and_resume(

@@ -6,16 +6,13 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from console.robots.paths import REPO_ROOT
 from console.web.ports import free_port
-from tests.processes import Proc
+from tests.processes import Proc, stop_router, zenoh_router
 
 LATE_S = 10.0  # how long the second program comes after the first
 NOBODY_YET = "nobody there yet (retrying)"
@@ -31,20 +28,6 @@ def stop(console: Proc, tmp: Path) -> dict:
     console.p.send_signal(signal.SIGINT)
     assert console.finish(60) == 0, "\n".join(console.lines)
     return dict(json.loads((tmp / "report.json").read_text()))
-
-
-def router_process(endpoint: str) -> subprocess.Popen:
-    p = subprocess.Popen([sys.executable, str(REPO_ROOT / "tests" / "zenoh_router.py"),
-                          endpoint], stdout=subprocess.PIPE, text=True)
-    assert p.stdout is not None and "router ready" in p.stdout.readline()
-    return p
-
-
-def kill(router: subprocess.Popen) -> None:
-    router.kill()
-    router.wait(timeout=10)
-    if router.stdout is not None:
-        router.stdout.close()
 
 
 def later(since: float) -> None:
@@ -94,14 +77,14 @@ def test_both_before_their_router_and_back_through_the_lock_after_it_restarts(tm
         arm.wait_for(f"arm-sim: connecting to {router}, {NOBODY_YET}", 60)
         console.wait_for(f"connecting to {router}, {NOBODY_YET}", 60)
         later(started)
-        routed = router_process(router)
+        routed = zenoh_router(router)
         console.wait_for("-> running", 90)
         arm.wait_for("arm-sim: connected", 10)
         # The router dies: the arm is lost to the console, which holds; both retry.
-        kill(routed)
+        stop_router(routed, kill=True)
         console.wait_for("running -> link_lost", 10)
         arm.wait_for("arm-sim: connection lost; retrying", 10)
-        routed = router_process(router)
+        routed = zenoh_router(router)
         # Back, locked (never straight to running); the demo hand takes the lock sphere.
         console.wait_for("link_lost -> locked", 30)
         console.wait_for("locked -> running", 120)
@@ -111,5 +94,5 @@ def test_both_before_their_router_and_back_through_the_lock_after_it_restarts(tm
         console.kill()
         arm.kill()
         if routed is not None:
-            kill(routed)
+            stop_router(routed, kill=True)
     assert report["states_received"] > 0 and report["final_state"] == "running"
