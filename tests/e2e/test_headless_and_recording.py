@@ -134,7 +134,7 @@ def test_a_browser_console_whose_input_cannot_start_says_why_in_one_line(tmp_pat
         cases = [(["--input", "webcam", "--web-port", str(blocker.getsockname()[1])],
                   "address already in use"),
                  (["--input", "replay:/no/such/file.json.gz"], "no such recording"),
-                 (["--input", "bogus"], "use demo, leap, webcam, gamepad, xr, gizmo or replay")]
+                 (["--input", "bogus"], "use gizmo, demo, leap, webcam, gamepad, xr or replay")]
         for args, reason in cases:
             proc = run_console(*args, "--port", str(free_port()), "--sessions",
                                str(tmp_path))
