@@ -336,6 +336,7 @@ def run_trial_command(args: argparse.Namespace) -> int:
         if args.headless and args.input == "gizmo":
             raise ValueError("the gizmo input needs the browser console (drop --headless)")
         config = console_config(args, browser=not args.headless, trial=trial)
+        say_command_plan(config, robot)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -360,6 +361,16 @@ def run_trial_command(args: argparse.Namespace) -> int:
               f"total {result.get('total_s')} s" + (f" ({result['reason']})"
                                                     if result.get("reason") else ""))
     return code
+
+
+def say_command_plan(config: ConsoleConfig, robot: Robot) -> None:
+    """With the Zenoh link: which controllers the robot's commands go to, said now (and a
+    plan the robot's joints do not fit refused now, ValueError, before anything starts)."""
+    if config.link.zenoh is not None:
+        from console.links.zenoh_link import robot_plan
+
+        print(f"ROS 2 commands: {robot_plan(config.link.zenoh, robot).describe()}",
+              flush=True)
 
 
 def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:
@@ -427,6 +438,9 @@ def add_bench_parser(commands: Any) -> None:
                     help="noise draws per stream; figures are medians (default 3)")
     fi.add_argument("--presets", metavar="A,B",
                     help="only these comparison presets (adaptive and study always run)")
+    fi.add_argument("--controllers", action="store_true",
+                    help="the adaptive preset behind each ROS 2 controller arm-sim plays "
+                         "(forward_position, joint_trajectory), side by side")
     fi.add_argument("--json", action="store_true", help="print one JSON object")
     hi = sub.add_parser("input", help="the loop's late ticks against hostile Leap services, "
                                       "side by side with a real one")
@@ -476,6 +490,7 @@ def _main(argv: list[str]) -> int:
         if args.headless and args.input == "gizmo":
             raise ValueError("the gizmo input needs the browser console (drop --headless)")
         config = console_config(args, browser=not args.headless)
+        say_command_plan(config, robot)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -119,9 +119,12 @@ def make_link(controller: Controller, zenoh: ZenohOptions | None,
             [controller.q_arm, controller.q_hand])), camera=camera)
     if zenoh is None:
         return simulated_arm(controller)
-    from console.links.zenoh_link import ZenohLink
+    from console.links.zenoh_link import ZenohLink, robot_plan
 
-    return ZenohLink(controller.robot.joint_names, zenoh)
+    robot = controller.robot
+    # A hand no controller takes stays where it starts, if the driver's states omit it.
+    hold = dict(zip(robot.hand_names, robot.hand_initial.tolist(), strict=True))
+    return ZenohLink(robot.joint_names, zenoh, robot_plan(zenoh, robot), hold)
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,23 @@ def panda() -> Robot:
     return load_robot("panda")
 
 
+@pytest.fixture(scope="session")
+def ros2_sdk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[object]:
+    """zenoh-ros2-sdk behind a router process of its own, one for the test process (the
+    SDK keeps its first session and registry: tests/ros2_sdk.py)."""
+    import zenoh_ros2_sdk
+
+    from console.web.ports import free_port
+    from tests.processes import stop_router, zenoh_router
+    from tests.ros2_sdk import Ros2Sdk, write_definitions
+
+    zenoh_ros2_sdk.get_registry(str(write_definitions(tmp_path_factory.mktemp("msgs"))))
+    port = free_port()
+    router = zenoh_router(f"tcp/127.0.0.1:{port}")
+    yield Ros2Sdk(zenoh_ros2_sdk, f"tcp/127.0.0.1:{port}", port)
+    stop_router(router)
+
+
 @pytest.fixture(scope="module")
 def browser() -> Iterator[object]:
     """Headless Debian Chromium through Playwright, one per test module (a module may

@@ -62,6 +62,15 @@ def test_cdr_non_finite_and_mismatched_are_refused():
         decode_joint_state(encode_joint_state(short))
 
 
+def test_a_state_naming_a_joint_twice_is_refused_and_positions_only_at_a_zero_stamp_taken():
+    twice = JointState(0.0, ("a", "b", "a"), np.zeros(3), np.zeros(3))
+    with pytest.raises(BadMessage, match="names a twice"):
+        decode_joint_state(encode_joint_state(twice))
+    bare = decode_joint_state(encode_joint_state(
+        JointState(0.0, NAMES, np.array([1.0, 2.0, 3.0]), np.zeros(0)), stamp_wall_s=0.0))
+    assert bare.stamp_s == 0.0 and np.array_equal(bare.velocity, np.zeros(3))
+
+
 def test_delay_line_delays_in_order_and_loses_the_fraction_asked():
     line: DelayLine[int] = DelayLine(0.05, 0.03, 0.0, random.Random(1))
     for k in range(100):
@@ -519,3 +528,66 @@ def test_zenoh_link_takes_a_drivers_own_joint_order_and_refuses_garbage():
         driver.close()
         link.close()
     assert not link.connected
+
+
+@pytest.mark.socket
+def test_zenoh_link_commands_a_forward_position_controller_and_a_gripper_of_its_own():
+    """The arm's joints as a bare array in the controller's order, the hand's on the
+    gripper's topic; states from a driver that publishes every joint in its own order, and
+    one that leaves the hand out (it holds where it started)."""
+    import time
+
+    from console.links.zenoh_link import ZenohLink, ZenohOptions, open_session
+    from console.ros.commands import CommandChoice, Ros2Choices, command_plan
+    from console.web.ports import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    names = ("a", "b", "hand")
+    plan = command_plan(Ros2Choices(
+        arm=CommandChoice("forward_position", joints=("b", "a")),
+        gripper=CommandChoice("float32_array", "gripper/commands")), ("a", "b"), ("hand",))
+    link = ZenohLink(names, ZenohOptions(listen=(endpoint,)), plan)
+    driver = open_session(ZenohOptions(connect=(endpoint,)))
+    arm_got: list[bytes] = []
+    hand_got: list[bytes] = []
+    try:
+        driver.declare_subscriber("forward_position_controller/commands",
+                                  lambda s: arm_got.append(s.payload.to_bytes()))
+        driver.declare_subscriber("gripper/commands",
+                                  lambda s: hand_got.append(s.payload.to_bytes()))
+        states = driver.declare_publisher("joint_states")
+        deadline = time.monotonic() + 10
+        while not link.connected and time.monotonic() < deadline:
+            time.sleep(0.05)
+        while (not arm_got or not hand_got) and time.monotonic() < deadline:
+            link.send(JointState(0.0, names, np.array([1.0, 2.0, 0.5]), np.zeros(3)))
+            time.sleep(0.05)
+        arm = plan.arm.interface.decode(arm_got[-1]).points[0].position
+        assert list(arm) == [2.0, 1.0]  # b, a: the controller's order
+        assert plan.gripper is not None
+        assert list(plan.gripper.interface.decode(hand_got[-1]).points[0].position) == [0.5]
+        states.put(encode_joint_state(JointState(
+            0.0, ("hand", "extra", "b", "a"), np.array([0.4, 9.0, 2.0, 1.0]), np.zeros(0))))
+        while link.state_count < 1 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        m = link.measured()
+        assert m is not None and np.array_equal(m.position, [1.0, 2.0, 0.4])
+        states.put(encode_joint_state(JointState(0.0, ("b", "a"), np.array([3.0, 4.0]),
+                                                 np.zeros(2))))
+        # The gripper is commanded: a state without it is refused, never filled in.
+        while not link.rejected and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert link.state_count == 1 and dict(link.rejected) == {"joint_states lacks hand": 1}
+    finally:
+        driver.close()
+        link.close()
+    held = ZenohLink(names, ZenohOptions(listen=(f"tcp/127.0.0.1:{free_port()}",)),
+                     command_plan(Ros2Choices(arm=CommandChoice("forward_position")),
+                                  ("a", "b"), ("hand",)), hold={"hand": 0.25})
+    try:
+        held._on_state(encode_joint_state(JointState(0.0, ("b", "a"), np.array([3.0, 4.0]),
+                                                     np.zeros(2))))
+        m = held.measured()
+        assert m is not None and np.array_equal(m.position, [4.0, 3.0, 0.25])
+    finally:
+        held.close()

@@ -67,6 +67,23 @@ def test_free_it_follows_as_the_servo_model_does(hdt):
     assert arm.drain_events() == []  # touching nothing
 
 
+def test_calls_shorter_than_a_time_step_add_up_as_a_controllers_cycles_do(hdt):
+    """A controller at 500 Hz advances the arm every 1.7 ms, under the physics' 2 ms step:
+    the time owed is kept, so the arm moves as when advanced once a tick."""
+    q0 = initial(hdt)
+    goal = q0.copy()
+    goal[3] += 0.3
+    arm = arm_in_scene(hdt, q0)
+    arm.advance(0.0)
+    t = 0.0
+    for _ in range(round(1.5 / DT)):
+        arm.command(JointState(t, arm.names, goal, np.zeros(len(goal))))
+        for _ in range(5):  # five cycles a tick
+            t += DT / 5
+            arm.advance(t)
+    assert np.max(np.abs(arm.q[:7] - goal[:7])) < 0.01
+
+
 def test_held_still_gravity_does_not_sag_it(hdt):
     arm = arm_in_scene(hdt, initial(hdt))
     drive(arm, initial(hdt), 2.0)

@@ -38,10 +38,11 @@ def run_bench(args: argparse.Namespace) -> int:
         result = run_ui_bench(robot, args.seconds, runs=args.runs,
                               stall_s=args.stall_ms / 1e3, crashes=args.crashes)
     elif args.bench == "fidelity":
-        from console.bench.fidelity_bench import run_fidelity_bench
+        from console.bench.fidelity_bench import run_controller_bench, run_fidelity_bench
 
-        result = run_fidelity_bench(robot, args.seeds,
-                                    args.presets.split(",") if args.presets else None)
+        result = run_controller_bench(robot, args.seeds) if args.controllers else \
+            run_fidelity_bench(robot, args.seeds,
+                               args.presets.split(",") if args.presets else None)
     elif args.bench == "camera":
         from console.bench.camera_bench import run_camera_bench
 

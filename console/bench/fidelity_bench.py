@@ -16,7 +16,13 @@ as the baseline, so the true target is the noise-free hand path mapped from that
   (its RMS distance from the true pose);
 - the step: ``overshoot_mm`` past the final target along the step;
 - ``peak_speed_rad_s`` / ``peak_accel_rad_s2``: the command's largest joint speed and
-  acceleration (first and second differences), beside the limits in force.
+  acceleration (first and second differences), beside the limits in force;
+  ``arm_peak_accel_rad_s2`` and ``arm_rms_mm``: the measured arm's.
+
+``--controllers``: the ``adaptive`` preset with the servo model behind each ROS 2
+controller ``arm-sim`` plays (``links/controllers.py``: the command encoded and decoded as
+on the wire, then forward_position's setpoint or joint_trajectory_controller's spline),
+side by side with the embedded servo model alone.
 
 The presets are the console's (``adaptive``, ``study``) and two for comparison:
 ``adaptive`` with ruckig's jerk-limited trajectory instead of the hand-written
@@ -35,6 +41,7 @@ import pinocchio as pin
 
 from console.bench.hand_streams import Stream, streams
 from console.inputs.replay import ReplaySource, TimedFrame
+from console.links.controllers import CONTROLLER_RATE_HZ, ControlledArm
 from console.links.sim import SimulatedArm
 from console.params import PRESETS, OutputLimit, Params
 from console.pipeline.controller import Controller
@@ -42,9 +49,20 @@ from console.pipeline.fidelity import best_lag, path_speed, rms_distance, shifte
 from console.pipeline.hand import HandFrame
 from console.pipeline.mapping import hand_offset, target_pose
 from console.robots.config import Robot
+from console.ros.commands import CommandChoice, Ros2Choices, command_plan
 from console.runtime.loop import ControlLoop
 
 RATE_HZ = 120.0
+# ``bench fidelity --controllers``: the same command stream behind each controller.
+CONTROLLER_PATHS = {
+    "forward_position": Ros2Choices(arm=CommandChoice("forward_position")),
+    "joint_trajectory": Ros2Choices(arm=CommandChoice("joint_trajectory")),
+    "joint_trajectory_20ms": Ros2Choices(arm=CommandChoice("joint_trajectory"),
+                                         trajectory_time_s=0.02),
+    "joint_trajectory_positions": Ros2Choices(arm=CommandChoice("joint_trajectory"),
+                                              trajectory_velocity=False),
+    "joint_trajectory_open_loop": Ros2Choices(arm=CommandChoice("joint_trajectory")),
+}
 MAX_LAG_S = 0.5
 MIN_LAG_S = -0.2  # a prediction may lead the hand: the search goes that far ahead
 SETTLED_S = 0.5  # after the start, before anything is measured
@@ -71,11 +89,21 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return math.degrees(float(np.linalg.norm(pin.log3(a.T @ b))))
 
 
-def run_stream(robot: Robot, params: Params, stream: Stream, seed: int = 0) -> dict[str, Any]:
+def _link(robot: Robot, q0: np.ndarray, path: str) -> SimulatedArm | ControlledArm:
+    """The embedded servo model, or it behind a controller (``CONTROLLER_PATHS``)."""
+    vmax = np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity])
+    if path == "embedded":
+        return SimulatedArm(robot.joint_names, q0, vmax)
+    plan = command_plan(CONTROLLER_PATHS[path], robot.kinematics.names, robot.hand_names)
+    return ControlledArm(plan.arm, robot.joint_names, q0, vmax,
+                         open_loop=path.endswith("_open_loop"))
+
+
+def run_stream(robot: Robot, params: Params, stream: Stream, seed: int = 0,
+               path: str = "embedded") -> dict[str, Any]:
     controller = Controller(robot, params)
     q0 = np.concatenate([controller.q_arm, controller.q_hand])
-    link = SimulatedArm(robot.joint_names, q0,
-                        np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]))
+    link = _link(robot, q0, path)
     frames = stream.frames(seed)
     source = ReplaySource([TimedFrame(t, raw) for t, raw, _ in frames])
     loop = ControlLoop(controller, source, link, rate_hz=RATE_HZ, auto_start=True)
@@ -129,10 +157,11 @@ def run_stream(robot: Robot, params: Params, stream: Stream, seed: int = 0) -> d
     else:
         lag, rms = best_lag(t[window], tool[window], tt, truth, MAX_LAG_S,
                             min_lag_s=MIN_LAG_S)
-        arm_lag, _ = best_lag(t[window], arm[window], tt, truth, MAX_LAG_S,
-                              min_lag_s=MIN_LAG_S)
+        arm_lag, arm_rms = best_lag(t[window], arm[window], tt, truth, MAX_LAG_S,
+                                    min_lag_s=MIN_LAG_S)
         out["lag_ms"] = 1e3 * lag
         out["arm_lag_ms"] = 1e3 * arm_lag
+        out["arm_rms_mm"] = 1e3 * arm_rms
         out["rms_mm"] = 1e3 * rms
         out["rms0_mm"] = 1e3 * rms_distance(tool[window], shifted(t[window], tt, truth, 0.0))
         idx = np.clip(np.searchsorted(tt, t[window] - lag), 0, len(tt) - 1)
@@ -152,6 +181,10 @@ def run_stream(robot: Robot, params: Params, stream: Stream, seed: int = 0) -> d
     a = np.diff(v, axis=0) / dt
     out["peak_speed_rad_s"] = float(np.max(np.abs(v))) if len(v) else 0.0
     out["peak_accel_rad_s2"] = float(np.max(np.abs(a))) if len(a) else 0.0
+    # The arm's own (as measured): what a controller between the command and it costs.
+    v_arm = np.diff(np.array(measured)[running], axis=0) / dt
+    a_arm = np.diff(v_arm, axis=0) / dt
+    out["arm_peak_accel_rad_s2"] = float(np.max(np.abs(a_arm))) if len(a_arm) else 0.0
     return {k: round(v, 3) if isinstance(v, float) else v for k, v in out.items()}
 
 
@@ -181,10 +214,11 @@ def check_targets(results: dict[str, dict[str, dict[str, Any]]],
     return checks
 
 
-def over_seeds(robot: Robot, params: Params, stream: Stream, seeds: int) -> dict[str, Any]:
+def over_seeds(robot: Robot, params: Params, stream: Stream, seeds: int,
+               path: str = "embedded") -> dict[str, Any]:
     """Each figure's median over ``seeds`` noise draws (and the still streams' worst
     jitter): one draw of tracker noise is one operator's luck."""
-    runs = [run_stream(robot, params, stream, seed) for seed in range(seeds)]
+    runs = [run_stream(robot, params, stream, seed, path) for seed in range(seeds)]
     out = {k: round(float(np.median([r[k] for r in runs])), 3) for k in runs[0]}
     if "jitter_mm_s" in out:
         out["jitter_max_mm_s"] = round(max(r["jitter_mm_s"] for r in runs), 3)
@@ -204,3 +238,21 @@ def run_fidelity_bench(robot: Robot, seeds: int = 3,
             "limits": {"velocity_rad_s": float(PRESETS["adaptive"].velocity_limit_rad_s),
                        "acceleration_rad_s2": accel_limit},
             "targets": check_targets(results, accel_limit)}
+
+
+def run_controller_bench(robot: Robot, seeds: int = 3) -> dict[str, Any]:
+    """The ``adaptive`` preset through each of ``CONTROLLER_PATHS`` side by side, on the
+    moving streams: the arm's lag, its RMS distance from the hand's path and its peak
+    joint acceleration, as measured behind each controller."""
+    keep = ("arm_lag_ms", "arm_rms_mm", "arm_peak_accel_rad_s2", "lag_ms")
+    params = PRESETS["adaptive"]
+    paths: dict[str, dict[str, dict[str, Any]]] = {}
+    for path in ("embedded", *CONTROLLER_PATHS):
+        paths[path] = {}
+        for s in streams():
+            if s.kind == "still":
+                continue
+            figures = over_seeds(robot, params, s, seeds, path)
+            paths[path][s.name] = {k: figures[k] for k in keep if k in figures}
+    return {"robot": robot.name, "seeds": seeds, "preset": "adaptive",
+            "controller_rate_hz": CONTROLLER_RATE_HZ, "paths": paths}

@@ -1,15 +1,20 @@
 """``python -m console arm-sim --link zenoh``: the simulated arm as its own process.
 
-It plays the arm computer at the far end of the tether: it takes JointState commands on
-``joint_commands``, runs the same servo model the embedded link uses, and publishes the
-measured JointState on ``joint_states`` at its own rate (as a ROS 2 driver does, whether
-or not commands come). Faults can be injected on the way in and out: latency, jitter,
+It plays the arm computer at the far end of the tether: its ROS 2 controllers take the
+commands (the interface chosen, as the console's ``--command-interface``; ``controllers.py``
+says what each does with them, and a command a controller would refuse is counted and
+said), the same servo model the embedded link uses (or MuJoCo) follows their setpoints,
+and the measured JointState goes out on ``joint_states`` at its own rate (as a driver's
+``joint_state_broadcaster`` does, whether or not commands come: sorted by name and with
+extra joints when asked). Faults can be injected on the way in and out: latency, jitter,
 loss, and a stall (the driver freezes: no commands applied, no states published).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import random
 import signal
@@ -28,20 +33,24 @@ from console.camera.frames import (
     CameraStream,
     compressed_image_cdr,
 )
-from console.links.base import JointState, PhysicsReset
+from console.links.base import PhysicsReset
+from console.links.controllers import ControllerDrive
 from console.links.faults import DelayLine, Stall
 from console.links.mujoco_arm import MujocoArm, MujocoCamera, arm_in_scene
 from console.links.ros2_wire import TopicWire
-from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
     PatientSession,
     ZenohOptions,
     add_zenoh_arguments,
+    robot_plan,
     zenoh_options_from,
 )
+from console.ros.commands import BadCommand, CommandPlan, JointTarget, command_plan
+from console.ros.joint_states import encode_joint_state
 
 STATS_EVERY_S = 0.5
+MAX_REASONS_SAID = 20  # distinct refusal reasons printed (all are counted)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,6 +74,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "(physics: pushed against a buoy or the vehicle it stops short)")
     p.add_argument("--no-camera", action="store_true",
                    help="with --sim mujoco: render and publish no camera images")
+    p.add_argument("--state-order", choices=["urdf", "sorted"], default=None,
+                   help="the joints' order in the published states: the URDF's, or sorted by "
+                        "name as a driver may list them (default: urdf with the joint_state "
+                        "interface, sorted with a ros2_control controller's)")
+    p.add_argument("--extra-state-joints", type=_names, default=(), metavar="A,B,...",
+                   help="joints the published states carry beyond the robot's (at 0), as a "
+                        "driver's joint_state_broadcaster does for every joint it has")
+    p.add_argument("--trajectory-open-loop", action="store_true",
+                   help="with joint_trajectory: play the controller with open_loop_control "
+                        "on (each trajectory from the last setpoint, not the measured state)")
     p.add_argument("--rate", type=float, default=120.0,
                    help="joint-state publishing rate, Hz (default 120)")
     p.add_argument("--response-time", type=float, default=0.08, metavar="S",
@@ -86,9 +105,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
 class ArmSimProcess:
+    """The arm at the far end: its controllers (as ``plan`` says; default one
+    ``joint_state`` command for every joint) take the commands, the servos follow, and
+    the measured states go out (in ``state_order``, with ``extra_joints`` at 0)."""
+
     def __init__(self, names: tuple[str, ...], initial: np.ndarray, max_velocity: np.ndarray,
-                 options: ZenohOptions, *, rate_hz: float = 120.0,
+                 options: ZenohOptions, *, plan: CommandPlan | None = None,
+                 state_order: str = "urdf", extra_joints: tuple[str, ...] = (),
+                 trajectory_open_loop: bool = False,
+                 rate_hz: float = 120.0,
                  response_time_s: float = 0.08, latency_s: float = 0.0,
                  jitter_s: float = 0.0, loss: float = 0.0, stall: Stall | None = None,
                  seed: int | None = None, model: ArmModel | MujocoArm | None = None,
@@ -100,7 +130,24 @@ class ArmSimProcess:
         self.model = model or ArmModel(names, initial, max_velocity, response_time_s)
         self.period_s = 1.0 / rate_hz
         self.stall = stall
-        self._incoming: DelayLine[JointState] = DelayLine(latency_s, jitter_s, loss, rng)
+        self.plan = plan or command_plan(options.commands, names)
+        unknown = [j for j in self.plan.commanded if j not in names]
+        if unknown:
+            raise ValueError(f"the controllers' joints {', '.join(unknown)} are not the arm's")
+        # What each controller does with its commands.
+        self._drive = ControllerDrive(self.plan.routes, names, trajectory_open_loop)
+        clash = sorted(set(extra_joints) & set(names))
+        if clash:
+            raise ValueError(f"extra state joints {', '.join(clash)} are the arm's own")
+        if state_order not in ("urdf", "sorted"):
+            raise ValueError("state_order is urdf or sorted")
+        published = names + tuple(extra_joints)
+        self._state_names = tuple(sorted(published)) if state_order == "sorted" else published
+        self._state_pick = np.array([published.index(n) for n in self._state_names])
+        self._extras = np.zeros(len(extra_joints))
+        self.refusals: Counter[str] = Counter()  # commands refused, by reason
+        self._incoming: DelayLine[tuple[int, JointTarget]] = DelayLine(
+            latency_s, jitter_s, loss, rng)
         self._outgoing: DelayLine[bytes] = DelayLine(latency_s, jitter_s, loss, rng)
         self.counts: Counter[str] = Counter()
         self._lock = threading.Lock()
@@ -112,7 +159,8 @@ class ArmSimProcess:
         self._with_camera = bool(camera and isinstance(self.model, MujocoArm)
                                  and self.model.camera is not None and options.camera_key)
         # Declared once the session opens: now, or when the console (or router) comes.
-        self._wire: TopicWire | None = None
+        self._wire: TopicWire | None = None  # the states
+        self._command_wires: tuple[TopicWire, ...] = ()
         self._camera_wire: TopicWire | None = None
         self._patient = PatientSession(options, self._declare)
         if self._with_camera:
@@ -120,30 +168,39 @@ class ArmSimProcess:
             self._camera = MujocoCamera(self.model, CameraStream(self._publish_image))
 
     def _declare(self, session: zenoh.Session) -> None:
-        options = self.options
-        wire = TopicWire(
-            session, options.ros2, publish=options.state_key,
-            subscribe=options.command_key, on_payload=self._on_command,
-            on_refused=self._on_refused, node="arm_sim", domain_id=options.ros_domain)
-        try:
+        options, plan = self.options, self.plan
+        with contextlib.ExitStack() as undo:
+            states = TopicWire(session, options.ros2, publish=plan.state_key, subscribe=None,
+                               node="arm_sim", domain_id=options.ros_domain)
+            undo.callback(states.close)
+            commands = []
+            for i, route in enumerate(plan.routes):
+                wire = TopicWire(
+                    session, options.ros2, publish=None, subscribe=route.key,
+                    on_payload=functools.partial(self._on_command, i),
+                    on_refused=self._on_refused, node="arm_sim",
+                    domain_id=options.ros_domain, typename=route.interface.typename,
+                    entity_ids=(5 + 2 * i, 6 + 2 * i))
+                undo.callback(wire.close)
+                commands.append(wire)
             if self._with_camera:
                 self._camera_wire = TopicWire(
                     session, options.ros2, publish=options.camera_key, subscribe=None,
                     node="arm_sim", domain_id=options.ros_domain, typename=COMPRESSED_IMAGE,
                     entity_ids=(3, 4))
-        except BaseException:
-            wire.close()
-            raise
-        self._wire = wire
+            undo.pop_all()
+        self._command_wires = tuple(commands)
+        self._wire = states
 
     @property
     def command_key(self) -> str:
-        """The key the commands come on (the topic's name until the session opens)."""
-        return self._wire.subscribe_key if self._wire is not None else self.options.command_key
+        """The key the arm's commands come on (the topic's until the session opens)."""
+        wires = self._command_wires
+        return wires[0].subscribe_key if wires else self.plan.arm.key
 
     @property
     def state_key(self) -> str:
-        return self._wire.publish_key if self._wire is not None else self.options.state_key
+        return self._wire.publish_key if self._wire is not None else self.plan.state_key
 
     @property
     def camera_key(self) -> str:
@@ -168,16 +225,23 @@ class ArmSimProcess:
         with self._lock:
             self.counts["commands_refused_by_wire"] += 1
 
-    def _on_command(self, payload: bytes) -> None:
+    def _on_command(self, route: int, payload: bytes) -> None:
+        # Zenoh's thread: decoded and checked as the controller would, then queued.
+        interface = self.plan.routes[route].interface
         try:
-            command = decode_joint_state(payload)
-        except BadMessage:
+            target = interface.decode(payload)
+        except BadCommand as exc:
+            reason = f"{interface.name}: {exc}"
             with self._lock:
                 self.counts["commands_bad"] += 1
+                first = reason not in self.refusals and len(self.refusals) < MAX_REASONS_SAID
+                self.refusals[reason] += 1
+            if first:  # said once a reason, as a controller logs it
+                print(f"arm-sim: refused a command ({reason})", flush=True)
             return
         with self._lock:
             self.counts["commands_received"] += 1
-            if not self._incoming.push(command, self.elapsed_s()):
+            if not self._incoming.push((route, target), self.elapsed_s()):
                 self.counts["commands_lost"] += 1
 
     def step(self) -> None:
@@ -189,14 +253,10 @@ class ArmSimProcess:
                 # A frozen driver applies nothing; what was in flight is gone.
                 self.counts["commands_stalled"] += len(arrived) + self._incoming.clear()
                 arrived = []
-        for command in arrived:
-            try:
-                self.model.command(command)
-                self.counts["commands_applied"] += 1
-            except ValueError:
-                self.counts["commands_bad"] += 1
-        # The servos hold their last goal even while the driver is frozen.
-        self.model.advance(now)
+        # The controllers take what arrived and move the servos' goal (a trajectory's
+        # spline between commands); a frozen driver's servos hold their last goal.
+        self._drive.advance(self.model, arrived, now, frozen=stalled)
+        self.counts["commands_applied"] += len(arrived)
         if isinstance(self.model, MujocoArm):
             for event in self.model.drain_events():
                 if isinstance(event, PhysicsReset):
@@ -209,7 +269,7 @@ class ArmSimProcess:
                           f"{event.force_n or 0.0:.1f} N", flush=True)
         if stalled:
             self.counts["states_stalled"] += 1
-        elif self._outgoing.push(encode_joint_state(self.model.state()), now):
+        elif self._outgoing.push(self._state_payload(), now):
             self.counts["states_made"] += 1
         else:
             self.counts["states_lost"] += 1
@@ -225,6 +285,12 @@ class ArmSimProcess:
                 for payload in due:
                     wire.put(payload)
             self.counts["states_published" if heard else "states_unheard"] += len(due)
+
+    def _state_payload(self) -> bytes:
+        state = self.model.state()
+        position = np.concatenate([state.position, self._extras])[self._state_pick]
+        velocity = np.concatenate([state.velocity, self._extras])[self._state_pick]
+        return encode_joint_state(self._state_names, position, velocity, time.time())
 
     def run(self, duration_s: float | None = None, stats: Path | None = None) -> None:
         next_t = time.monotonic()
@@ -274,12 +340,10 @@ class ArmSimProcess:
             self._patient.close(self._undeclare)
 
     def _undeclare(self) -> None:
-        try:
-            if self._camera_wire is not None:
-                self._camera_wire.close()
-        finally:
-            if self._wire is not None:
-                self._wire.close()
+        with contextlib.ExitStack() as closing:
+            for wire in (self._wire, *self._command_wires, self._camera_wire):
+                if wire is not None:
+                    closing.callback(wire.close)
 
 
 def main(argv: list[str]) -> int:
@@ -292,6 +356,7 @@ def main(argv: list[str]) -> int:
     try:
         robot = load_robot(args.robot, args.urdf, args.robot_settings)
         options = zenoh_options_from(args, "listen")
+        plan = robot_plan(options, robot)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -304,6 +369,10 @@ def main(argv: list[str]) -> int:
         sim = ArmSimProcess(
             robot.joint_names, initial,
             np.concatenate([robot.kinematics.max_velocity, robot.hand_max_velocity]), options,
+            plan=plan, extra_joints=args.extra_state_joints,
+            trajectory_open_loop=args.trajectory_open_loop,
+            state_order=args.state_order or ("urdf" if plan.arm.interface.name == "joint_state"
+                                             else "sorted"),
             rate_hz=args.rate, response_time_s=args.response_time,
             latency_s=args.latency_ms / 1e3, jitter_s=args.jitter_ms / 1e3, loss=args.loss,
             stall=stall, seed=args.seed, model=model, camera=not args.no_camera)
@@ -320,7 +389,7 @@ def main(argv: list[str]) -> int:
     camera = f", camera on {sim.camera_key!r}" if sim.camera_key else ""
     print(f"arm-sim ready: robot {robot.name} ({args.sim}), {options.describe()}, commands on "
           f"{sim.command_key!r}, states on {sim.state_key!r} at {args.rate:g} Hz{camera}; "
-          f"{said}", flush=True)
+          f"{said}; controllers: {plan.describe()}", flush=True)
     try:
         sim.run(args.duration, args.stats)
     finally:

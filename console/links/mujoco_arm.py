@@ -234,6 +234,7 @@ class MujocoArm:
         self.drive = ArmModel(names, np.asarray(initial, float), max_velocity, response_time_s)
         self.t_s: float | None = None
         self._sim_t = 0.0
+        self._sim_goal = 0.0  # where the physics is owed up to (sim s)
         self._arm_bodies = {self.model.body(self.model.jnt_bodyid[self.model.joint(n).id]).id
                             for n in names}
         self._obstacle_bodies = {self.model.body(ob.name).id for ob in obstacles}
@@ -249,16 +250,21 @@ class MujocoArm:
     def command(self, command: JointState) -> None:
         self.drive.command(command)
 
+    def set_goal(self, index: np.ndarray, positions: np.ndarray) -> None:
+        self.drive.set_goal(index, positions)
+
     def advance(self, now_s: float) -> None:
         """Step the physics up to ``now_s`` (the first call only starts the clock)."""
         if self.t_s is None:
             self.t_s = now_s
             self.drive.advance(0.0)
             return
-        target = self._sim_t + max(0.0, now_s - self.t_s)
+        # Time owed to the physics accumulates: a call shorter than a time step (a
+        # controller's cycle) is stepped with the next. Catch up at most 0.5 s (after a
+        # stall of our own the physics does not race).
+        self._sim_goal = min(self._sim_goal + max(0.0, now_s - self.t_s), self._sim_t + 0.5)
         self.t_s = now_s
-        # Catch up at most 0.5 s (after a stall of our own the physics does not race).
-        target = min(target, self._sim_t + 0.5)
+        target = self._sim_goal
         with self.lock:
             diverged_at = ""
             while self._sim_t + TIMESTEP_S <= target + 1e-12:

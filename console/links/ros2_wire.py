@@ -34,8 +34,8 @@ MAX_PUBLISHERS_TRACKED = 64  # sequence numbers kept for this many publisher GID
 
 
 class TopicWire:
-    """A publisher and/or a subscriber of one message type (JointState unless told) on
-    ``session``.
+    """A publisher and/or a subscriber on ``session``: of ``typename`` (JointState unless
+    told) and what it subscribes of ``subscribe_typename`` (the same unless told).
 
     ``on_payload`` gets the CDR bytes of each sample that passed the wire's checks;
     ``on_refused`` the reason for each that did not. Both run on Zenoh's threads.
@@ -47,9 +47,11 @@ class TopicWire:
                  subscribe: str | None, on_payload: Callable[[bytes], None] | None = None,
                  on_refused: Callable[[str], None] | None = None, node: str,
                  domain_id: int = 0, express: bool = False, typename: str = JOINT_STATE,
-                 entity_ids: tuple[int, int] = (1, 2)) -> None:
+                 entity_ids: tuple[int, int] = (1, 2),
+                 subscribe_typename: str | None = None) -> None:
         self.wire = wire
         self.typename = typename
+        self.subscribe_typename = sub_type = subscribe_typename or typename
         self.domain_id = domain_id
         self._on_payload = on_payload or (lambda _payload: None)
         self._on_refused = on_refused or (lambda _reason: None)
@@ -69,11 +71,13 @@ class TopicWire:
             self._gid = b""
             listen_key = subscribe
         else:
-            self._hash = rz.type_hash(typename)
-            self._type = rz.dds_type_name(typename)
-            self.publish_key = rz.topic_key(domain_id, publish, typename, self._hash) \
+            pub_hash = rz.type_hash(typename)
+            # What comes in is checked against the subscribed type's name and hash.
+            self._hash = rz.type_hash(sub_type)
+            self._type = rz.dds_type_name(sub_type)
+            self.publish_key = rz.topic_key(domain_id, publish, typename, pub_hash) \
                 if publish else ""
-            self.subscribe_key = rz.topic_key(domain_id, subscribe, typename, self._hash) \
+            self.subscribe_key = rz.topic_key(domain_id, subscribe, sub_type, self._hash) \
                 if subscribe else ""
             # Everything on the topic, so that another type or definition is seen and named.
             listen_key = f"{domain_id}/{subscribe.strip('/')}/**" if subscribe else None
@@ -81,10 +85,10 @@ class TopicWire:
             keys = [tokens.node_token()]
             if publish:
                 keys.append(tokens.endpoint_token(entity_ids[0], "MP", publish, typename,
-                                                  self._hash))
+                                                  pub_hash))
             self._gid = rz.gid_of(keys[-1]) if publish else b""
             if subscribe:
-                keys.append(tokens.endpoint_token(entity_ids[1], "MS", subscribe, typename,
+                keys.append(tokens.endpoint_token(entity_ids[1], "MS", subscribe, sub_type,
                                                   self._hash))
             self.token_keys = tuple(keys)
         # Drop, never block, when the network backs up: the control loop must not wait.
@@ -145,7 +149,7 @@ class TopicWire:
         if type_name != self._type:
             return f"a {type_name[:60]} on {self.subscribe_topic}"
         if hash_ != self._hash:
-            name = self.typename.rsplit("/", 1)[-1]
+            name = self.subscribe_typename.rsplit("/", 1)[-1]
             return f"{name} of another definition ({hash_[:15]}...)"
         try:
             att = rz.Attachment.decode(

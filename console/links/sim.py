@@ -49,6 +49,15 @@ class ArmModel:
             raise ValueError("command positions must be finite, one per joint")
         self.goal = goal
 
+    def set_goal(self, index: np.ndarray, positions: np.ndarray) -> None:
+        """A new goal for the joints at ``index`` (of ``names``); the others keep theirs
+        (a gripper's controller commands the hand alone)."""
+        goal = np.asarray(positions, dtype=float)
+        if goal.shape != np.shape(index) or not np.all(np.isfinite(goal)):
+            raise ValueError("goal positions must be finite, one per joint named")
+        self.goal = self.goal.copy()
+        self.goal[index] = goal
+
     def advance(self, now_s: float) -> None:
         """Move the joints towards the goal over the time since the last call."""
         dt = 0.0 if self.t_s is None else max(0.0, now_s - self.t_s)

@@ -26,6 +26,7 @@ options given on the command line replace the file's, and scouting stays off unl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ipaddress
 import json
 import re
@@ -33,10 +34,11 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
 import zenoh
 
 from console.camera.frames import (
@@ -48,12 +50,22 @@ from console.camera.frames import (
     decode_compressed_image,
 )
 from console.links.base import JointState, LinkFeatures, in_joint_order
-from console.links.ros2_wire import Ros2Wire, TopicWire
-from console.links.ros_cdr import BadMessage, decode_joint_state, encode_joint_state
+from console.links.ros2_wire import JOINT_STATE, Ros2Wire, TopicWire
+from console.links.ros_cdr import BadMessage, decode_joint_state
+from console.ros.commands import (
+    INTERFACES,
+    NONE,
+    CommandChoice,
+    CommandPlan,
+    Ros2Choices,
+    check_choices,
+    command_plan,
+)
+
+if TYPE_CHECKING:
+    from console.robots.config import Robot
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-COMMAND_KEY = "joint_commands"
-STATE_KEY = "joint_states"
 # How soon a dropped connection is retried (then backing off to the maximum): a restarted
 # arm computer is back within about this much of coming up.
 RETRY_INIT_MS = 250
@@ -114,8 +126,9 @@ class ZenohOptions:
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     scouting: bool = False  # multicast scouting; off: only the endpoints given
-    command_key: str = COMMAND_KEY
-    state_key: str = STATE_KEY
+    # Which controllers take the commands, on which topics (the command line's choices;
+    # a robot's [ros2] table fills in what they leave unsaid: ``robot_plan``).
+    commands: Ros2Choices = field(default_factory=Ros2Choices)
     config_file: Path | None = None  # a Zenoh configuration (TLS, authentication, ACL)
     camera_key: str = CAMERA_KEY  # the vehicle camera's CompressedImage ("": none)
     ros2: Ros2Wire = "bridge"  # how the JointStates are put on the wire
@@ -169,12 +182,35 @@ def add_zenoh_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup,
                    help="Zenoh: a configuration file (JSON5) for TLS, user/password "
                         "authentication and access control; the endpoint options above "
                         "replace its endpoints (see docs/network.md)")
-    p.add_argument("--command-key", default=COMMAND_KEY,
-                   help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the joint "
-                        f"commands (default {COMMAND_KEY})")
-    p.add_argument("--state-key", default=STATE_KEY,
-                   help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the measured "
-                        f"joint states (default {STATE_KEY})")
+    names = ", ".join(INTERFACES)
+    p.add_argument("--command-interface", choices=list(INTERFACES), default=None,
+                   help=f"how the arm's controller takes commands: {names} (default: the "
+                        "robot's [ros2] table, else joint_state; docs/drivers.md)")
+    p.add_argument("--command-topic", "--command-key", dest="command_topic", metavar="TOPIC",
+                   help="the arm's command topic (default per interface: joint_commands, "
+                        "forward_position_controller/commands, joint_trajectory_controller/"
+                        "joint_trajectory, command/joint_positions; under --ros-namespace "
+                        "unless it starts with /)")
+    p.add_argument("--state-topic", "--state-key", dest="state_topic", metavar="TOPIC",
+                   help="the measured joint states' topic (default joint_states)")
+    p.add_argument("--controller-joints", type=_joint_list, metavar="A,B,...",
+                   help="the joints the arm's controller takes, in the order its arrays "
+                        "use (default: the arm's joints in URDF order)")
+    p.add_argument("--ros-namespace", metavar="NS",
+                   help="the ROS 2 namespace of the driver's topics (default none)")
+    p.add_argument("--gripper-interface", choices=[NONE, *INTERFACES], default=None,
+                   help="the hand's or gripper's own controller, if it has one "
+                        "(default none: the hand rides with the arm, or is not commanded)")
+    p.add_argument("--gripper-topic", metavar="TOPIC", help="the gripper's command topic")
+    p.add_argument("--gripper-joints", type=_joint_list, metavar="A,B,...",
+                   help="the joints the gripper's controller takes (default: the hand's "
+                        "joints the arm's controller does not)")
+    p.add_argument("--trajectory-time-from-start", type=float, metavar="S",
+                   help="joint_trajectory: how far ahead each command's point is, s "
+                        "(default 0.05)")
+    p.add_argument("--trajectory-positions-only", action="store_true", default=None,
+                   help="joint_trajectory: points without velocities (the controller "
+                        "then interpolates linearly)")
     p.add_argument("--camera-key", default=CAMERA_KEY,
                    help=f"Zenoh key (with --ros2 rmw_zenoh: ROS 2 topic) of the vehicle "
                         f"camera's JPEG images, sensor_msgs/msg/CompressedImage (default "
@@ -185,6 +221,19 @@ def add_zenoh_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup,
                         "Zenoh middleware: typed keys, attachments, the node in the ROS graph)")
     p.add_argument("--ros-domain", type=int, default=0, metavar="N",
                    help="ROS_DOMAIN_ID with --ros2 rmw_zenoh (default 0)")
+
+
+def _joint_list(text: str) -> tuple[str, ...]:
+    joints = tuple(j.strip() for j in text.split(",") if j.strip())
+    if not joints:
+        raise argparse.ArgumentTypeError("a comma-separated list of joint names")
+    return joints
+
+
+def robot_plan(options: ZenohOptions, robot: Robot) -> CommandPlan:
+    """The plan for ``robot``: the command line's choices over its ``[ros2]`` table."""
+    return command_plan(options.commands.over(robot.settings.ros2), robot.kinematics.names,
+                        robot.hand_names)
 
 
 def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOptions:
@@ -211,9 +260,16 @@ def zenoh_options_from(args: argparse.Namespace, default_role: Role) -> ZenohOpt
         listen = (DEFAULT_ENDPOINT,)
     if not 0 <= args.ros_domain <= 232:  # ROS 2's range of domain ids
         raise ValueError("--ros-domain is a ROS_DOMAIN_ID, 0 to 232")
+    commands = Ros2Choices(
+        arm=CommandChoice(args.command_interface, args.command_topic, args.controller_joints),
+        gripper=CommandChoice(args.gripper_interface, args.gripper_topic, args.gripper_joints),
+        state_topic=args.state_topic, namespace=args.ros_namespace,
+        trajectory_time_s=args.trajectory_time_from_start,
+        trajectory_velocity=None if args.trajectory_positions_only is None else False)
+    check_choices(commands)  # a typo fails at start; the robot's joints are checked later
     return ZenohOptions(listen=listen, connect=connect, scouting=args.zenoh_scouting,
-                        command_key=args.command_key, state_key=args.state_key,
-                        config_file=config_file, ros2=args.ros2, ros_domain=args.ros_domain,
+                        commands=commands, config_file=config_file, ros2=args.ros2,
+                        ros_domain=args.ros_domain,
                         camera_key=args.camera_key)
 
 
@@ -342,11 +398,27 @@ def connection_said(options: ZenohOptions, reached: bool, reached_before: bool) 
 
 
 class ZenohLink(LinkFeatures):
-    """A ``HardwareLink`` to an arm at the far end of a Zenoh session."""
+    """A ``HardwareLink`` to an arm at the far end of a Zenoh session.
 
-    def __init__(self, names: tuple[str, ...], options: ZenohOptions) -> None:
+    ``plan``: which controllers take which of ``names`` (default: all of them in one
+    ``joint_state`` command, as the options say). ``hold``: values for joints no
+    controller takes, kept when the driver's states leave them out.
+    """
+
+    def __init__(self, names: tuple[str, ...], options: ZenohOptions,
+                 plan: CommandPlan | None = None,
+                 hold: dict[str, float] | None = None) -> None:
         self.names = names
         self.options = options
+        self.plan = plan or command_plan(options.commands, names)
+        unknown = [j for j in self.plan.commanded if j not in names]
+        if unknown:
+            raise ValueError(f"the Zenoh link: {', '.join(unknown)} not among {names}")
+        # Each controller's joints picked out of the console's command, in its order.
+        self._picks = tuple(np.array([names.index(j) for j in r.interface.joints])
+                            for r in self.plan.routes)
+        self._hold = {j: v for j, v in (hold or {}).items()
+                      if j in names and j not in self.plan.commanded}
         self._lock = threading.Lock()
         self._latest: JointState | None = None
         self._received_at: float | None = None  # time.monotonic()
@@ -358,6 +430,7 @@ class ZenohLink(LinkFeatures):
         self.camera = CameraStream()
         # Declared once the session opens: now, or when the arm's end comes.
         self._wire: TopicWire | None = None
+        self._gripper_wire: TopicWire | None = None
         self._camera_wire: TopicWire | None = None
         try:
             self._patient = PatientSession(options, self._declare)
@@ -365,24 +438,29 @@ class ZenohLink(LinkFeatures):
             raise ValueError(f"the Zenoh link: {exc}") from exc
 
     def _declare(self, session: zenoh.Session) -> None:
-        options = self.options
+        options, plan = self.options, self.plan
         # Not express: on this 2-core machine, loaded, express messages were dropped when
         # the TX queue was busy (4 in 2300); batched, none were, and the loopback round
         # trip was no longer. A newer command follows in one tick anyway.
-        wire = TopicWire(
-            session, options.ros2, publish=options.command_key,
-            subscribe=options.state_key, on_payload=self._on_state,
-            on_refused=self._refused, node="gesture_console",
-            domain_id=options.ros_domain)
-        try:
+        with contextlib.ExitStack() as undo:
+            wire = TopicWire(
+                session, options.ros2, publish=plan.arm.key, subscribe=plan.state_key,
+                on_payload=self._on_state, on_refused=self._refused, node="gesture_console",
+                domain_id=options.ros_domain, typename=plan.arm.interface.typename,
+                subscribe_typename=JOINT_STATE)
+            undo.callback(wire.close)
+            if plan.gripper is not None:
+                self._gripper_wire = TopicWire(
+                    session, options.ros2, publish=plan.gripper.key, subscribe=None,
+                    node="gesture_console", domain_id=options.ros_domain,
+                    typename=plan.gripper.interface.typename, entity_ids=(5, 6))
+                undo.callback(self._gripper_wire.close)
             self._camera_wire = TopicWire(
                 session, options.ros2, publish=None,
                 subscribe=options.camera_key or None, on_payload=self._on_image,
                 on_refused=self.camera.refuse, node="gesture_console",
                 domain_id=options.ros_domain, typename=COMPRESSED_IMAGE, entity_ids=(3, 4))
-        except BaseException:
-            wire.close()
-            raise
+            undo.pop_all()
         self._wire = wire
 
     @property
@@ -396,8 +474,15 @@ class ZenohLink(LinkFeatures):
         wire = self._wire
         if self._closed or wire is None:
             return
+        if command.names != self.names:
+            raise ValueError("command joint names do not match the link's")
+        stamp = time.time()
+        wires = (wire, self._gripper_wire)
         try:
-            wire.put(encode_joint_state(command))
+            for route, pick, out in zip(self.plan.routes, self._picks, wires, strict=False):
+                assert out is not None
+                out.put(route.interface.encode(np.asarray(command.position)[pick],
+                                               np.asarray(command.velocity)[pick], stamp))
             self.sent += 1
         except zenoh.ZError:
             self.rejected["send_failed"] += 1
@@ -410,8 +495,7 @@ class ZenohLink(LinkFeatures):
     def _on_state(self, payload: bytes) -> None:
         # Zenoh's thread (via the wire): decode, check, keep the newest.
         try:
-            js = decode_joint_state(payload)
-            js = in_joint_order(js, self.names)
+            js = in_joint_order(self._with_held(decode_joint_state(payload)), self.names)
         except ValueError as exc:  # BadMessage, or joints missing
             self._refused(str(exc) if isinstance(exc, BadMessage) else f"joint_states {exc}")
             return
@@ -419,6 +503,15 @@ class ZenohLink(LinkFeatures):
             self._latest = js
             self._received_at = time.monotonic()
             self.state_count += 1
+
+    def _with_held(self, js: JointState) -> JointState:
+        """``js`` with the held joints it leaves out put in (at their held values)."""
+        missing = [n for n in self._hold if n not in js.names]
+        if not missing:
+            return js
+        return JointState(js.stamp_s, js.names + tuple(missing),
+                          np.concatenate([js.position, [self._hold[n] for n in missing]]),
+                          np.concatenate([js.velocity, np.zeros(len(missing))]))
 
     def measured(self) -> JointState | None:
         return self._latest
@@ -468,9 +561,7 @@ class ZenohLink(LinkFeatures):
         self._patient.close(self._undeclare)
 
     def _undeclare(self) -> None:
-        try:
-            if self._camera_wire is not None:
-                self._camera_wire.close()
-        finally:
-            if self._wire is not None:
-                self._wire.close()
+        with contextlib.ExitStack() as closing:
+            for wire in (self._wire, self._gripper_wire, self._camera_wire):
+                if wire is not None:
+                    closing.callback(wire.close)

@@ -29,6 +29,7 @@ from console.pipeline.kinematics import ArmKinematics
 from console.pipeline.mapping import AxisMap
 from console.pipeline.trial import Buoy, TrialSpec
 from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir, resolve_urdf
+from console.ros.commands import Ros2Choices, ros2_choices_from_table
 
 SETTINGS_NAME = "robot.toml"
 HDT_ROLES = ("thumb_base", "thumb_prox", "index_prox", "middle_prox")
@@ -83,6 +84,8 @@ class RobotSettings:
     max_jerk: tuple[float, ...] | None = None
     description: str = ""
     settings_path: Path | None = None
+    # How its ROS 2 driver takes commands (the [ros2] table); the command line goes on top.
+    ros2: Ros2Choices = field(default_factory=Ros2Choices)
 
 
 def _tuple(v: Any, n: int | None, what: str) -> tuple[float, ...]:
@@ -112,6 +115,13 @@ def _keep_out(data: dict[str, Any]) -> tuple[KeepOutBox, ...]:
         except KeyError as exc:
             raise ValueError(f"keep_out[{i}] needs {exc}") from exc
     return tuple(boxes)
+
+
+def _ros2(data: dict[str, Any], path: Path) -> Ros2Choices:
+    table = data.get("ros2", {})
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: ros2 must be a table ([ros2])")
+    return ros2_choices_from_table(table, f"{path} [ros2]")
 
 
 def _trial(data: dict[str, Any]) -> TrialSpec | None:
@@ -223,6 +233,7 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             max_jerk=_limit(data, "max_jerk"),
             description=str(data.get("description", "")),
             settings_path=path,
+            ros2=_ros2(data, path),
         )
     except KeyError as exc:
         raise ValueError(f"{path}: missing setting {exc}") from exc

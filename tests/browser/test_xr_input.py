@@ -5,6 +5,8 @@ scripted hand drives the arm through the whole pipeline."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -38,7 +40,11 @@ def headset(browser, tmp_path):
     from that tab's link in an emulated Quest 3, in VR."""
     if not IWER.is_file():
         pytest.fail(f"{IWER} is missing: make setup installs it (web_assets/package.json)")
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+    # The emulated headset's frames come late on a busy machine (one stalled 0.25 s, the
+    # default, and the arm holds as for a lost hand, then locks): 2 s here, as the software
+    # view's timeout is raised. The lost hand's hold is tested with exact timing elsewhere.
+    params = dataclasses.replace(SOFTWARE_VIEW, hand_lost_timeout_s=2.0)
+    app = ConsoleApp(load_robot("hdt_adroit"), params, config(
         input_spec="xr", port=free_port(), watch_port=free_port(), auto_start=False,
         sessions=tmp_path, web_port=free_port()))
     context = browser.new_context(viewport=VIEW)
@@ -180,7 +186,11 @@ def test_with_tls_the_console_tab_itself_is_served_over_https(browser, tmp_path)
     from console.web.tls import make_self_signed
 
     files = make_self_signed(tmp_path / "tls", ("127.0.0.1",))
-    app = ConsoleApp(load_robot("hdt_adroit"), SOFTWARE_VIEW, config(
+    # The emulated headset's frames come late on a busy machine (one stalled 0.25 s, the
+    # default, and the arm holds as for a lost hand, then locks): 2 s here, as the software
+    # view's timeout is raised. The lost hand's hold is tested with exact timing elsewhere.
+    params = dataclasses.replace(SOFTWARE_VIEW, hand_lost_timeout_s=2.0)
+    app = ConsoleApp(load_robot("hdt_adroit"), params, config(
         input_spec="xr", port=free_port(), watch_port=free_port(), auto_start=False,
         sessions=tmp_path, web_port=free_port(), tls=files))
     context = browser.new_context(ignore_https_errors=True, viewport=VIEW)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,21 +77,8 @@ def test_console_and_arm_through_a_router_hold_on_a_stalled_driver_and_resume(
     assert names[lost + 1] == "locked", names
 
 
-def test_an_independent_rmw_zenoh_peer_gets_the_commands_and_drives_the_states(
-        router, tmp_path):
-    import zenoh_ros2_sdk as z
-
-    # Offline: the SDK reads the message definitions from a folder instead of git.
-    defs = {"sensor_msgs/msg/JointState.msg": "std_msgs/Header header\nstring[] name\n"
-            "float64[] position\nfloat64[] velocity\nfloat64[] effort\n",
-            "std_msgs/msg/Header.msg": "builtin_interfaces/Time stamp\nstring frame_id\n",
-            "builtin_interfaces/msg/Time.msg": "int32 sec\nuint32 nanosec\n"}
-    for rel, text in defs.items():
-        path = Path(tmp_path, "msgs", rel)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
-    z.get_registry(str(tmp_path / "msgs"))
-    port = int(router.rsplit(":", 1)[1])
+def test_an_independent_rmw_zenoh_peer_gets_the_commands_and_drives_the_states(ros2_sdk):
+    z, router, port = ros2_sdk.sdk, ros2_sdk.router, ros2_sdk.port
     got: list = []
     sub = z.ROS2Subscriber("/joint_commands", JS, callback=got.append, domain_id=int(DOMAIN),
                            router_port=port, node_name="third_party_driver")
