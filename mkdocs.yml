@@ -38,6 +38,7 @@ nav:
   - Safety: safety.md
   - Security: security.md
   - The arm across the network: network.md
+  - Driving the arms labs own: drivers.md
   - The vehicle's camera: camera.md
   - Recording, replay and Foxglove: recording.md
   - Robots: robots.md
