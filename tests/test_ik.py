@@ -1,8 +1,10 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
-from console.params import SolveMode
+from console.params import Params, SolveMode
 from console.pipeline.ik import IKSolver, pose_error
 from console.robots import load_robot
 
@@ -92,3 +94,52 @@ def test_tracking_from_the_last_solution_takes_few_iterations(hdt):
         iterations.append(r.iterations)
         q = r.q
     assert np.median(iterations) <= 3
+
+
+# An arm of four joints (the Reach Alpha 5): the position first, the orientation as far
+# as the arm allows.
+
+_ALPHA = load_robot("reach_alpha5")
+
+
+def _turn_error(kin, q, rotation):
+    return float(np.linalg.norm(pin.log3(kin.fk(q).rotation.T @ rotation)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
+       st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+def test_an_arm_of_four_joints_meets_any_reachable_position_at_any_orientation(where, turn):
+    kin = _ALPHA.kinematics
+    q_true = kin.lower + np.array(where) * (kin.upper - kin.lower)
+    assume(kin.condition_number(q_true) < Params().singularity_slow_cond)  # as below
+    rotation = pin.exp3(np.array(turn))
+    target = pin.SE3(rotation, kin.fk(q_true).translation)
+    r = IKSolver(kin, rng_seed=2).solve(target, _ALPHA.initial_joints, budget_s=0.05)
+    # Never "out of reach" for an orientation the arm cannot take.
+    assert r.success, r
+    assert np.all(r.q >= kin.lower) and np.all(r.q <= kin.upper)
+    assert np.abs(pose_error(kin.fk(r.q), target, position_only=True)).max() <= 1e-5
+    # And the orientation as near as the arm comes from there: the one joint that turns
+    # the tool without moving it (the wrist's roll) can do no better either way.
+    best = _turn_error(kin, r.q, rotation)
+    for step in (-0.01, 0.01):
+        q = r.q.copy()
+        q[3] = np.clip(q[3] + step, kin.lower[3], kin.upper[3])
+        assert _turn_error(kin, q, rotation) >= best - 1e-3
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.1, 0.9), min_size=4, max_size=4))
+def test_an_arm_of_four_joints_takes_a_pose_it_can_take_whole(where):
+    kin = _ALPHA.kinematics
+    q_true = kin.lower + np.array(where) * (kin.upper - kin.lower)
+    # Where the console drives it: short of the singularity guard's slow-down (close to
+    # a singularity the position tolerance leaves room for other elbows, other pitches).
+    assume(kin.condition_number(q_true) < Params().singularity_slow_cond)
+    target = kin.fk(q_true)
+    seed = np.clip(q_true + 0.05, kin.lower, kin.upper)
+    r = IKSolver(kin, rng_seed=2).solve(target, seed, budget_s=0.05)
+    assert r.success
+    # The position to the solver's tolerance; the orientation as near as that leaves it.
+    assert np.abs(pose_error(kin.fk(r.q), target)).max() <= 1e-3

@@ -148,7 +148,7 @@ def test_descent_converges_inside_the_limits(kin):
         q, err, its = kernel.lm_descent(q0, kin.lower, kin.upper, wraps, chain.kinds,
                                         chain.axes, chain.place_R, chain.place_p, chain.tip_R,
                                         chain.tip_p, np.ascontiguousarray(target.rotation),
-                                        np.ascontiguousarray(target.translation), False,
+                                        np.ascontiguousarray(target.translation), kernel.POSE,
                                         1e-5, 200, 1.0, 1000, 1e-9)
         assert np.all(q >= kin.lower) and np.all(q <= kin.upper)
         assert 0 <= its <= 200

@@ -4,6 +4,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from console.pipeline.hand import HandFrame
+from console.pipeline.mapping import LEAP_AXES, Baseline, hand_offset, target_pose
+from console.reach import ARMS
 from console.robots import available_robots, load_robot
 from console.robots.config import settings_for_bare_urdf
 from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir
@@ -48,7 +51,8 @@ def test_hdt_reaches_the_studys_initial_pose_with_orientation(hdt):
     assert np.all(q >= hdt.kinematics.lower) and np.all(q <= hdt.kinematics.upper)
 
 
-@pytest.mark.parametrize("name", ["hdt_adroit", "panda", "ur5", "kinova"])
+@pytest.mark.parametrize("name", ["hdt_adroit", "panda", "ur5", "kinova", "reach_alpha5",
+                                  "reach_bravo7"])
 def test_every_shipped_robot_loads_with_its_initial_pose_inside_limits(name):
     assert name in available_robots()
     r = load_robot(name)
@@ -87,3 +91,86 @@ def test_a_settings_file_with_a_missing_key_is_a_clear_error(tmp_path):
     bad.write_text('name = "x"\nurdf = "x.urdf"\n')
     with pytest.raises(ValueError, match="missing setting"):
         load_robot(settings_file=bad)
+
+
+# The Reach arms --------------------------------------------------------------------------
+
+REACH = runpy.run_path(str(ROBOT_DESCRIPTION_DIR / "make_reach_urdfs.py"),
+                       run_name="make_reach_urdfs")
+
+
+@pytest.mark.parametrize("arm", REACH["ARMS"], ids=lambda a: a.name)
+def test_committed_reach_urdfs_are_what_the_generator_writes(arm):
+    assert REACH["urdf_path"](arm).read_text() == REACH["urdf_text"](arm)
+
+
+@pytest.mark.parametrize("name", ["reach_alpha5", "reach_bravo7"])
+def test_each_reach_joint_is_a_device_of_the_arm_in_its_unit(name):
+    robot = load_robot(name)
+    arm = ARMS[name]
+    # Every device moves a joint of the model, the arm's from the base out, then the jaws.
+    assert tuple(a.joint for a in arm.axes) == robot.joint_names
+    assert arm.axes[-1].joint == "axis_a" and arm.axes[-1].to_wire == 1000.0
+    assert robot.hand_names == ("axis_a",)
+    # At zero every joint sits at its lower limit, as on the arm (the arm folded).
+    assert np.all(robot.kinematics.lower == 0.0) and robot.hand_lower[0] == 0.0
+
+
+def test_the_alpha_puts_position_first_and_the_bravo_takes_any_pose():
+    assert load_robot("reach_alpha5").kinematics.position_first
+    assert not load_robot("reach_bravo7").kinematics.position_first
+    # Said in robot.toml or left to the joint count: six or more take a pose.
+    assert not load_robot("ur5").kinematics.position_first
+
+
+def test_a_bad_ik_priority_is_a_clear_error(tmp_path):
+    settings = (ROBOT_DESCRIPTION_DIR / "reach_alpha5" / "robot.toml").read_text()
+    bad = tmp_path / "robot.toml"
+    bad.write_text(settings.replace('priority = "position"', 'priority = "roll"')
+                   .replace('urdf = "reach_alpha5.urdf"',
+                            f'urdf = "{ROBOT_DESCRIPTION_DIR}/reach_alpha5/reach_alpha5.urdf"'))
+    with pytest.raises(ValueError, match=r"ik\.priority must be pose or position"):
+        load_robot(settings_file=bad)
+
+
+def _hand(rotation: np.ndarray) -> HandFrame:
+    return HandFrame(0.0, np.zeros(3), rotation @ np.array([0.0, -1.0, 0.0]),
+                     rotation @ np.array([0.0, 0.0, -1.0]), 1.0)
+
+
+# The HDT-style arm keeps the study's mapping, written for the tool's own axes in its bent
+# initial pose.
+@pytest.mark.parametrize("name", ["panda", "ur5", "kinova", "reach_alpha5", "reach_bravo7"])
+def test_the_tool_turns_as_the_hand_turns(name):
+    """A turn of the hand about any axis turns the tool by as much about the same axis
+    (the tracker's axis mapped to the robot's as positions are): fingers up tilts the
+    tool up, the hand turned right turns it right."""
+    robot = load_robot(name)
+    axis_map = robot.settings.axis_map
+    leap_to_robot = np.zeros((3, 3))
+    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
+                                         strict=True)):
+        leap_to_robot[i, LEAP_AXES.index(axis)] = sign
+    baseline = Baseline.of(_hand(np.eye(3)))
+    for leap_axis in np.eye(3):
+        turned = _hand(pin.exp3(0.1 * leap_axis))
+        offset = hand_offset(turned, baseline, axis_map, 0.001)
+        target = target_pose(robot.initial_pose, offset).rotation
+        turn = target @ robot.initial_pose.rotation.T
+        want = pin.exp3(0.1 * (leap_to_robot @ leap_axis))
+        assert np.linalg.norm(pin.log3(turn.T @ want)) < 1e-6, leap_axis
+
+
+def test_the_alpha_says_it_follows_the_hands_position_and_roll():
+    alpha = load_robot("reach_alpha5")
+    (axis,) = alpha.kinematics.turns_in_place(alpha.initial_joints)
+    # The one turn it makes with the tool point still: about the jaws' own axis.
+    jaws = alpha.kinematics.fk(alpha.initial_joints).rotation[:, 2]
+    assert abs(float(axis @ jaws)) > 0.999
+    assert alpha.follows() == ("This arm has 4 joints: it follows the hand's position and "
+                               "its roll; other turns of the hand it follows as far as it "
+                               "can.")
+    # An arm that takes any pose says nothing of it; it can turn every way in place.
+    bravo = load_robot("reach_bravo7")
+    assert bravo.follows() == ""
+    assert len(bravo.kinematics.turns_in_place(bravo.initial_joints)) == 3

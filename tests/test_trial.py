@@ -136,7 +136,8 @@ def test_contact_is_the_hand_inside_a_buoy_not_near_it(hdt):
     assert TouchSensor(hdt.collision, (Buoy("left", centre, 0.03),)).touched(q0, far) == NONE
 
 
-@pytest.mark.parametrize("name", ["hdt_adroit", "panda", "ur5", "kinova"])
+@pytest.mark.parametrize("name", ["hdt_adroit", "panda", "ur5", "kinova", "reach_alpha5",
+                                  "reach_bravo7"])
 def test_every_robots_buoys_are_reachable_with_the_initial_orientation(name):
     robot = load_robot(name)
     spec = robot.settings.trial
@@ -267,6 +268,16 @@ def test_the_scripted_operator_completes_the_trial_headless(tmp_path):
     assert result["left_buoy_s"] + 10.0 < result["total_s"] < 40.0
     kept = TrialResults(tmp_path).records
     assert len(kept) == 1 and kept[0].id == result["id"] and kept[0].input == "demo"
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("name", ["reach_alpha5", "reach_bravo7"])
+def test_the_scripted_operator_completes_the_trial_on_each_reach_arm(name, tmp_path):
+    p = trial_cli("--input", "demo", "--headless", "--json", "--robot", name,
+                  "--sessions", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    result = json.loads(p.stdout)
+    assert result["outcome"] == "completed" and result["robot"] == name, result
 
 
 @pytest.mark.process

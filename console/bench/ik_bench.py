@@ -67,8 +67,22 @@ def tracking_targets(kin: ArmKinematics, n: int, seed: int) -> tuple[list[pin.SE
     return [kin.fk(q) for q in qs], qs[0]
 
 
+def any_orientation_targets(kin: ArmKinematics, n: int, seed: int) -> list[pin.SE3]:
+    """Positions the arm reaches, each with an orientation drawn uniformly: what a hand
+    asks of an arm that cannot take every orientation."""
+    rng = np.random.default_rng(seed + 2)
+    out = []
+    for _ in range(n):
+        quat = rng.normal(size=4)
+        rotation = pin.Quaternion(*(quat / np.linalg.norm(quat))).toRotationMatrix()
+        out.append(pin.SE3(rotation, kin.fk(rng.uniform(kin.lower, kin.upper)).translation))
+    return out
+
+
 def measure(kin: ArmKinematics, solve: SolveFn, targets: list[pin.SE3],
             seed: np.ndarray | None, chain: bool = False) -> Figures:
+    """A solve succeeds when it meets the target within the tolerance: the pose, or for
+    an arm that puts position first (``ArmKinematics.position_first``) the position."""
     times = np.empty(len(targets))
     ok = 0
     current = kin.middle() if seed is None else seed.copy()
@@ -79,7 +93,8 @@ def measure(kin: ArmKinematics, solve: SolveFn, targets: list[pin.SE3],
         times[i] = time.perf_counter() - t0
         if q is not None and np.all(np.isfinite(q)) \
                 and np.all(q >= kin.lower - 1e-9) and np.all(q <= kin.upper + 1e-9) \
-                and float(np.max(np.abs(pose_error(kin.fk(q), target)))) <= SUCCESS_TOLERANCE:
+                and float(np.max(np.abs(pose_error(kin.fk(q), target, kin.position_first)))) \
+                <= SUCCESS_TOLERANCE:
             ok += 1
             current = q
     ms = times * 1e3
@@ -150,4 +165,9 @@ def run_ik_bench(robot: Robot, n: int, seed: int = 0, budget_s: float = 0.005,
     for name, fn in solvers.items():
         out["tracking"][name] = measure(kin, fn, track, track_start, chain=True) \
             .as_dict(with_mean=False)
+    if kin.position_first:
+        # TRAC-IK solves for the whole pose, which these targets seldom allow.
+        loose = any_orientation_targets(kin, n, seed)
+        out["any_orientation"] = {name: measure(kin, fn, loose, None).as_dict()
+                                  for name, fn in solvers.items()}
     return out

@@ -12,6 +12,10 @@ with Pinocchio's log6 before it is accepted. An attempt that stalls (a local min
 usually against a joint limit) restarts from a random configuration within the limits,
 as TRAC-IK's KDL thread does, until a time budget runs out.
 
+An arm that cannot take every orientation at a point (``ArmKinematics.position_first``)
+meets the position, and the orientation as far as its joints allow (the kernel's
+``POSITION_FIRST`` task); its error and its success are the position's.
+
 Solve modes keep TRAC-IK's meanings: ``speed`` returns the first solution; ``distance``,
 ``manipulability1`` and ``manipulability2`` keep solving from fresh restarts for the whole
 budget and return the solution closest to the current joints, or with the largest
@@ -33,12 +37,15 @@ import numpy as np
 import pinocchio as pin
 
 from console.params import SolveMode
-from console.pipeline.ik_kernel import lm_search, serial_chain
+from console.pipeline.ik_kernel import POSE, POSITION, POSITION_FIRST, lm_search, serial_chain
 from console.pipeline.kinematics import ArmKinematics
 
 TWO_PI = 2 * math.pi
 LAMBDA_0 = 1e-9
 MAX_ITERS_PER_ATTEMPT = 60
+# With the position met, the orientation's descent against joint limits can take longer
+# (a sweep of 1000 random targets on the Alpha 5: p90 21 iterations, a few past 60).
+MAX_ITERS_POSITION_FIRST = 200
 # An attempt whose error shrinks by less than this factor over STALL_WINDOW iterations
 # has stalled.
 # (Chosen by a sweep on 3000-5000 random targets per robot: a quicker give-up buys more
@@ -108,15 +115,18 @@ class IKSolver:
         one converges or ``allowance`` iterations are spent. Returns (index of the
         converged start or -1, q, max|e|, iterations, descents run)."""
         c = self._chain
+        task = POSITION if position_only else POSITION_FIRST if self.kin.position_first \
+            else POSE
         idx, q, err, its, tried = lm_search(
             starts, self.kin.lower, self.kin.upper, self._wraps, c.kinds, c.axes, c.place_R,
             c.place_p, c.tip_R, c.tip_p, np.ascontiguousarray(target.rotation),
-            np.ascontiguousarray(target.translation), position_only, tol,
-            MAX_ITERS_PER_ATTEMPT, STALL_RATIO, STALL_WINDOW, LAMBDA_0, allowance)
+            np.ascontiguousarray(target.translation), task, tol,
+            MAX_ITERS_POSITION_FIRST if task == POSITION_FIRST else MAX_ITERS_PER_ATTEMPT,
+            STALL_RATIO, STALL_WINDOW, LAMBDA_0, allowance)
         if idx >= 0:
             # Pinocchio has the last word (log6's linear part and e_p agree to 2nd order).
             reached = self._root_M_base * self.kin.fk(q)
-            err = float(np.abs(pose_error(reached, target, position_only)).max())
+            err = float(np.abs(pose_error(reached, target, task != POSE)).max())
             if err > tol:
                 idx = -1
         return int(idx), q, float(err), int(its), int(tried)

@@ -31,6 +31,22 @@ same stopping test. The Levenberg-Marquardt step, with Sugihara's damping, is
 
 and a step that would cross a joint limit is recomputed without the joints that would
 cross it (a revolute joint with a full turn of range or more wraps round instead).
+
+Three tasks: ``POSE`` (all six errors alike), ``POSITION`` (e_p alone) and
+``POSITION_FIRST``, for an arm that cannot take every orientation at a point (fewer than
+six joints): the position is met, and the orientation as far as the joints left over
+allow it, in the position's null space (task priority, Siciliano and Slotine 1991):
+
+    dq_p = A_p^T (A_p A_p^T + lambda_p I)^-1 e_p,       N = I - V V^T
+    dq   = dq_p + N (A_r N)^T ((A_r N)(A_r N)^T + lambda_r I)^-1 r,   r = e_r - A_r dq_p
+
+with V the right singular vectors of J_v (the position Jacobian) that move the tool point,
+and damped by lambda_r = lambda_floor + |(A_r N)^T r|^2 / 2: by what the joints left over
+can still reduce, not by the whole orientation error (most of which they may never reach).
+
+A descent of that task has converged when max |e_p| <= tol and the orientation has
+stopped improving (the step's orientation part below ``tol``); its error is the
+position's.
 """
 
 from __future__ import annotations
@@ -44,6 +60,18 @@ from numba import njit
 
 REVOLUTE = 0
 PRISMATIC = 1
+
+# What a descent solves for (see the module's docstring).
+POSE = 0
+POSITION = 1
+POSITION_FIRST = 2
+# The orientation step's damping floor: directions the leftover joints barely reach
+# (the roll an arm cannot make) must not take huge steps.
+LAMBDA_ORIENTATION = 1e-4
+# Singular values of the position Jacobian below this share of the largest count as
+# none: those joint motions leave the tool point where it is.
+NULL_SPACE_RTOL = 1e-6
+NULL_SPACE_ATOL = 1e-9  # m/rad: no joint moves the point less and counts (rounding's noise)
 
 
 @dataclass(frozen=True)
@@ -257,7 +285,7 @@ def fk_jacobian(q, kinds, axes, place_R, place_p, tip_R, tip_p, jac):
 
 @njit(cache=True, nogil=True)
 def _error_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, target_R, target_p,
-                position_only, e, a, jac, rot, pos, w_all, p_all):
+                task, e, a, jac, rot, pos, w_all, p_all):
     n = q.shape[0]
     _fk_jacobian_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, jac, rot, pos,
                       w_all, p_all)
@@ -268,7 +296,7 @@ def _error_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, target_R, target
         a[0, k] = jac[0, k] - (ep[1] * jac[5, k] - ep[2] * jac[4, k])
         a[1, k] = jac[1, k] - (ep[2] * jac[3, k] - ep[0] * jac[5, k])
         a[2, k] = jac[2, k] - (ep[0] * jac[4, k] - ep[1] * jac[3, k])
-    if not position_only:
+    if task != POSITION:
         r_err = _matTmul3(rot, target_R)
         er = log3(r_err)
         e[3], e[4], e[5] = er[0], er[1], er[2]
@@ -284,8 +312,8 @@ def pose_error_and_jacobian(q, kinds, axes, place_R, place_p, tip_R, tip_p,
     """Fills ``e`` (3 or 6) with the error and ``a`` (same rows x n) with A = -de/dq."""
     n = q.shape[0]
     _error_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, target_R, target_p,
-                position_only, e, a, np.empty((6, n)), np.empty((3, 3)), np.empty(3),
-                np.empty((n, 3)), np.empty((n, 3)))
+                POSITION if position_only else POSE, e, a, np.empty((6, n)),
+                np.empty((3, 3)), np.empty(3), np.empty((n, 3)), np.empty((n, 3)))
 
 
 @njit(cache=True, nogil=True)
@@ -337,17 +365,73 @@ def _dls_step(a, e, lam, free):
 
 
 @njit(cache=True, nogil=True)
-def lm_descent(q0, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R, tip_p,
-               target_R, target_p, position_only, tol, max_iters, stall_ratio,
-               stall_window, lambda_0):
-    """One descent from q0. Returns (q, max |e_i| at q, iterations).
+def _position_null_space(jac, free):
+    """N = I - V V^T, V the right singular vectors of the position Jacobian (over the
+    free joints) whose singular values matter: the joint motions that leave the tool
+    point where it is. (A damped inverse would make a joint that barely moves the point
+    look like one that does, and leave it no room to turn the tool.)"""
+    n = jac.shape[1]
+    jv = np.zeros((3, n))
+    for k in range(n):
+        if free[k]:
+            for i in range(3):
+                jv[i, k] = jac[i, k]
+    _, s, vt = np.linalg.svd(jv)
+    null = np.eye(n)
+    floor = max(NULL_SPACE_RTOL * s[0], NULL_SPACE_ATOL)
+    for i in range(s.shape[0]):
+        if s[i] > floor:
+            for j in range(n):
+                for k in range(n):
+                    null[j, k] -= vt[i, j] * vt[i, k]
+    return null
 
-    Stops at max |e_i| <= tol, after max_iters, on a non-finite error, or when e^T e has
-    not shrunk by stall_ratio^2 over the last stall_window iterations (a local minimum,
-    usually against a joint limit: a restart elsewhere is the better use of the time).
+
+@njit(cache=True, nogil=True)
+def _prioritised_step(a, e, jac, lam_p, free):
+    """The POSITION_FIRST step (module docstring) over the joints marked free: rows 0-2
+    of ``a`` and ``e`` are the position's, 3-5 the orientation's. Returns the step and
+    the largest joint motion of its orientation part."""
+    n = a.shape[1]
+    dq_p = _dls_step(a[:3], e[:3], lam_p, free)
+    null = _position_null_space(jac, free)
+    a_r = np.ascontiguousarray(a[3:])
+    b = a_r @ null
+    r = e[3:] - a_r @ dq_p
+    # Damped by the part of the error the leftover joints can reduce (the gradient
+    # B^T r), not by all of it: what no joint can reach would only slow the rest.
+    gg = 0.0
+    for k in range(n):
+        if free[k]:
+            g = b[0, k] * r[0] + b[1, k] * r[1] + b[2, k] * r[2]
+            gg += g * g
+    dq_r = null @ _dls_step(b, r, LAMBDA_ORIENTATION + 0.5 * gg, free)
+    return dq_p + dq_r, np.abs(dq_r).max()
+
+
+@njit(cache=True, nogil=True)
+def _step(a, e, jac, lam, free, task):
+    if task == POSITION_FIRST:
+        return _prioritised_step(a, e, jac, lam, free)
+    return _dls_step(a, e, lam, free), 0.0
+
+
+@njit(cache=True, nogil=True)
+def lm_descent(q0, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R, tip_p,
+               target_R, target_p, task, tol, max_iters, stall_ratio,
+               stall_window, lambda_0):
+    """One descent from q0 for ``task`` (POSE, POSITION or POSITION_FIRST). Returns (q,
+    max |e_i| at q, iterations); for POSITION_FIRST the error is the position's.
+
+    Stops at convergence (max |e_i| <= tol; for POSITION_FIRST the position's, with the
+    orientation no longer improving), after max_iters, on a non-finite error, or when the
+    error's e^T e (the position's, for POSITION_FIRST) has not shrunk by stall_ratio^2 over
+    the last stall_window iterations (a local minimum, usually against a joint limit: a
+    restart elsewhere is the better use of the time).
     """
     n = q0.shape[0]
-    m = 3 if position_only else 6
+    m = 3 if task == POSITION else 6
+    judged = 3 if task == POSITION_FIRST else m  # the error rows convergence is judged on
     q = q0.copy()
     e = np.empty(m)
     a = np.empty((m, n))
@@ -360,19 +444,43 @@ def lm_descent(q0, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R, ti
     while it < max_iters:
         it += 1
         _error_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, target_R, target_p,
-                    position_only, e, a, jac, rot, pos, w_all, p_all)
+                    task, e, a, jac, rot, pos, w_all, p_all)
         ee = 0.0
-        for i in range(m):
+        for i in range(judged):
             ee += e[i] * e[i]
-        if ee <= m * tol * tol and np.abs(e).max() <= tol:
-            return q, np.abs(e).max(), it - 1
+        err = np.abs(e[:judged]).max()
+        met = ee <= judged * tol * tol and err <= tol
+        if met and task != POSITION_FIRST:
+            return q, err, it - 1
         if not math.isfinite(ee):
             break
-        history[it - 1] = ee
-        if it > stall_window and ee > stall_sq * history[it - 1 - stall_window]:
-            break
         lam = lambda_0 + 0.5 * ee
-        q_new = q + _dls_step(a, e, lam, all_free)
+        dq, turning = _step(a, e, jac, lam, all_free, task)
+        if task == POSITION_FIRST:
+            # Joints the step would take past a limit go to the limit and no further; the
+            # others' step is recomputed without them. (Dropped where they are, short of
+            # the limit, they would look converged: the orientation's best may lie at it.)
+            q_try = q + dq
+            held = ((q_try < lower) | (q_try > upper)) & ~wraps
+            if held.any():
+                dq, turning = _step(a, e, jac, lam, ~held, task)
+                for k in range(n):
+                    if held[k]:
+                        dq[k] = (lower[k] if q_try[k] < lower[k] else upper[k]) - q[k]
+                        turning = max(turning, abs(dq[k]))
+            if met and turning <= tol:  # the orientation can come no nearer from here
+                return q, err, it - 1
+        history[it - 1] = ee
+        if not met and it > stall_window and ee > stall_sq * history[it - 1 - stall_window]:
+            break
+        if task == POSITION_FIRST:
+            q = q + dq
+            for k in range(n):
+                if wraps[k] and (q[k] > upper[k] or q[k] < lower[k]):
+                    q[k] -= math.copysign(2.0 * math.pi, q[k])
+            q = np.minimum(np.maximum(q, lower), upper)
+            continue
+        q_new = q + dq
         out = (q_new > upper) | (q_new < lower)
         if out.any():
             for k in range(n):
@@ -382,15 +490,20 @@ def lm_descent(q0, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R, ti
                     out[k] = q_new[k] > upper[k] or q_new[k] < lower[k]
             if out.any():
                 # Drop the joints that would cross a limit; the others take up the motion.
-                q_new = q + _dls_step(a, e, lam, ~out)
+                dq, turning = _step(a, e, jac, lam, ~out, task)
+                q_new = q + dq
             q_new = np.minimum(np.maximum(q_new, lower), upper)
         q = q_new
-    return q, np.abs(e).max(), it
+    if task == POSITION_FIRST:
+        # Out of iterations with the position met: the orientation is as near as it got.
+        _error_into(q, kinds, axes, place_R, place_p, tip_R, tip_p, target_R, target_p,
+                    task, e, a, jac, rot, pos, w_all, p_all)
+    return q, np.abs(e[:judged]).max(), it
 
 
 @njit(cache=True, nogil=True)
 def lm_search(starts, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R, tip_p,
-              target_R, target_p, position_only, tol, max_iters, stall_ratio,
+              target_R, target_p, task, tol, max_iters, stall_ratio,
               stall_window, lambda_0, iteration_allowance):
     """Descents from starts[0], starts[1], ... until one converges, or until the
     iterations spent reach ``iteration_allowance`` (no new descent starts after that; one
@@ -407,7 +520,7 @@ def lm_search(starts, lower, upper, wraps, kinds, axes, place_R, place_p, tip_R,
         if i > 0 and spent >= iteration_allowance:
             return -1, best_q, best_err, spent, i
         q, err, its = lm_descent(starts[i], lower, upper, wraps, kinds, axes, place_R,
-                                 place_p, tip_R, tip_p, target_R, target_p, position_only,
+                                 place_p, tip_R, tip_p, target_R, target_p, task,
                                  tol, max_iters, stall_ratio, stall_window, lambda_0)
         spent += its
         if err <= tol:

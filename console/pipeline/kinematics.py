@@ -27,7 +27,12 @@ class JointInfo:
 
 
 class ArmKinematics:
-    """Forward kinematics and Jacobians of one arm chain, poses in the base frame."""
+    """Forward kinematics and Jacobians of one arm chain, poses in the base frame.
+
+    ``position_first``: the arm cannot take every orientation at a point (by default, an
+    arm of fewer than six joints), so the IK meets the position and the orientation as
+    far as the arm allows (``ik_kernel.POSITION_FIRST``), and its singularities are the
+    position's."""
 
     def __init__(
         self,
@@ -35,6 +40,7 @@ class ArmKinematics:
         arm_joints: list[str],
         tip_frame: str,
         base_frame: str | None = None,
+        position_first: bool | None = None,
     ) -> None:
         missing = [j for j in arm_joints if not full_model.existJointName(j)]
         if missing:
@@ -82,6 +88,7 @@ class ArmKinematics:
         self.lower = np.array([j.lower_rad for j in joints])
         self.upper = np.array([j.upper_rad for j in joints])
         self.max_velocity = np.array([j.max_velocity_rad_s for j in joints])
+        self.position_first = self.n < 6 if position_first is None else position_first
         self._q = pin.neutral(model)
         self._all_plain = not self._continuous_idx and model.nq == self.n
         # Pose of the base frame in the model's root frame (fixed: it precedes the arm).
@@ -140,14 +147,33 @@ class ArmKinematics:
         J = pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, pin.LOCAL)
         return self._base_M_root * self.data.oMf[self.tip_frame_id], J
 
-    def condition_number(self, theta: np.ndarray, position_only: bool = False) -> float:
-        """sigma_max / sigma_min of the Jacobian (world-aligned, so it does not depend on
-        the tool's orientation); inf at a singularity."""
+    def turns_in_place(self, theta: np.ndarray) -> list[np.ndarray]:
+        """The rotations the arm can make at ``theta`` with its tool point still: unit
+        axes in the base frame, one per joint motion that leaves the point where it is
+        (none for an arm whose every joint moves it; all three for one of six or more
+        that can take any orientation there)."""
         J = pin.computeFrameJacobian(
             self.model, self.data, self.to_config(theta), self.tip_frame_id,
             pin.LOCAL_WORLD_ALIGNED,
         )
-        if position_only:
+        _, s, vt = np.linalg.svd(J[:3])
+        moving = int(np.sum(s > 1e-6 * s[0]))
+        axes = []
+        for motion in vt[moving:]:
+            w = self._base_M_root.rotation @ (J[3:] @ motion)
+            if np.linalg.norm(w) > 1e-6:
+                axes.append(w / np.linalg.norm(w))
+        return axes
+
+    def condition_number(self, theta: np.ndarray, position_only: bool = False) -> float:
+        """sigma_max / sigma_min of the Jacobian (world-aligned, so it does not depend on
+        the tool's orientation), its position rows alone for ``position_only`` or an arm
+        that puts position first; inf at a singularity."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, self.to_config(theta), self.tip_frame_id,
+            pin.LOCAL_WORLD_ALIGNED,
+        )
+        if position_only or self.position_first:
             J = J[:3]
         s = np.linalg.svd(J, compute_uv=False)
         return math.inf if s[-1] < 1e-12 else float(s[0] / s[-1])

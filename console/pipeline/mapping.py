@@ -94,3 +94,31 @@ def target_pose(initial: pin.SE3, offset: np.ndarray) -> pin.SE3:
     """Apply a [dx, dy, dz, droll, dpitch, dyaw] offset to the initial end-effector pose."""
     rotation = pin.rpy.rpyToMatrix(float(offset[3]), float(offset[4]), float(offset[5]))
     return pin.SE3(rotation @ initial.rotation, initial.translation + offset[:3])
+
+
+# The hand's turns, named as the operator makes them (about the tracker's axes).
+HAND_TURNS = {"x": "pitch (fingers up and down)", "y": "yaw (the hand turned left and right)",
+              "z": "roll (the wrist turned)"}
+
+
+def tracker_to_robot(axis_map: AxisMap) -> np.ndarray:
+    """The 3x3 matrix taking a tracker direction to the robot's, as positions map."""
+    m = np.zeros((3, 3))
+    for i, (axis, sign) in enumerate(zip(axis_map.position_from, axis_map.position_sign,
+                                         strict=True)):
+        m[i, LEAP_AXES.index(axis)] = sign
+    return m
+
+
+def turns_followed(free_axes_base: list[np.ndarray], axis_map: AxisMap) -> list[str]:
+    """The hand's turns (``HAND_TURNS``) nearest the rotations an arm can make with its
+    tool point still (unit axes in the robot's base frame): what of the hand's
+    orientation the arm follows, for an arm that cannot follow all of it."""
+    to_tracker = tracker_to_robot(axis_map).T
+    named: list[str] = []
+    for axis in free_axes_base:
+        along = to_tracker @ axis
+        name = HAND_TURNS[LEAP_AXES[int(np.argmax(np.abs(along)))]]
+        if name not in named:
+            named.append(name)
+    return named

@@ -26,7 +26,7 @@ from console.params import SolveMode
 from console.pipeline.collision import CollisionChecker, KeepOutBox
 from console.pipeline.ik import IKSolver
 from console.pipeline.kinematics import ArmKinematics
-from console.pipeline.mapping import AxisMap
+from console.pipeline.mapping import AxisMap, turns_followed
 from console.pipeline.trial import Buoy, TrialSpec
 from console.robots.paths import ROBOT_DESCRIPTION_DIR, example_robot_data_dir, resolve_urdf
 from console.ros.commands import Ros2Choices, ros2_choices_from_table
@@ -86,6 +86,10 @@ class RobotSettings:
     settings_path: Path | None = None
     # How its ROS 2 driver takes commands (the [ros2] table); the command line goes on top.
     ros2: Ros2Choices = field(default_factory=Ros2Choices)
+    # [ik] priority: "pose" (position and orientation alike) or "position" (the position
+    # met, the orientation as far as the arm allows); None: "position" for an arm of
+    # fewer than six joints, "pose" otherwise.
+    ik_priority: str | None = None
 
 
 def _tuple(v: Any, n: int | None, what: str) -> tuple[float, ...]:
@@ -177,6 +181,19 @@ def _limit(data: dict[str, Any], key: str) -> tuple[float, ...] | None:
     return out
 
 
+IK_PRIORITIES = ("pose", "position")
+
+
+def _ik_priority(data: dict[str, Any]) -> str | None:
+    ik = data.get("ik", {})
+    if not isinstance(ik, dict) or set(ik) - {"priority"}:
+        raise ValueError("ik takes one key, priority")
+    priority = ik.get("priority")
+    if priority is not None and priority not in IK_PRIORITIES:
+        raise ValueError(f"ik.priority must be pose or position, not {priority!r}")
+    return priority
+
+
 def _ignore_pairs(data: dict[str, Any]) -> tuple[tuple[str, str], ...]:
     pairs = data.get("collision", {}).get("ignore_pairs", [])
     if not all(isinstance(p, list) and len(p) == 2 for p in pairs):
@@ -234,6 +251,7 @@ def settings_from_toml(path: Path, urdf_override: Path | None = None) -> RobotSe
             description=str(data.get("description", "")),
             settings_path=path,
             ros2=_ros2(data, path),
+            ik_priority=_ik_priority(data),
         )
     except KeyError as exc:
         raise ValueError(f"{path}: missing setting {exc}") from exc
@@ -288,6 +306,19 @@ class Robot:
         """Every commanded joint: the arm (chain order) then the hand."""
         return self.kinematics.names + self.hand_names
 
+    def follows(self) -> str:
+        """What of the hand the arm follows, in the operator's words ("" for an arm that
+        follows the whole pose): for one that puts position first, the position and the
+        hand's turns it can make at its initial pose with the tool point still."""
+        if not self.kinematics.position_first:
+            return ""
+        turns = turns_followed(self.kinematics.turns_in_place(self.initial_joints),
+                               self.settings.axis_map)
+        said = " and ".join([t.split(" (")[0] for t in turns]) if turns else ""
+        return (f"This arm has {self.kinematics.n} joints: it follows the hand's position"
+                + (f" and its {said}" if said else "") + "; other turns of the hand it "
+                "follows as far as it can.")
+
 
 def _joint_limits(model: pin.Model, name: str) -> tuple[float, float, float]:
     j = model.joints[model.getJointId(name)]
@@ -318,7 +349,9 @@ def build_robot(settings: RobotSettings) -> Robot:
     if not settings.urdf.is_file():
         raise FileNotFoundError(f"URDF not found: {settings.urdf}")
     full = pin.buildModelFromUrdf(str(settings.urdf))
-    kin = ArmKinematics(full, list(settings.arm_joints), settings.tip_frame, settings.base_frame)
+    kin = ArmKinematics(full, list(settings.arm_joints), settings.tip_frame, settings.base_frame,
+                        position_first=None if settings.ik_priority is None
+                        else settings.ik_priority == "position")
     if settings.initial_joints is not None:
         q0 = np.array(settings.initial_joints, dtype=float)
         if q0.shape != (kin.n,):

@@ -121,6 +121,7 @@ class ControlPanel:
         robots: list[str],
         robot: str,
         inputs: list[str],
+        robot_note: str = "",
         input_spec: str,
         joint_names: tuple[str, ...],
         settings_dir: Path,
@@ -178,6 +179,8 @@ class ControlPanel:
 
         with gui.add_folder("Robot and input"):
             self.robot_dropdown = gui.add_dropdown("Robot", robots, initial_value=robot)
+            # What of the hand an arm of few joints follows (the robot says it).
+            self.robot_note = gui.add_markdown(md(robot_note)) if robot_note else None
             self.input_dropdown = gui.add_dropdown("Input", inputs, initial_value=input_spec)
             self.input_note = gui.add_markdown(md(input_note(input_spec, auto_start)))
             apply = self.switch_button = gui.add_button("Switch")

@@ -186,7 +186,8 @@ class TabRegistry:
         robot = session.robot
         panel = ControlPanel(
             gui, self._actions, may_act=in_control, robots=available_robots(),
-            robot=robot.name, inputs=input_choices(session.input_spec),
+            robot=robot.name, robot_note=robot.follows(),
+            inputs=input_choices(session.input_spec),
             input_spec=session.input_spec, joint_names=robot.joint_names,
             settings_dir=s.sessions / "settings", settings_name=s.settings_name,
             set_camera_background=client.scene.set_background_image,
