@@ -17,6 +17,7 @@ from console.config import (
     ConsoleConfig,
     LinkConfig,
     LoopConfig,
+    ReachOptions,
     RunConfig,
     TrialOptions,
     WebConfig,
@@ -135,12 +136,22 @@ def _add_console_arguments(p: argparse.ArgumentParser) -> None:
                            "0 to leave it)")
     loop.add_argument("--quiet", action="store_true", help="print state changes only")
     link = p.add_argument_group("the arm")
-    link.add_argument("--link", choices=["sim", "zenoh"], default="sim",
+    link.add_argument("--link", choices=["sim", "zenoh", "reach"], default="sim",
                       help="the arm: 'sim' (the simulated arm, in the console's control "
-                           "loop, default) or 'zenoh' (commands out on --command-key, measured "
-                           "states in on --state-key, ROS 2 CDR JointState; `python -m console "
-                           "arm-sim` or zenoh-bridge-ros2dds and a ROS 2 driver at the other "
-                           "end)")
+                           "loop, default), 'zenoh' (a ROS 2 driver's controllers over Zenoh: "
+                           "see --command-interface; `python -m console arm-sim` or "
+                           "zenoh-bridge-ros2dds and a ROS 2 driver at the other end) or "
+                           "'reach' (a Reach Alpha 5 or Bravo 7 over its own protocol: "
+                           "--reach-udp or --reach-serial)")
+    link.add_argument("--reach-udp", metavar="HOST:PORT",
+                      help="with --link reach: the arm's address (the Bravo's own: "
+                           "192.168.2.3:6789)")
+    link.add_argument("--reach-serial", metavar="DEVICE",
+                      help="with --link reach: the serial device (115200 8N1), e.g. "
+                           "/dev/ttyUSB0")
+    link.add_argument("--reach-rs485", action="store_true",
+                      help="with --reach-serial: the line is RS-485, half duplex (nothing "
+                           "sent while the devices answer; a slower cycle)")
     link.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
                       help="the embedded simulated arm: 'servo' (each joint a servo model; "
                            "default) or 'mujoco' (physics: the arm pushed against a buoy or the "
@@ -266,7 +277,8 @@ def console_config(args: argparse.Namespace, *, browser: bool,
         watch_port=args.watch_port if browser else None, token=token,
         page_key=None if browser else page_key(args), allow_origins=tuple(args.allow_origin),
         tls=web_tls(args), foxglove_port=args.foxglove)
-    link = LinkConfig(zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera)
+    link = LinkConfig(zenoh=zenoh_options(args), sim=args.sim, camera=not args.no_camera,
+                      reach=reach_options(args))
     loop = LoopConfig(
         input_spec=args.input, rate_hz=args.rate, loop_nice=args.loop_nice,
         # In the browser the demo operator starts by itself (the arm still waits for a tab
@@ -365,12 +377,39 @@ def run_trial_command(args: argparse.Namespace) -> int:
 
 def say_command_plan(config: ConsoleConfig, robot: Robot) -> None:
     """With the Zenoh link: which controllers the robot's commands go to, said now (and a
-    plan the robot's joints do not fit refused now, ValueError, before anything starts)."""
+    plan the robot's joints do not fit refused now, ValueError, before anything starts);
+    with the Reach link, a robot that is no Reach arm refused now."""
     if config.link.zenoh is not None:
         from console.links.zenoh_link import robot_plan
 
         print(f"ROS 2 commands: {robot_plan(config.link.zenoh, robot).describe()}",
               flush=True)
+    if config.link.reach is not None:
+        from console.reach import ARMS
+
+        if robot.name not in ARMS:
+            raise ValueError(f"--link reach drives a Reach arm (--robot "
+                             f"{' or '.join(ARMS)}), not {robot.name}")
+
+
+def reach_options(args: argparse.Namespace) -> ReachOptions | None:
+    """With --link reach, where the arm is; SystemExit-free: ValueError with the reason
+    for options that do not make a Reach link (or name one without it)."""
+    said = args.reach_udp is not None or args.reach_serial is not None or args.reach_rs485
+    if args.link != "reach":
+        if said:
+            raise ValueError("--reach-udp, --reach-serial and --reach-rs485 need --link reach")
+        return None
+    if (args.reach_udp is None) == (args.reach_serial is None):
+        raise ValueError("--link reach needs one of --reach-udp HOST:PORT and "
+                         "--reach-serial DEVICE")
+    if args.reach_rs485 and args.reach_serial is None:
+        raise ValueError("--reach-rs485 is a serial line's: give --reach-serial")
+    if args.reach_udp is not None:
+        from console.links.reach_link import parse_udp
+
+        parse_udp(args.reach_udp)
+    return ReachOptions(udp=args.reach_udp, serial=args.reach_serial, rs485=args.reach_rs485)
 
 
 def _params_and_robot(args: argparse.Namespace) -> tuple[Params, Robot]:

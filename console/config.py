@@ -63,10 +63,22 @@ class WebConfig:
 
 
 @dataclass(frozen=True)
+class ReachOptions:
+    """A Reach arm over its own protocol: ``udp`` (``HOST:PORT``) or ``serial`` (a
+    device; ``rs485``: the line is half duplex)."""
+
+    udp: str | None = None
+    serial: str | None = None
+    rs485: bool = False
+
+
+@dataclass(frozen=True)
 class LinkConfig:
-    """The arm: over Zenoh when ``zenoh`` is given, else the embedded simulated arm."""
+    """The arm: over Zenoh when ``zenoh`` is given, a Reach arm's protocol when ``reach``
+    is, else the embedded simulated arm."""
 
     zenoh: ZenohOptions | None = None
+    reach: ReachOptions | None = None
     sim: str = "servo"  # the embedded arm: the servo model, or "mujoco" (physics)
     camera: bool = True  # with MuJoCo: render the vehicle's camera
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
-from console.config import ConsoleConfig, TrialOptions
+from console.config import ConsoleConfig, ReachOptions, TrialOptions
 from console.inputs.base import InputSource
 from console.inputs.demo import ScriptedOperator
 from console.inputs.gizmo import GizmoOperator
@@ -109,9 +109,20 @@ def simulated_arm(controller: Controller) -> SimulatedArm:
 
 
 def make_link(controller: Controller, zenoh: ZenohOptions | None,
-              sim: str = "servo", camera: bool = True) -> HardwareLink:
-    """The embedded simulated arm (the servo model, or MuJoCo), or the arm at the far end
-    of a Zenoh session."""
+              sim: str = "servo", camera: bool = True,
+              reach: ReachOptions | None = None) -> HardwareLink:
+    """The embedded simulated arm (the servo model, or MuJoCo), the arm at the far end
+    of a Zenoh session, or a Reach arm over its own protocol."""
+    if reach is not None:
+        from console.links.reach_link import open_reach_link
+        from console.reach import ARMS
+
+        robot = controller.robot
+        if robot.name not in ARMS:
+            raise ValueError(f"--link reach drives a Reach arm (--robot "
+                             f"{' or '.join(ARMS)}), not {robot.name}")
+        return open_reach_link(ARMS[robot.name], robot.joint_names, reach.udp, reach.serial,
+                               reach.rs485)
     if zenoh is None and sim == "mujoco":
         from console.links.mujoco_arm import MujocoLink, arm_in_scene
 
@@ -185,13 +196,15 @@ def make_loop(robot: Robot, params: Params, config: ConsoleConfig, source: Input
         controller.set_keep_out(keep_out)
     if resume is not None:
         controller.resume(resume)  # before the link: the simulated arm starts there
-    link = make_link(controller, link_config.zenoh, link_config.sim, link_config.camera)
+    link = make_link(controller, link_config.zenoh, link_config.sim, link_config.camera,
+                     link_config.reach)
     recorder = None
     if record is not None:
         record.parent.mkdir(parents=True, exist_ok=True)
         recorder = McapRecorder(record, robot.kinematics.base_frame, metadata={
             "robot": robot.name, "input": loop.input_spec, "rate_hz": str(loop.rate_hz),
-            "link": "zenoh" if link_config.zenoh else f"sim ({link_config.sim})",
+            "link": "zenoh" if link_config.zenoh else "reach" if link_config.reach
+            else f"sim ({link_config.sim})",
             "params": json.dumps(params.to_dict()),
         })
     return ControlLoop(controller, source, link, rate_hz=loop.rate_hz, recorder=recorder,

@@ -33,10 +33,12 @@ from console.camera.frames import (
     CameraStream,
     compressed_image_cdr,
 )
-from console.links.base import PhysicsReset
+from console.links.base import Contact, PhysicsReset
 from console.links.controllers import ControllerDrive
 from console.links.faults import DelayLine, Stall
 from console.links.mujoco_arm import MujocoArm, MujocoCamera, arm_in_scene
+from console.links.reach_sim import add_reach_arguments
+from console.links.reach_sim import main as reach_main
 from console.links.ros2_wire import TopicWire
 from console.links.sim import ArmModel
 from console.links.zenoh_link import (
@@ -60,15 +62,17 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m console arm-sim",
         description="The simulated arm as its own process at the far end of the link "
                     "(commands in, measured joint states out), with injectable faults.")
-    p.add_argument("--link", choices=["zenoh"], default="zenoh",
-                   help="the link to serve (zenoh: ROS 2 CDR JointState, as "
-                        "zenoh-bridge-ros2dds or rmw_zenoh carries it, see --ros2)")
+    p.add_argument("--link", choices=["zenoh", "reach"], default="zenoh",
+                   help="the link to serve (zenoh: a ROS 2 driver's controllers, as "
+                        "zenoh-bridge-ros2dds or rmw_zenoh carries them, see --ros2; reach: "
+                        "a Reach arm's devices over their own protocol, see --reach-udp)")
     p.add_argument("--robot", default="hdt_adroit",
                    help=f"robot by name (known: {', '.join(available_robots())})")
     p.add_argument("--urdf", type=Path, help="any other arm's URDF (as the console takes it)")
     p.add_argument("--robot-settings", type=Path, metavar="TOML",
                    help="that arm's settings (see robot_description/*/robot.toml)")
     add_zenoh_arguments(p, "listen")
+    add_reach_arguments(p)
     p.add_argument("--sim", choices=["servo", "mujoco"], default="servo",
                    help="the arm: 'servo' (each joint a servo model; default) or 'mujoco' "
                         "(physics: pushed against a buoy or the vehicle it stops short)")
@@ -263,7 +267,7 @@ class ArmSimProcess:
                     if not self.counts["physics_resets"]:  # said once: it resets every tick
                         print(f"warning: {self.model.diverged}", flush=True)
                     self.counts["physics_resets"] = event.resets
-                elif event.touching:
+                elif isinstance(event, Contact) and event.touching:
                     self.counts["contacts"] += 1
                     print(f"contact: {event.body} on {event.with_body}, "
                           f"{event.force_n or 0.0:.1f} N", flush=True)
@@ -348,6 +352,8 @@ class ArmSimProcess:
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
+    if args.link == "reach":
+        return reach_main(args)
     from console.robots.config import load_robot
 
     if not 0.0 <= args.loss < 1.0:

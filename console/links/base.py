@@ -92,7 +92,21 @@ class PhysicsReset:
         return {"joint": self.joint, "resets": self.resets}
 
 
-LinkEvent = Contact | PhysicsReset
+@dataclass(frozen=True)
+class HardwareFault:
+    """A device of the arm reports other faults than before (none: cleared), in words."""
+
+    joint: str
+    device_id: int
+    faults: tuple[str, ...]
+
+    kind = "hardware_fault"
+
+    def detail(self) -> dict[str, object]:
+        return {"joint": self.joint, "device": self.device_id, "faults": list(self.faults)}
+
+
+LinkEvent = Contact | PhysicsReset | HardwareFault
 
 
 class LinkFeatures:
@@ -117,6 +131,10 @@ class LinkFeatures:
     def refused_states(self) -> dict[str, int]:
         """Measured states refused, by reason."""
         return {}
+
+    def emergency_stop(self, engaged: bool) -> None:
+        """The operator's emergency stop engaged or reset. The control loop holds the
+        command either way; a link whose arm can hold by itself tells it to."""
 
 
 _NO_FEATURES = LinkFeatures()

@@ -190,6 +190,7 @@ class ControlLoop:
         self._watchdog = StateWatchdog()
         self.commands_sent = 0
         self.commands_withheld = 0
+        self._estop_told = False  # the link was told of the emergency stop
         self._events: tuple[Transition, ...] = ()
         self._events_seen = 0
         self._features = features_of(source)  # what the source does beyond polling
@@ -414,6 +415,10 @@ class ControlLoop:
                 and tick.hand is not None and unseen is None:
             self._auto_started = True
             self.controller.command(Command.START)
+        estop = tick.state is State.ESTOP
+        if estop != self._estop_told:  # the link's arm told to hold by itself, or not
+            self._estop_told = estop
+            link_features_of(self.link).emergency_stop(estop)
         command = JointState(now_s, names, tick.q, tick.velocity)
         # While the link is lost nothing is sent (whatever the state, e-stop included): the
         # first command that reaches an arm coming back (perhaps restarted, somewhere else)
