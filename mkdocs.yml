@@ -39,6 +39,7 @@ nav:
   - Security: security.md
   - The arm across the network: network.md
   - Driving the arms labs own: drivers.md
+  - Reach Robotics arms: reach.md
   - The vehicle's camera: camera.md
   - Recording, replay and Foxglove: recording.md
   - Robots: robots.md
