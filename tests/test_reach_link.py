@@ -118,14 +118,19 @@ def test_corrupted_and_lost_answers_are_counted_and_the_states_go_on():
         assert "packets dropped (last: " in link.describe()
 
 
-def test_a_hardware_fault_is_said_in_words_and_recorded_as_an_event():
+def test_a_hardware_fault_is_said_in_words_recorded_and_over_when_it_clears():
     faults = InjectedFaults(hardware_fault=(0x03, bytes((0, 0x20, 0, 0x10))))
-    with arm_and_link(faults=faults) as (_, link, _):
+    with arm_and_link(faults=faults) as (devices, link, _):
         events: list[object] = []
         eventually(lambda: bool(events.extend(link.drain_events()) or events))
         assert events[0] == HardwareFault("axis_c", 0x03, ("over current",
                                                             "supply voltage low"))
         assert "faults: axis_c: over current, supply voltage low" in link.describe()
+        # The fault clears: the device stops reporting it, and the link says it is over.
+        devices.faults = InjectedFaults()
+        eventually(lambda: bool(events.extend(link.drain_events()) or len(events) > 1))
+        assert events[1] == HardwareFault("axis_c", 0x03, ())
+        assert "faults" not in link.describe()
 
 
 def test_a_device_that_stops_answering_stops_the_states_and_is_named():

@@ -17,8 +17,9 @@ setting (HEARTBEAT_FREQUENCY is saved by the arm: the console asks instead).
 
 What comes back: a joint state once every device has answered with its position since the
 last (a device that stops answering stops the states: the control loop's watchdog calls
-the link lost and holds), HARDWARE_STATUS faults (said in the link's line and recorded),
-and frames that are not packets, counted by reason and dropped.
+the link lost and holds), HARDWARE_STATUS faults (said in the link's line and recorded;
+over once the device stops reporting them, as it does when they clear), and frames that
+are not packets, counted by reason and dropped.
 
 The cycle runs at the loop's rate on UDP; on a serial line at the fastest 115200 baud
 carries for this arm (``serial_cycle_hz``), said in the link's line.
@@ -57,6 +58,9 @@ UDP_CYCLE_HZ = 120.0
 MAX_DATAGRAM = 1500
 DEFAULT_UDP_PORT = 6789
 SILENT_DEVICE_S = 0.5  # a device unheard this long is named in the link's line
+# A device sends HARDWARE_STATUS once a second while a fault is set and stops when it
+# clears: faults unreported this long are over.
+FAULTS_EXPIRE_S = 2.5
 
 
 class Transport(Protocol):
@@ -118,7 +122,8 @@ class SerialTransport:
     def read(self, timeout_s: float) -> bytes:
         import serial
 
-        self._port.timeout = timeout_s
+        if self._port.timeout != timeout_s:  # pyserial reconfigures the port on a change
+            self._port.timeout = timeout_s
         try:
             first = self._port.read(1)
             return first + self._port.read(self._port.in_waiting) if first else b""
@@ -169,6 +174,7 @@ class _Device:
     heard_s: float | None = None  # when it last answered (monotonic)
     fresh: bool = False  # a position since the last joint state
     faults: tuple[str, ...] = ()
+    faults_heard_s: float = 0.0
 
 
 @dataclass
@@ -335,9 +341,11 @@ class ReachLink(LinkFeatures):
         while not self._stop.is_set():
             chunk = self.transport.read(0.05)
             if not chunk:
+                self._expire_faults(time.monotonic())
                 continue
             for packet in self._reader.feed(chunk):
                 self._take(packet)
+            self._expire_faults(time.monotonic())
             dropped = self._reader.dropped
             if dropped:
                 with self._shared.lock:
@@ -375,14 +383,22 @@ class ReachLink(LinkFeatures):
                     self._replied.set()
             self._publish_if_complete()
         elif packet.packet_id is PacketId.HARDWARE_STATUS:
-            device.heard_s = now
-            faults = hardware_faults(packet.data)
-            if faults != device.faults:
-                device.faults = faults
-                with self._shared.lock:
-                    self._shared.events.append(HardwareFault(axis.joint, axis.device_id,
-                                                             faults))
+            device.heard_s = device.faults_heard_s = now
+            self._set_faults(axis.joint, axis.device_id, hardware_faults(packet.data))
         # Other answers (a MODE echoed, a model number) are no state: nothing to take.
+
+    def _set_faults(self, joint: str, device_id: int, faults: tuple[str, ...]) -> None:
+        device = self._devices[device_id]
+        if faults != device.faults:
+            device.faults = faults
+            with self._shared.lock:
+                self._shared.events.append(HardwareFault(joint, device_id, faults))
+
+    def _expire_faults(self, now: float) -> None:
+        for axis in self.axes:
+            device = self._devices[axis.device_id]
+            if device.faults and now - device.faults_heard_s > FAULTS_EXPIRE_S:
+                self._set_faults(axis.joint, axis.device_id, ())
 
     def _publish_if_complete(self) -> None:
         devices = [self._devices[a.device_id] for a in self.axes]

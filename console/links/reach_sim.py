@@ -117,8 +117,11 @@ class ReachDevices:
                 self.model.set_goal(np.array([i]), np.array([value]))
             elif packet.packet_id is PacketId.MODE:
                 self.counts["modes"] += 1
-                self.modes[device_id] = Mode(packet.data[0]) if packet.data[0] in \
-                    Mode._value2member_map_ else Mode.STANDBY
+                try:
+                    self.modes[device_id] = Mode(packet.data[0])
+                except ValueError:  # a mode the console never sends: counted, not taken
+                    self.counts["unknown_modes"] += 1
+                    continue
                 if packet.data[0] == Mode.POSITION_HOLD:
                     here = self.model.state().position[i]
                     self.model.set_goal(np.array([i]), np.array([here]))

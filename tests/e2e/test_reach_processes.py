@@ -35,7 +35,10 @@ def test_a_bravo_over_udp_follows_is_lost_when_killed_and_comes_back_through_the
         tmp_path):
     port = free_port()
     address = f"127.0.0.1:{port}"
-    arm = reach_arm("--robot", "reach_bravo7", "--reach-udp", address)
+    # The first arm also breaks a share of its answers' CRCs and reports over current on
+    # its wrist bend after a second.
+    arm = reach_arm("--robot", "reach_bravo7", "--reach-udp", address, "--corrupt", "0.02",
+                    "--hardware-fault", "0x03:0,0x20,0,0", "--fault-after", "1")
     run = console(tmp_path, 300.0, "--robot", "reach_bravo7", "--reach-udp", address)
     try:
         started = run.wait_for("-> running", 30)
@@ -62,6 +65,13 @@ def test_a_bravo_over_udp_follows_is_lost_when_killed_and_comes_back_through_the
     sent = np.asarray(recorded.commands.times_s)
     assert not np.any((sent > t_lost) & (sent < t_back))  # nothing sent while lost
     assert len(commands) > 500
+    # The fault recorded in words, and over once the fresh arm reports none; the bad CRCs
+    # counted.
+    faults = [e for e in recorded.events.values if e["event"] == "hardware_fault"]
+    assert faults[0]["joint"] == "axis_c" and faults[0]["faults"] == ["over current"], faults
+    assert faults[-1]["faults"] == [], faults
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["states_refused"].get("crc", 0) > 0, report
 
 
 @pytest.mark.parametrize("rs485", [False, True], ids=["RS-232", "RS-485"])
