@@ -54,7 +54,9 @@ def test_a_bravo_over_udp_follows_is_lost_when_killed_and_comes_back_through_the
         run.kill()
     recorded = RecordedRun.load(tmp_path / "run.mcap")
     names = [state for state, _ in recorded.states.values]
-    lost = names.index("link_lost")
+    # (The first states may come after the link's timeout on a busy machine: the loss
+    # that counts is the one after running.)
+    lost = names.index("link_lost", names.index("running"))
     assert names[lost + 1] == "locked" and "running" in names[lost + 2:], names
     # The arm followed the demo hand: its measured joints moved, as commanded.
     measured = np.array(recorded.measured.values)
