@@ -4,6 +4,7 @@
 // when the tab in control stops showing fresh state (its tab hidden or throttled, its
 // browser frozen, a connection stalled), and sends the emergency stop there too, so that
 // Escape and the E-stop button stop the arm even when the console's UI process is frozen.
+// It pins the arm's state and a stop button at the view's bottom left.
 (() => {
   const CONFIG = __CONFIG__;  // {"url": "ws://host:port/watch", "key": "..."}
   const REPORT_EVERY_MS = 100;
@@ -47,7 +48,11 @@
 
   function estop() {
     log.estops += 1;
-    send({ estop: true });
+    if (send({ estop: true })) return;
+    // No socket to the loop: the panel's own button, through the UI process.
+    const panelStop = Array.from(document.querySelectorAll("button")).find((b) =>
+      b !== stopButton && b !== pinnedStop && /EMERGENCY STOP \(Esc\)/.test(b.textContent || ""));
+    if (panelStop) panelStop.click();
   }
 
   // What this page shows: the stamp the console draws with every snapshot.
@@ -86,6 +91,35 @@
     banner.style.display = stale ? "block" : "none";
   }
 
+  // The arm's state and a stop, pinned at the view's bottom left (clear of viser's notices
+  // at the top, above its axes) whatever the panel shows or how far it is scrolled: the
+  // state in its colour (red: stopped for a fault or the stop; amber: holding for the
+  // operator; green: following), as the loop says it.
+  const pinned = document.createElement("div");
+  pinned.setAttribute("role", "status");
+  pinned.setAttribute("data-console-pinned", "");
+  pinned.style.cssText = "position:fixed;left:12px;bottom:64px;z-index:99999;display:flex;" +
+    "align-items:center;gap:10px;padding:6px 8px 6px 12px;border-radius:6px;" +
+    "background:#555;color:#fff;font:700 15px sans-serif;box-shadow:0 1px 4px #0006;";
+  const pinnedState = document.createElement("span");
+  pinnedState.textContent = "No word from the control loop";
+  const pinnedStop = document.createElement("button");
+  pinnedStop.textContent = "STOP (Esc)";
+  pinnedStop.title = "Emergency stop: straight to the control loop";
+  pinnedStop.style.cssText = "font:700 15px sans-serif;padding:6px 14px;background:#fff;" +
+    "color:#c62828;border:2px solid #c62828;border-radius:4px;cursor:pointer;";
+  pinnedStop.addEventListener("pointerdown", (e) => { e.preventDefault(); estop(); });
+  pinned.append(pinnedState, pinnedStop);
+  document.body.appendChild(pinned);
+
+  function showPinned() {
+    const live = ws !== null && ws.readyState === WebSocket.OPEN;
+    const said = live && loop ? (CONFIG.states || {})[loop.state] : null;
+    pinnedState.textContent = said ? said.title : "No word from the control loop";
+    pinned.style.background = said ? said.colour : "#555";
+    pinned.setAttribute("data-state", said && loop ? loop.state : "");
+  }
+
   // Ten times a second while the page is visible: the stamp it shows now. A hidden tab
   // (and the background tabs browsers throttle) says nothing, nor a frozen browser; a
   // stalled connection to the console leaves the stamp old.
@@ -98,6 +132,7 @@
       log.reports += 1;
     }
     showBanner(now);
+    showPinned();
   }
 
   // Escape anywhere (text fields too), and the panel's own E-stop button: to the loop
@@ -107,7 +142,8 @@
   }
   function onPointer(e) {
     const button = e.target && e.target.closest ? e.target.closest("button") : null;
-    if (button && button !== stopButton && /EMERGENCY STOP/.test(button.textContent || "")) {
+    if (button && button !== stopButton && button !== pinnedStop &&
+        /EMERGENCY STOP/.test(button.textContent || "")) {
       estop();
     }
   }
@@ -124,6 +160,7 @@
       window.removeEventListener("keydown", onKey, true);
       document.removeEventListener("pointerdown", onPointer, true);
       banner.remove();
+      pinned.remove();
       if (ws) ws.close(1000, "replaced");
     },
   };

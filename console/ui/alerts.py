@@ -24,6 +24,19 @@ STATE_TITLES: dict[State, str] = {
 }
 
 
+# Each state's colour where it is shown at a glance (the tab's pinned state): red where
+# the arm stopped for a fault or the stop, amber where it holds for the operator, green
+# while it follows.
+_HOLDING = frozenset({State.WAITING, State.PAUSED, State.LOCKED, State.UNREACHABLE,
+                      State.HAND_LOST, State.HOMING})
+
+
+def state_colour(state: State) -> str:
+    if state in ALERT_STATES:
+        return "#c62828"
+    return "#b26a00" if state in _HOLDING else "#2e7d32"
+
+
 def alert_html(state: State, message: str) -> str:
     """A red banner with the fault's message (each says what happened: it is the heading
     too), or "" when there is none."""

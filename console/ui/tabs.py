@@ -19,10 +19,11 @@ from urllib.parse import urlsplit, urlunsplit
 import viser
 from viser._messages import RunJavascriptMessage
 
+from console.pipeline.states import State
 from console.robots.paths import REPO_ROOT
 from console.runtime.control_lease import ControlLease
 from console.runtime.loop import Snapshot
-from console.ui.alerts import loop_down_html, set_content
+from console.ui.alerts import STATE_TITLES, loop_down_html, set_content, state_colour
 from console.ui.panel import ControlPanel
 from console.ui.trial_panel import TrialPanel
 
@@ -149,7 +150,9 @@ def shown_time(content: str) -> float | None:
 
 def watch_script(url: str, key: str) -> str:
     """The watch script (``web_assets/watch.js``) for one tab: its socket and its key."""
-    config = json.dumps({"url": url, "key": key})
+    states = {state.value: {"title": STATE_TITLES[state], "colour": state_colour(state)}
+              for state in State}
+    config = json.dumps({"url": url, "key": key, "states": states})
     return WATCH_SCRIPT.read_text().replace("__CONFIG__", config, 1)
 
 

@@ -71,7 +71,10 @@ def slider(page, name: str):
 
 
 def screenshot(page) -> np.ndarray:
-    return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
+    """The page's pixels, the pinned state (green, amber or red with the arm's state)
+    masked black: the scene's colours are what these tests count."""
+    shot = page.screenshot(mask=[page.locator("[data-console-pinned]")], mask_color="#000000")
+    return np.asarray(Image.open(io.BytesIO(shot)).convert("RGB")).astype(int)
 
 
 def test_the_page_connects_and_draws_the_arm(console):

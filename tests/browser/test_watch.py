@@ -140,3 +140,39 @@ def test_the_stop_button_reaches_the_loop_while_the_ui_process_is_frozen(browser
         page.close()
         proc.p.send_signal(signal.SIGINT)
         proc.finish(30)
+
+
+def test_the_state_and_a_stop_stay_pinned_on_the_view_whatever_the_panel_shows(
+        browser, tmp_path):
+    app = ConsoleApp(load_robot("hdt_adroit"), Params(), config(
+        input_spec="demo", port=free_port(), watch_port=free_port(), auto_start=True,
+        sessions=tmp_path))
+    page = browser.new_page(viewport=VIEW)
+    try:
+        page.goto(app.url)
+        wait_for(page, lambda: _state(app) is State.RUNNING, 60)
+        pinned = page.locator("[data-console-pinned]")
+        wait_for(page, lambda: pinned.get_attribute("data-state") == "running", 10)
+        assert pinned.inner_text().startswith("Running")
+        # The panel scrolled to its far end (the tuning, the plots): its own E-stop goes
+        # out of sight; the pinned state and stop do not.
+        panel_stop = page.get_by_role("button", name="EMERGENCY STOP (Esc)")
+        box = panel_stop.bounding_box()
+        assert box is not None
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        for _ in range(10):
+            page.mouse.wheel(0, 2000)
+        wait_for(page, lambda: (panel_stop.bounding_box() or {"y": 0})["y"] < 0, 10)
+        stop = page.get_by_role("button", name="STOP (Esc)", exact=True)
+        at = stop.bounding_box()
+        assert at is not None and at["y"] >= 0 and at["y"] + at["height"] <= VIEW["height"]
+        stop.click()
+        wait_for(page, lambda: _state(app) is State.ESTOP, 10)
+        wait_for(page, lambda: pinned.get_attribute("data-state") == "estop", 10)
+        assert pinned.inner_text().startswith("Emergency stop")
+        # In the stop's red, from the console's own colours.
+        colour = pinned.evaluate("e => getComputedStyle(e).backgroundColor")
+        assert colour == "rgb(198, 40, 40)", colour
+    finally:
+        page.close()
+        app.close()
