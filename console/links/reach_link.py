@@ -77,7 +77,11 @@ class UdpTransport:
     def __init__(self, host: str, port: int) -> None:
         self.address = (host, port)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.connect(self.address)  # only the arm's datagrams are taken
+        try:
+            self._sock.connect(self.address)  # only the arm's datagrams are taken
+        except OSError as exc:  # a name that does not resolve, no route
+            self._sock.close()
+            raise ValueError(f"--reach-udp {host}:{port}: {exc}") from None
 
     def write(self, data: bytes) -> None:
         # Nobody at the port (ICMP refused) or the network down: the states stop, and the
