@@ -216,6 +216,9 @@ class ReachLink(LinkFeatures):
         self.cycle_hz = cycle_hz or (serial_cycle_hz(len(names), half) if serial_line
                                      else UDP_CYCLE_HZ)
         self._half_duplex = half
+        # How long the devices' answers take on the line: nothing goes out meanwhile
+        # (half duplex), with a margin.
+        self._reply_window_s = _cycle_bytes(len(names))[1] / BYTES_PER_S + 0.005
         self._devices = {a.device_id: _Device() for a in self.axes}
         self._shared = _Shared()
         self._reader = PacketReader()
@@ -332,8 +335,7 @@ class ReachLink(LinkFeatures):
             if self._half_duplex:
                 # Nothing goes out while the devices answer: until they all have, or the
                 # time their answers take on the line (and a margin) has passed.
-                _, back = _cycle_bytes(len(self.axes))
-                self._replied.wait(back / BYTES_PER_S + 0.005)
+                self._replied.wait(self._reply_window_s)
             next_t += period
             delay = next_t - time.monotonic()
             if delay < -period:  # fell behind (a stall): start again from now
